@@ -1,0 +1,164 @@
+//! Multi-step jobs for the mocas workspace: `cargo xtask <job>`.
+//!
+//! - `test`: everything CI checks (format, clippy, docs, the AVR builds, all
+//!   tests, fuzz smoke runs).
+//! - `fuzz [SECONDS]`: run every fuzz target for SECONDS (default 30).
+//! - `avr-check`: build the `no_std` crates for the ATmega32U4.
+
+use std::env;
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+use std::time::Instant;
+
+const FUZZ_TARGETS: [&str; 3] = ["deframe", "decode", "roundtrip"];
+/// The AVR builds use the nightly already on the machine (it has `avr-none`);
+/// no other nightly can be fetched, so none is pinned.
+const NIGHTLY: &str = "+nightly";
+const AVR_RUSTFLAGS: &str = "-C target-cpu=atmega32u4";
+
+type Result<T = ()> = std::result::Result<T, String>;
+
+fn main() -> ExitCode {
+    let args: Vec<String> = env::args().skip(1).collect();
+    let result = match args.first().map(String::as_str) {
+        Some("test") => test_all(),
+        Some("fuzz") => {
+            let seconds = match args.get(1).map(|s| s.parse::<u32>()) {
+                None => Ok(30),
+                Some(Ok(s)) => Ok(s),
+                Some(Err(_)) => Err(format!("fuzz: seconds must be a whole number, got {:?}", args[1])),
+            };
+            seconds.and_then(fuzz)
+        }
+        Some("avr-check") => avr_check(),
+        _ => Err(usage()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("xtask: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn usage() -> String {
+    "usage: cargo xtask <test | fuzz [SECONDS] | avr-check>".to_string()
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives in the workspace")
+        .to_path_buf()
+}
+
+/// The one target directory everything shares, so nothing is built twice.
+fn target_dir() -> PathBuf {
+    env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"))
+}
+
+fn step(name: &str, command: &mut Command) -> Result {
+    eprintln!("==> {name}");
+    let started = Instant::now();
+    let status = command.status().map_err(|e| format!("{name}: could not start: {e}"))?;
+    eprintln!("    {name}: {:.1} s", started.elapsed().as_secs_f64());
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("{name} failed ({status})"))
+    }
+}
+
+fn cargo(args: &[&str]) -> Command {
+    let mut command = Command::new(env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    command.args(args).current_dir(root());
+    command
+}
+
+fn test_all() -> Result {
+    step("fmt", &mut cargo(&["fmt", "--all", "--check"]))?;
+    step(
+        "fmt (fuzz workspace)",
+        &mut cargo(&["fmt", "--all", "--check", "--manifest-path", "protocol/fuzz/Cargo.toml"]),
+    )?;
+    step(
+        "clippy",
+        &mut cargo(&[
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--locked",
+            "--",
+            "-D",
+            "warnings",
+        ]),
+    )?;
+    step(
+        "docs",
+        cargo(&["doc", "--workspace", "--no-deps", "--locked"]).env("RUSTDOCFLAGS", "-D warnings"),
+    )?;
+    avr_check()?;
+    step(
+        "tests",
+        &mut cargo(&["test", "--workspace", "--all-targets", "--locked"]),
+    )?;
+    step("doc tests", &mut cargo(&["test", "--workspace", "--doc", "--locked"]))?;
+    fuzz(30)?;
+    eprintln!("==> all checks passed");
+    Ok(())
+}
+
+fn avr_check() -> Result {
+    let target = target_dir().join("avr");
+    step(
+        "protocol for avr-none (atmega32u4)",
+        cargo(&[
+            NIGHTLY,
+            "build",
+            "--release",
+            "-p",
+            "mocas-protocol",
+            "--target",
+            "avr-none",
+            "-Z",
+            "build-std=core",
+            "--target-dir",
+        ])
+        .arg(&target)
+        .env("RUSTFLAGS", AVR_RUSTFLAGS),
+    )
+}
+
+fn fuzz(seconds: u32) -> Result {
+    let fuzz_dir = root().join("protocol/fuzz");
+    let fuzz_target = target_dir().join("fuzz");
+    step(
+        "fuzz build",
+        cargo(&[NIGHTLY, "fuzz", "build", "-O", "--target-dir"])
+            .arg(&fuzz_target)
+            .current_dir(&fuzz_dir),
+    )?;
+    for name in FUZZ_TARGETS {
+        // Run on a scratch copy of the seed corpus so the checkout stays clean.
+        let corpus = fuzz_target.join(format!("corpus-{name}"));
+        std::fs::create_dir_all(&corpus).map_err(|e| format!("{}: {e}", corpus.display()))?;
+        let seeds = fuzz_dir.join("corpus").join(name);
+        for entry in std::fs::read_dir(&seeds).map_err(|e| format!("{}: {e}", seeds.display()))? {
+            let entry = entry.map_err(|e| e.to_string())?;
+            std::fs::copy(entry.path(), corpus.join(entry.file_name())).map_err(|e| e.to_string())?;
+        }
+        step(
+            &format!("fuzz {name} for {seconds} s"),
+            cargo(&[NIGHTLY, "fuzz", "run", "-O", "--target-dir"])
+                .arg(&fuzz_target)
+                .arg(name)
+                .arg(&corpus)
+                .args(["--", &format!("-max_total_time={seconds}"), "-print_final_stats=1"])
+                .current_dir(&fuzz_dir),
+        )?;
+    }
+    Ok(())
+}
