@@ -1,1 +1,20 @@
-#![no_std]
+//! Touch Board firmware logic for the MOCA-S tactile cover, independent of
+//! the hardware so that it runs and is tested on the host:
+//!
+//! - [`mpr121`]: the MPR121 driver over `embedded_hal::i2c::I2c`;
+//! - [`pipeline`]: baseline, delta, low-pass, timestamps, drop counting;
+//! - [`app`]: bring-up, the per-sample tick, fault recovery, host commands;
+//! - `sim` (feature `sim`): a register-level virtual MPR121 with a foam model.
+//!
+//! The ATmega32U4 binary in `firmware/board/` only wires these to the TWI,
+//! a timer, the watchdog and the serial transport.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![deny(unsafe_code, missing_docs)]
+
+pub mod app;
+pub mod mpr121;
+pub mod pipeline;
+#[cfg(feature = "sim")]
+pub mod sim;
+
+pub use app::{Action, App, Transport, FIRMWARE_VERSION};

@@ -1,0 +1,376 @@
+//! The firmware application: sensor bring-up, one sample per tick, fault
+//! recovery and host commands. Hardware-independent: the board binary calls
+//! [`App::tick`] from its timer and feeds received bytes to
+//! [`App::on_bytes`]; the simulated board does the same on the host.
+
+use crate::mpr121::{Config, Error as SensorError, Mpr121, SampleInterval, TOUCH_BOARD_ADDRESS};
+use crate::pipeline::{filter::MAX_SHIFT, Sampler, SamplerConfig};
+use embedded_hal::i2c::{ErrorKind, I2c, NoAcknowledgeSource};
+use heapless::Deque;
+use mocas_protocol::frame::MAX_COMMAND_BODY_LEN;
+use mocas_protocol::{
+    encode_frame, BusFault, Command, CommandError, Deframer, DeviceInfo, DeviceMessage, Event, FirmwareVersion,
+    ResetCause, MAX_DEVICE_FRAME_LEN, PROTOCOL_VERSION, SCHEMA_HASH,
+};
+
+/// This firmware's version, from Cargo.
+pub const FIRMWARE_VERSION: FirmwareVersion = FirmwareVersion {
+    major: parse_u8(env!("CARGO_PKG_VERSION_MAJOR")),
+    minor: parse_u8(env!("CARGO_PKG_VERSION_MINOR")),
+    patch: parse_u8(env!("CARGO_PKG_VERSION_PATCH")),
+};
+
+const fn parse_u8(s: &str) -> u8 {
+    let b = s.as_bytes();
+    let mut v: u8 = 0;
+    let mut i = 0;
+    while i < b.len() {
+        v = v * 10 + (b[i] - b'0');
+        i += 1;
+    }
+    v
+}
+
+/// Where frames go: USART1 or USB on the board, a byte buffer in tests.
+pub trait Transport {
+    /// Queues a whole frame, or nothing: returns `false` when there is no room
+    /// for all of it. Must not block.
+    fn send(&mut self, frame: &[u8]) -> bool;
+}
+
+/// What the board must do after a call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Action {
+    /// Carry on.
+    None,
+    /// Reprogram the sample timer to this period.
+    SetSamplePeriod(u32),
+    /// Write the bootloader magic and let the watchdog reset the chip.
+    EnterBootloader,
+}
+
+/// Ticks between attempts to bring a failed sensor back (100 ms at 1 kHz).
+const REINIT_EVERY_TICKS: u16 = 100;
+/// Minimum time between two command-link error reports.
+const LINK_REPORT_INTERVAL_US: u32 = 1_000_000;
+/// Events waiting for room on the transport.
+const EVENT_QUEUE: usize = 4;
+
+/// The firmware's state.
+pub struct App<I2C> {
+    sensor: Mpr121<I2C>,
+    /// The configuration asked for (auto-configuration on at start-up).
+    config: Config,
+    /// After the first successful auto-configuration: the same configuration
+    /// with the charge current and time the chip chose written as fixed
+    /// values, so that a recovery gives the same counts and the baseline
+    /// stays valid.
+    learned: Option<Config>,
+    sampler: Sampler,
+    commands: Deframer<Command, MAX_COMMAND_BODY_LEN>,
+    sensor_ok: bool,
+    consecutive_faults: u16,
+    failed_inits: u16,
+    ticks_since_init: u16,
+    reported_link_errors: u16,
+    last_link_report_us: u32,
+    events: Deque<Event, EVENT_QUEUE>,
+}
+
+fn classify<E: embedded_hal::i2c::Error>(error: &SensorError<E>) -> BusFault {
+    match error {
+        SensorError::Bus(e) => match e.kind() {
+            ErrorKind::NoAcknowledge(NoAcknowledgeSource::Data) => BusFault::DataNack,
+            ErrorKind::NoAcknowledge(_) => BusFault::AddressNack,
+            ErrorKind::ArbitrationLoss => BusFault::ArbitrationLost,
+            ErrorKind::Bus => BusFault::BusStuck,
+            _ => BusFault::Timeout,
+        },
+        SensorError::NotReset { .. } | SensorError::Verify { .. } | SensorError::Config(_) => BusFault::Verify,
+    }
+}
+
+impl<I2C: I2c> App<I2C> {
+    /// The application for a sensor on `i2c` at the Touch Board's address.
+    pub fn new(i2c: I2C, config: Config, filter_shift: u8) -> Self {
+        let sampler = Sampler::new(SamplerConfig {
+            electrodes: config.electrodes,
+            filter_shift,
+            ..SamplerConfig::default()
+        });
+        App {
+            sensor: Mpr121::new(i2c, TOUCH_BOARD_ADDRESS),
+            config,
+            learned: None,
+            sampler,
+            commands: Deframer::new(),
+            sensor_ok: false,
+            consecutive_faults: 0,
+            failed_inits: 0,
+            ticks_since_init: 0,
+            reported_link_errors: 0,
+            last_link_report_us: 0,
+            events: Deque::new(),
+        }
+    }
+
+    /// The sample period in force, in microseconds.
+    pub fn sample_period_us(&self) -> u32 {
+        self.config.sample_interval.micros()
+    }
+
+    /// The sensor driver (for bus recovery by the board).
+    pub fn sensor_mut(&mut self) -> &mut Mpr121<I2C> {
+        &mut self.sensor
+    }
+
+    /// Whether the sensor is configured and answering.
+    pub fn sensor_ok(&self) -> bool {
+        self.sensor_ok
+    }
+
+    /// The pipeline (read-only), for tests and diagnostics.
+    pub fn sampler(&self) -> &Sampler {
+        &self.sampler
+    }
+
+    /// After reset: report the reset cause, bring up the sensor, say hello.
+    pub fn start(&mut self, cause: ResetCause, tx: &mut impl Transport) {
+        self.queue(Event::Boot { cause });
+        self.flush_events(tx);
+        self.bring_up(tx);
+        self.send_hello(tx);
+    }
+
+    fn bring_up(&mut self, tx: &mut impl Transport) -> bool {
+        self.ticks_since_init = 0;
+        let config = self.learned.unwrap_or(self.config);
+        match self.sensor.init(&config) {
+            Ok(()) => {
+                if self.learned.is_none() && self.config.auto_config.is_some() {
+                    self.learned = self.learn_charge_settings();
+                    if self.learned.is_none() {
+                        // The chip answered init but not the read-back.
+                        self.sensor_ok = false;
+                        self.failed_inits = self.failed_inits.saturating_add(1);
+                        return false;
+                    }
+                }
+                if self.failed_inits > 0 || self.consecutive_faults > 0 {
+                    self.queue(Event::SensorRecovered {
+                        failed_attempts: self.failed_inits,
+                    });
+                }
+                self.sensor_ok = true;
+                self.failed_inits = 0;
+                self.consecutive_faults = 0;
+                self.flush_events(tx);
+                true
+            }
+            Err(e) => {
+                self.sensor_ok = false;
+                self.failed_inits = self.failed_inits.saturating_add(1);
+                self.consecutive_faults = self.consecutive_faults.saturating_add(1);
+                self.queue(Event::BusFault {
+                    fault: classify(&e),
+                    consecutive: self.consecutive_faults,
+                });
+                self.flush_events(tx);
+                false
+            }
+        }
+    }
+
+    /// Reads the charge current/time the auto-configuration chose and makes
+    /// them the fixed configuration for later re-initialisations.
+    fn learn_charge_settings(&mut self) -> Option<Config> {
+        let read = self.sensor.read_config().ok()?;
+        let mut learned = self.config;
+        learned.auto_config = None;
+        learned.electrode_current_ua = read.cdc;
+        for (i, t) in learned.electrode_charge_time.iter_mut().enumerate() {
+            *t = (read.cdt[i / 2] >> (4 * (i % 2))) & 0x07;
+        }
+        Some(learned)
+    }
+
+    /// Sends a hello with the configuration read back from the chip.
+    pub fn send_hello(&mut self, tx: &mut impl Transport) {
+        let sensor = match self.sensor.read_config() {
+            Ok(sensor) => sensor,
+            Err(e) => {
+                self.note_fault(&e);
+                mocas_protocol::SensorConfig {
+                    afe1: 0,
+                    afe2: 0,
+                    ecr: 0,
+                    auto_config: 0,
+                    usl: 0,
+                    lsl: 0,
+                    target_level: 0,
+                    cdc: [0; 12],
+                    cdt: [0; 6],
+                }
+            }
+        };
+        let info = DeviceInfo {
+            protocol_version: PROTOCOL_VERSION,
+            schema_hash: SCHEMA_HASH,
+            firmware_version: FIRMWARE_VERSION,
+            electrode_count: self.config.electrodes,
+            sample_period_us: self.sample_period_us(),
+            filter_shift: self.sampler.filter_shift(),
+            sensor,
+        };
+        send(tx, &DeviceMessage::Hello(info));
+    }
+
+    fn note_fault<E: embedded_hal::i2c::Error>(&mut self, error: &SensorError<E>) {
+        self.sensor_ok = false;
+        self.consecutive_faults = self.consecutive_faults.saturating_add(1);
+        self.queue(Event::BusFault {
+            fault: classify(error),
+            consecutive: self.consecutive_faults,
+        });
+    }
+
+    fn queue(&mut self, event: Event) {
+        if self.events.is_full() {
+            // Keep the newest: the oldest is the least useful now.
+            self.events.pop_front();
+        }
+        let _ = self.events.push_back(event);
+    }
+
+    fn flush_events(&mut self, tx: &mut impl Transport) {
+        while let Some(event) = self.events.pop_front() {
+            if !send(tx, &DeviceMessage::Event(event.clone())) {
+                let _ = self.events.push_front(event);
+                break;
+            }
+        }
+    }
+
+    /// One sample period: read, process, send. `now_us` is the device clock
+    /// at the read.
+    pub fn tick(&mut self, now_us: u32, tx: &mut impl Transport) {
+        self.ticks_since_init = self.ticks_since_init.saturating_add(1);
+        if !self.sensor_ok && self.ticks_since_init >= REINIT_EVERY_TICKS {
+            self.bring_up(tx);
+        }
+        let reading = if self.sensor_ok {
+            match self.sensor.read(self.config.electrodes) {
+                Ok(r) => {
+                    self.consecutive_faults = 0;
+                    Some(r)
+                }
+                Err(e) => {
+                    self.note_fault(&e);
+                    self.ticks_since_init = 0;
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        let (sample, event) = self.sampler.process(reading.as_ref(), now_us);
+        if let Some(event) = event {
+            self.queue(event);
+        }
+        self.flush_events(tx);
+        if !send(tx, &DeviceMessage::Sample(sample)) {
+            self.sampler.count_dropped();
+        }
+        self.report_link_errors(now_us, tx);
+    }
+
+    fn report_link_errors(&mut self, now_us: u32, tx: &mut impl Transport) {
+        let total = self.commands.stats().errors() as u16;
+        if total != self.reported_link_errors
+            && now_us.wrapping_sub(self.last_link_report_us) >= LINK_REPORT_INTERVAL_US
+        {
+            self.reported_link_errors = total;
+            self.last_link_report_us = now_us;
+            self.queue(Event::CommandLinkErrors { total });
+            self.flush_events(tx);
+        }
+    }
+
+    /// Bytes received from the host. Returns what the board must do; when
+    /// several commands arrive at once the last action wins, except that
+    /// entering the bootloader always wins.
+    pub fn on_bytes(&mut self, bytes: &[u8], tx: &mut impl Transport) -> Action {
+        let mut action = Action::None;
+        for &byte in bytes {
+            let Some(Ok(command)) = self.commands.push(byte) else {
+                continue;
+            };
+            let this = self.execute(&command, tx);
+            if action != Action::EnterBootloader && this != Action::None {
+                action = this;
+            }
+        }
+        action
+    }
+
+    fn execute(&mut self, command: &Command, tx: &mut impl Transport) -> Action {
+        let index = command.index();
+        let mut action = Action::None;
+        let outcome = match *command {
+            Command::RequestInfo => {
+                self.send_hello(tx);
+                Ok(())
+            }
+            Command::RecaptureBaseline => {
+                self.sampler.recapture_baseline();
+                Ok(())
+            }
+            Command::SetFilter { shift } if shift <= MAX_SHIFT => {
+                self.sampler.filter_mut().set_shift(shift);
+                Ok(())
+            }
+            Command::SetFilter { .. } => Err(CommandError::OutOfRange),
+            Command::SetSamplePeriod { period_us } => match SampleInterval::at_most(period_us) {
+                None => Err(CommandError::OutOfRange),
+                Some(_) if !self.sensor_ok => Err(CommandError::Busy),
+                Some(interval) => {
+                    self.config.sample_interval = interval;
+                    if let Some(learned) = self.learned.as_mut() {
+                        learned.sample_interval = interval;
+                    }
+                    let config = self.learned.unwrap_or(self.config);
+                    match self.sensor.configure(&config) {
+                        Ok(()) => {
+                            action = Action::SetSamplePeriod(interval.micros());
+                            Ok(())
+                        }
+                        Err(e) => {
+                            self.note_fault(&e);
+                            Err(CommandError::Busy)
+                        }
+                    }
+                }
+            },
+            Command::EnterBootloader => {
+                action = Action::EnterBootloader;
+                Ok(())
+            }
+        };
+        self.queue(match outcome {
+            Ok(()) => Event::CommandAccepted { command: index },
+            Err(reason) => Event::CommandRejected { command: index, reason },
+        });
+        self.flush_events(tx);
+        action
+    }
+}
+
+/// Encodes and queues one message; `false` if the transport had no room.
+fn send(tx: &mut impl Transport, message: &DeviceMessage) -> bool {
+    let mut frame = [0u8; MAX_DEVICE_FRAME_LEN];
+    match encode_frame(message, &mut frame) {
+        Ok(n) => tx.send(&frame[..n]),
+        // Cannot happen: the buffer is the compile-time maximum.
+        Err(_) => false,
+    }
+}

@@ -1,0 +1,306 @@
+//! What the firmware writes into the MPR121, and the register values that
+//! follow from it.
+
+use super::registers::{self as reg, accr0, afe, ecr};
+
+/// Electrode sample interval: the period at which the chip converts every
+/// enabled electrode. 1 ms is the chip's fastest, so 1 kHz is the ceiling.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleInterval {
+    /// 1 ms.
+    Ms1 = 0,
+    /// 2 ms.
+    Ms2 = 1,
+    /// 4 ms.
+    Ms4 = 2,
+    /// 8 ms.
+    Ms8 = 3,
+    /// 16 ms (power-on default).
+    Ms16 = 4,
+    /// 32 ms.
+    Ms32 = 5,
+    /// 64 ms.
+    Ms64 = 6,
+    /// 128 ms.
+    Ms128 = 7,
+}
+
+impl SampleInterval {
+    /// The interval in microseconds.
+    pub const fn micros(self) -> u32 {
+        1000 << (self as u32)
+    }
+
+    /// The register code (AFE2 bits 2:0).
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// From a register code; only the low three bits count.
+    pub const fn from_code(code: u8) -> Self {
+        match code & 0x07 {
+            0 => Self::Ms1,
+            1 => Self::Ms2,
+            2 => Self::Ms4,
+            3 => Self::Ms8,
+            4 => Self::Ms16,
+            5 => Self::Ms32,
+            6 => Self::Ms64,
+            _ => Self::Ms128,
+        }
+    }
+
+    /// The longest interval not longer than `period_us`; `None` below 1 ms or
+    /// above 128 ms.
+    pub const fn at_most(period_us: u32) -> Option<Self> {
+        if period_us < 1000 || period_us > 128_000 {
+            return None;
+        }
+        let ms = period_us / 1000;
+        // floor(log2(ms))
+        let code = 31 - ms.leading_zeros();
+        Some(Self::from_code(code as u8))
+    }
+}
+
+/// Samples averaged by the first filter stage (FFI, AFE1 bits 7:6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FirstFilter {
+    /// 6 samples (default).
+    Samples6 = 0,
+    /// 10 samples.
+    Samples10 = 1,
+    /// 18 samples.
+    Samples18 = 2,
+    /// 34 samples.
+    Samples34 = 3,
+}
+
+/// Samples averaged by the second filter stage (SFI, AFE2 bits 4:3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SecondFilter {
+    /// 4 samples (default).
+    Samples4 = 0,
+    /// 6 samples.
+    Samples6 = 1,
+    /// 10 samples.
+    Samples10 = 2,
+    /// 18 samples.
+    Samples18 = 3,
+}
+
+/// Charge time (CDT), global or per electrode. Code n means 2^(n-1) × 0.5 µs;
+/// code 0 (per-electrode registers only) means "use the global value".
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ChargeTime(u8);
+
+impl ChargeTime {
+    /// 0.5 µs, the power-on global value.
+    pub const US_0_5: ChargeTime = ChargeTime(1);
+    /// From a 3-bit code, 1..=7.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        if code >= 1 && code <= 7 {
+            Some(ChargeTime(code))
+        } else {
+            None
+        }
+    }
+    /// The code.
+    pub const fn code(self) -> u8 {
+        self.0
+    }
+    /// Nanoseconds: 500 × 2^(code-1).
+    pub const fn nanos(self) -> u32 {
+        500 << (self.0 - 1)
+    }
+}
+
+/// Auto-configuration: the chip picks each electrode's charge current and
+/// time so that its data sits at the target level. The limits follow from the
+/// supply voltage (AN3944 section 3): USL = (VDD − 0.7)/VDD × 256,
+/// TL = 0.9 × USL, LSL = 0.65 × USL.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AutoConfig {
+    /// The MPR121's supply in millivolts (the Touch Board runs it at 3.3 V).
+    pub vdd_mv: u16,
+}
+
+impl AutoConfig {
+    /// (USL, LSL, TL) register values, in the chip's 8-bit scale (upper 8 of
+    /// the 10 data bits).
+    pub const fn limits(self) -> (u8, u8, u8) {
+        let vdd = self.vdd_mv as u32;
+        if vdd <= 700 {
+            return (0, 0, 0);
+        }
+        let usl = (vdd - 700) * 256 / vdd;
+        let usl = if usl > 255 { 255 } else { usl };
+        let tl = usl * 9 / 10;
+        let lsl = usl * 65 / 100;
+        (usl as u8, lsl as u8, tl as u8)
+    }
+}
+
+/// The chip configuration for force sensing on the MOCA-S cover.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Config {
+    /// Electrodes in use, counted from ELE0 (1..=12). The cover has 11.
+    pub electrodes: u8,
+    /// Conversion period; 1 ms for 1 kHz.
+    pub sample_interval: SampleInterval,
+    /// First filter stage.
+    pub first_filter: FirstFilter,
+    /// Second filter stage.
+    pub second_filter: SecondFilter,
+    /// Global charge current in µA (1..=63); per-electrode values of 0 use it.
+    pub charge_current_ua: u8,
+    /// Global charge time.
+    pub charge_time: ChargeTime,
+    /// Per-electrode charge current, µA, 0 = global. Ignored when
+    /// auto-configuration is on (the chip writes them).
+    pub electrode_current_ua: [u8; 12],
+    /// Per-electrode charge time codes, 0 = global. Ignored with
+    /// auto-configuration.
+    pub electrode_charge_time: [u8; 12],
+    /// Auto-configuration, or `None` for the fixed values above.
+    pub auto_config: Option<AutoConfig>,
+    /// Leave the chip's baseline tracking on. Always `false` for force
+    /// sensing; `true` exists so tests can show what it would do.
+    pub baseline_tracking: bool,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            electrodes: 11,
+            sample_interval: SampleInterval::Ms1,
+            first_filter: FirstFilter::Samples6,
+            second_filter: SecondFilter::Samples4,
+            charge_current_ua: 16,
+            charge_time: ChargeTime::US_0_5,
+            electrode_current_ua: [0; 12],
+            electrode_charge_time: [0; 12],
+            auto_config: Some(AutoConfig { vdd_mv: 3300 }),
+            baseline_tracking: false,
+        }
+    }
+}
+
+/// Why a configuration cannot be written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConfigError {
+    /// Electrode count outside 1..=12.
+    Electrodes,
+    /// Charge current outside 1..=63 µA (or a per-electrode value above 63).
+    ChargeCurrent,
+    /// A per-electrode charge-time code above 7.
+    ChargeTime,
+    /// Auto-configuration with a supply at or below 0.7 V.
+    Supply,
+}
+
+impl Config {
+    /// Checks the values against what the chip accepts.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(1..=12).contains(&self.electrodes) {
+            return Err(ConfigError::Electrodes);
+        }
+        if !(1..=63).contains(&self.charge_current_ua) || self.electrode_current_ua.iter().any(|&c| c > 63) {
+            return Err(ConfigError::ChargeCurrent);
+        }
+        if self.electrode_charge_time.iter().any(|&t| t > 7) {
+            return Err(ConfigError::ChargeTime);
+        }
+        if let Some(auto) = self.auto_config {
+            if auto.vdd_mv <= 700 {
+                return Err(ConfigError::Supply);
+            }
+        }
+        Ok(())
+    }
+
+    /// AFE1 as written.
+    pub const fn afe1(&self) -> u8 {
+        ((self.first_filter as u8) << afe::FFI_SHIFT) | (self.charge_current_ua & afe::CDC_MASK)
+    }
+
+    /// AFE2 as written.
+    pub const fn afe2(&self) -> u8 {
+        (self.charge_time.code() << afe::CDT_SHIFT)
+            | ((self.second_filter as u8) << afe::SFI_SHIFT)
+            | self.sample_interval.code()
+    }
+
+    /// ECR value that starts the electrodes (written last).
+    pub const fn ecr_run(&self) -> u8 {
+        let cl = if self.baseline_tracking {
+            ecr::CL_TRACKING_LOAD10
+        } else {
+            ecr::CL_TRACKING_OFF
+        };
+        cl | (self.electrodes & ecr::ELE_MASK)
+    }
+
+    /// ACCR0 value (0 when auto-configuration is off).
+    pub const fn accr0(&self) -> u8 {
+        match self.auto_config {
+            None => 0,
+            // BVA must mirror CL; retry twice on failure.
+            Some(_) => {
+                let cl = self.ecr_run() >> ecr::CL_SHIFT;
+                ((self.first_filter as u8) << accr0::FFI_SHIFT)
+                    | (0b01 << accr0::RETRY_SHIFT)
+                    | (cl << accr0::BVA_SHIFT)
+                    | accr0::ARE
+                    | accr0::ACE
+            }
+        }
+    }
+
+    /// Calls `put(register, value)` for every write of the configuration,
+    /// in order, stop mode assumed; the ECR write that leaves stop mode comes
+    /// last. Stops at the first error. A callback instead of a list keeps the
+    /// AVR's stack small.
+    pub fn for_each_write<E>(&self, mut put: impl FnMut(u8, u8) -> Result<(), E>) -> Result<(), E> {
+        // Baseline filters (0x2B..=0x40): with tracking off they do nothing,
+        // so they stay at the values Bare Conductive's library and AN3944 use.
+        const FILTERS: [u8; 22] = [
+            0x01, 0x01, 0x00, 0x00, // rising: MHD, NHD, NCL, FDL
+            0x01, 0x01, 0xFF, 0x02, // falling
+            0x00, 0x00, 0x00, // touched: NHD, NCL, FDL
+            0x00, 0x00, 0x00, 0x00, // proximity rising
+            0x00, 0x00, 0x00, 0x00, // proximity falling
+            0x00, 0x00, 0x00, // proximity touched
+        ];
+        for (i, v) in FILTERS.iter().enumerate() {
+            put(reg::MHDR + i as u8, *v)?;
+        }
+        // Touch/release thresholds only matter for the IRQ pin and the touch
+        // bits; the firmware reads raw data, so keep them at a sane default.
+        for e in 0..12u8 {
+            put(reg::TOUCH_THRESHOLD_0 + 2 * e, 40)?;
+            put(reg::TOUCH_THRESHOLD_0 + 2 * e + 1, 20)?;
+        }
+        put(reg::DEBOUNCE, 0)?;
+        put(reg::AFE1, self.afe1())?;
+        put(reg::AFE2, self.afe2())?;
+        if self.auto_config.is_none() {
+            for e in 0..12u8 {
+                put(reg::CDC0 + e, self.electrode_current_ua[e as usize])?;
+            }
+            for pair in 0..6u8 {
+                let lo = self.electrode_charge_time[2 * pair as usize] & 0x07;
+                let hi = self.electrode_charge_time[2 * pair as usize + 1] & 0x07;
+                put(reg::CDT0 + pair, (hi << 4) | lo)?;
+            }
+        }
+        if let Some(auto) = self.auto_config {
+            let (usl, lsl, tl) = auto.limits();
+            put(reg::USL, usl)?;
+            put(reg::LSL, lsl)?;
+            put(reg::TL, tl)?;
+        }
+        put(reg::ACCR0, self.accr0())?;
+        put(reg::ECR, self.ecr_run())
+    }
+}

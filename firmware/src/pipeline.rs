@@ -1,0 +1,9 @@
+//! The hardware-independent sampling pipeline.
+
+pub mod baseline;
+pub mod filter;
+pub mod sampler;
+
+pub use baseline::{BaselineCapture, CaptureStep};
+pub use filter::LowPass;
+pub use sampler::{Sampler, SamplerConfig};

@@ -1,0 +1,161 @@
+//! From a burst read to a [`Sample`]: baseline, delta, filter, saturation,
+//! sequence number and drop count.
+
+use super::baseline::{BaselineCapture, CaptureStep};
+use super::filter::LowPass;
+use crate::mpr121::RawReading;
+use mocas_protocol::{Event, Sample, StatusFlags, MAX_ELECTRODES};
+
+/// The MPR121's filtered data is 10 bits.
+pub const DATA_MAX: u16 = 1023;
+
+/// Pipeline settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SamplerConfig {
+    /// Electrodes in use (1..=12).
+    pub electrodes: u8,
+    /// Readings averaged into a baseline (64 = 64 ms at 1 kHz).
+    pub baseline_readings: u16,
+    /// Largest max−min an electrode may show during a capture, in counts.
+    /// The at-rest noise of the cover is ±1–2 counts; a touch is tens.
+    pub baseline_max_spread: u16,
+    /// Low-pass shift (0 = off).
+    pub filter_shift: u8,
+}
+
+impl Default for SamplerConfig {
+    fn default() -> Self {
+        SamplerConfig {
+            electrodes: 11,
+            baseline_readings: 64,
+            baseline_max_spread: 8,
+            filter_shift: 0,
+        }
+    }
+}
+
+/// The sampling pipeline state.
+#[derive(Clone, Debug)]
+pub struct Sampler {
+    electrodes: usize,
+    baseline: [u16; MAX_ELECTRODES],
+    capture: Option<BaselineCapture>,
+    capture_template: BaselineCapture,
+    filter: LowPass,
+    sequence: u32,
+    dropped: u32,
+    last_deltas: [i16; MAX_ELECTRODES],
+    not_at_rest: bool,
+}
+
+impl Sampler {
+    /// A pipeline that starts with a baseline capture.
+    pub fn new(config: SamplerConfig) -> Self {
+        let template = BaselineCapture::new(config.baseline_readings, config.baseline_max_spread);
+        Sampler {
+            electrodes: usize::from(config.electrodes.clamp(1, 12)),
+            baseline: [0; MAX_ELECTRODES],
+            capture: Some(template.clone()),
+            capture_template: template,
+            filter: LowPass::new(config.filter_shift),
+            sequence: 0,
+            dropped: 0,
+            last_deltas: [0; MAX_ELECTRODES],
+            not_at_rest: false,
+        }
+    }
+
+    /// Starts a new baseline capture; deltas read zero until it locks.
+    pub fn recapture_baseline(&mut self) {
+        let mut capture = self.capture_template.clone();
+        capture.restart();
+        self.capture = Some(capture);
+    }
+
+    /// Whether a capture is running.
+    pub fn capturing(&self) -> bool {
+        self.capture.is_some()
+    }
+
+    /// The locked baseline (zeros before the first capture ends).
+    pub fn baseline(&self) -> &[u16; MAX_ELECTRODES] {
+        &self.baseline
+    }
+
+    /// The low-pass filter.
+    pub fn filter_mut(&mut self) -> &mut LowPass {
+        &mut self.filter
+    }
+
+    /// The low-pass shift in force.
+    pub fn filter_shift(&self) -> u8 {
+        self.filter.shift()
+    }
+
+    /// Counts a sample the transport could not take.
+    pub fn count_dropped(&mut self) {
+        self.dropped = self.dropped.wrapping_add(1);
+    }
+
+    /// Samples dropped so far.
+    pub fn dropped(&self) -> u32 {
+        self.dropped
+    }
+
+    /// Turns one reading (or `None` when the bus failed) taken at
+    /// `timestamp_us` into a sample, and an event when a capture ended or
+    /// was refused.
+    pub fn process(&mut self, reading: Option<&RawReading>, timestamp_us: u32) -> (Sample, Option<Event>) {
+        let mut status = StatusFlags::empty();
+        let mut event = None;
+        let mut deltas = [0i16; MAX_ELECTRODES];
+        match reading {
+            None => {
+                status.insert(StatusFlags::I2C_ERROR);
+                deltas = self.last_deltas;
+            }
+            Some(reading) => {
+                status.set(StatusFlags::OVER_CURRENT, reading.over_current);
+                let n = self.electrodes;
+                let saturated = reading.filtered[..n].iter().any(|&v| v == 0 || v >= DATA_MAX);
+                status.set(StatusFlags::SATURATED, saturated);
+                if let Some(capture) = self.capture.as_mut() {
+                    match capture.add(&reading.filtered, n) {
+                        CaptureStep::InProgress => {}
+                        CaptureStep::NotAtRest { spread, electrode } => {
+                            self.not_at_rest = true;
+                            event = Some(Event::BaselineNotAtRest { spread, electrode });
+                        }
+                        CaptureStep::Locked { baseline, spread } => {
+                            self.baseline = baseline;
+                            self.capture = None;
+                            self.not_at_rest = false;
+                            self.filter.reset();
+                            event = Some(Event::BaselineCaptured { baseline, spread });
+                        }
+                    }
+                }
+                if self.capture.is_none() {
+                    for e in 0..n {
+                        // Both are 10-bit, so the difference fits an i16.
+                        deltas[e] = self.baseline[e] as i16 - reading.filtered[e] as i16;
+                    }
+                    self.filter.apply(&mut deltas);
+                }
+                self.last_deltas = deltas;
+            }
+        }
+        status.set(StatusFlags::BASELINE_CAPTURING, self.capture.is_some());
+        status.set(StatusFlags::NOT_AT_REST, self.not_at_rest);
+        status.set(StatusFlags::FILTERED, self.filter.shift() > 0);
+        let sample = Sample {
+            sequence: self.sequence,
+            timestamp_us,
+            status,
+            dropped_frames: self.dropped,
+            deltas,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        (sample, event)
+    }
+}

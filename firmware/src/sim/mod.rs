@@ -1,0 +1,143 @@
+//! Simulation of the Touch Board's sensing side: the virtual MPR121 with a
+//! foam taxel on each electrode, usable as an `embedded_hal::i2c::I2c`.
+//!
+//! Used by the firmware's host tests, the host's simulated board and the
+//! firmware-in-the-loop harness (which drives the byte-level interface from
+//! simavr's TWI).
+
+pub mod foam;
+pub mod mpr121;
+
+pub use foam::FoamTaxel;
+pub use mpr121::{BusFaultMode, VirtualMpr121};
+
+use embedded_hal::i2c::{self, ErrorKind, ErrorType, I2c, NoAcknowledgeSource, Operation};
+
+/// Noise of the simulated chip's filtered data, standard deviation in counts.
+pub const DEFAULT_NOISE_COUNTS: f64 = 0.5;
+
+/// A bus error of the simulated sensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SimBusError(pub ErrorKind);
+
+impl i2c::Error for SimBusError {
+    fn kind(&self) -> ErrorKind {
+        self.0
+    }
+}
+
+/// The MPR121 with the MOCA-S cover's taxels attached.
+pub struct SimSensor {
+    chip: VirtualMpr121,
+    taxels: [FoamTaxel; 12],
+    forces_n: [f64; 12],
+}
+
+impl SimSensor {
+    /// Twelve default foam taxels, no force, the given noise and seed.
+    pub fn new(noise_counts: f64, seed: u64) -> Self {
+        let taxel = FoamTaxel::default();
+        SimSensor {
+            chip: VirtualMpr121::new(taxel.capacitance_pf(0.0), noise_counts, seed),
+            taxels: [taxel; 12],
+            forces_n: [0.0; 12],
+        }
+    }
+
+    /// The chip.
+    pub fn chip(&self) -> &VirtualMpr121 {
+        &self.chip
+    }
+
+    /// The chip, to inject faults or inspect registers.
+    pub fn chip_mut(&mut self) -> &mut VirtualMpr121 {
+        &mut self.chip
+    }
+
+    /// The taxel model on `electrode`.
+    pub fn taxel(&self, electrode: usize) -> &FoamTaxel {
+        &self.taxels[electrode.min(11)]
+    }
+
+    /// Pushes on the taxel at `electrode` (0-based) with `force_n`.
+    pub fn set_force(&mut self, electrode: usize, force_n: f64) {
+        if electrode < 12 {
+            self.forces_n[electrode] = force_n;
+            let c = self.taxels[electrode].capacitance_pf(force_n);
+            self.chip.set_capacitance_pf(electrode, c);
+        }
+    }
+
+    /// The forces applied now.
+    pub fn forces(&self) -> &[f64; 12] {
+        &self.forces_n
+    }
+
+    /// Advances the chip's clock.
+    pub fn advance_to(&mut self, now_us: u64) {
+        self.chip.advance_to(now_us);
+    }
+
+    /// The delta in counts the chip's auto-configured charge gives for
+    /// `force_n` on `electrode`, without noise: what the foam model predicts
+    /// for the firmware's output.
+    pub fn predicted_delta(&self, electrode: usize, force_n: f64) -> f64 {
+        let taxel = &self.taxels[electrode.min(11)];
+        let counts = |c: f64| {
+            let (i, t) = self.chip_charge(electrode);
+            (1024.0 * i * t / (c * mpr121::VDD_VOLTS)).clamp(0.0, 1023.0)
+        };
+        counts(taxel.capacitance_pf(0.0)) - counts(taxel.capacitance_pf(force_n))
+    }
+
+    fn chip_charge(&self, e: usize) -> (f64, f64) {
+        use crate::mpr121::registers as reg;
+        let global_cdc = self.chip.register(reg::AFE1) & 0x3F;
+        let global_cdt = self.chip.register(reg::AFE2) >> 5;
+        let cdc = match self.chip.register(reg::CDC0 + e as u8) & 0x3F {
+            0 => global_cdc,
+            c => c,
+        };
+        let cdt = match (self.chip.register(reg::CDT0 + (e / 2) as u8) >> (4 * (e % 2))) & 0x07 {
+            0 => global_cdt,
+            t => t,
+        };
+        let t_us = if cdt == 0 {
+            0.0
+        } else {
+            0.5 * f64::from(1u32 << (cdt - 1))
+        };
+        (f64::from(cdc), t_us)
+    }
+}
+
+impl ErrorType for SimSensor {
+    type Error = SimBusError;
+}
+
+impl I2c for SimSensor {
+    fn transaction(&mut self, address: u8, operations: &mut [Operation<'_>]) -> Result<(), Self::Error> {
+        if self.chip.fault() == BusFaultMode::SdaStuckLow {
+            return Err(SimBusError(ErrorKind::Bus));
+        }
+        let mut result = Ok(());
+        for op in operations.iter_mut() {
+            let read = matches!(op, Operation::Read(_));
+            if !self.chip.bus_start(address, read) {
+                result = Err(SimBusError(ErrorKind::NoAcknowledge(NoAcknowledgeSource::Address)));
+                break;
+            }
+            match op {
+                Operation::Write(bytes) => {
+                    if !bytes.iter().all(|&b| self.chip.bus_write(b)) {
+                        result = Err(SimBusError(ErrorKind::NoAcknowledge(NoAcknowledgeSource::Data)));
+                        break;
+                    }
+                }
+                Operation::Read(buf) => buf.iter_mut().for_each(|b| *b = self.chip.bus_read()),
+            }
+        }
+        self.chip.bus_stop();
+        result
+    }
+}
