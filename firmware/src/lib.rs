@@ -10,6 +10,9 @@
 //! a timer, the watchdog and the serial transport.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(unsafe_code, missing_docs)]
+// Per-electrode state lives in parallel arrays indexed by electrode number;
+// an index loop says that more plainly than zipped iterators.
+#![allow(clippy::needless_range_loop)]
 
 pub mod app;
 pub mod mpr121;

@@ -62,14 +62,14 @@ fn configuration_is_written_in_stop_mode_with_ecr_last() {
     assert_eq!(writes.last(), Some(&(reg::ECR, 0b0100_1011)), "CL=01, 11 electrodes");
     assert_eq!(writes.iter().filter(|(r, _)| *r == reg::ECR).count(), 1);
     // ESI 1 ms, SFI 4, CDT 0.5 µs; FFI 6, CDC 16 µA.
-    assert!(writes.contains(&(reg::AFE2, 0b001_00_000)));
+    assert!(writes.contains(&(reg::AFE2, 0b0010_0000)));
     assert!(writes.contains(&(reg::AFE1, 0b00_010000)));
     // Auto-configuration limits for 3.3 V (AN3944): USL 201, TL 180, LSL 130.
     assert!(writes.contains(&(reg::USL, 201)));
     assert!(writes.contains(&(reg::TL, 180)));
     assert!(writes.contains(&(reg::LSL, 130)));
     // ACE + ARE, BVA = 01 to match CL, retry 2, FFI 6.
-    assert!(writes.contains(&(reg::ACCR0, 0b00_01_01_1_1)));
+    assert!(writes.contains(&(reg::ACCR0, 0b0001_0111)));
 }
 
 #[test]

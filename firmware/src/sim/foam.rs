@@ -16,7 +16,7 @@
 //! would give a strongly convex curve (18 counts at 50 N, 84 at 100 N).
 
 /// Vacuum permittivity, F/m (CODATA 2018).
-pub const EPSILON_0: f64 = 8.854_187_8128e-12;
+pub const EPSILON_0: f64 = 8.854_187_812_8e-12;
 
 /// Physical parameters of one taxel.
 #[derive(Clone, Copy, Debug, PartialEq)]
