@@ -4,6 +4,8 @@
 //!   tests, fuzz smoke runs).
 //! - `fuzz [SECONDS]`: run every fuzz target for SECONDS (default 30).
 //! - `avr-check`: build the `no_std` crates for the ATmega32U4.
+//! - `firmware`: build the Touch Board firmware (ELF and Intel HEX), report
+//!   flash and RAM use, and print the ELF's path on the last line.
 
 use std::env;
 use std::path::{Path, PathBuf};
@@ -31,6 +33,7 @@ fn main() -> ExitCode {
             seconds.and_then(fuzz)
         }
         Some("avr-check") => avr_check(),
+        Some("firmware") => firmware().map(|elf| println!("{}", elf.display())),
         _ => Err(usage()),
     };
     match result {
@@ -43,7 +46,7 @@ fn main() -> ExitCode {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test | fuzz [SECONDS] | avr-check>".to_string()
+    "usage: cargo xtask <test | firmware | fuzz [SECONDS] | avr-check>".to_string()
 }
 
 fn root() -> PathBuf {
@@ -72,9 +75,15 @@ fn step(name: &str, command: &mut Command) -> Result {
     }
 }
 
+/// `cargo` through the rustup proxy on PATH (not `$CARGO`, which is the
+/// stable toolchain's own binary), so that `+nightly` selects the nightly.
 fn cargo(args: &[&str]) -> Command {
-    let mut command = Command::new(env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-    command.args(args).current_dir(root());
+    let mut command = Command::new("cargo");
+    command
+        .args(args)
+        .current_dir(root())
+        .env_remove("RUSTUP_TOOLCHAIN")
+        .env_remove("CARGO");
     command
 }
 
@@ -161,4 +170,72 @@ fn fuzz(seconds: u32) -> Result {
         )?;
     }
     Ok(())
+}
+
+/// The Touch Board's application flash: 32 KB less the 4 KB Caterina
+/// bootloader.
+const FLASH_LIMIT: u64 = 28_672;
+/// Static RAM allowed, leaving most of the 2,560 bytes for the stack (the
+/// application state lives on `main`'s stack).
+const STATIC_RAM_LIMIT: u64 = 1_024;
+
+/// Builds the firmware; returns the ELF's path.
+pub fn firmware() -> Result<PathBuf> {
+    let board = root().join("firmware/board");
+    let target = target_dir().join("avr");
+    step(
+        "firmware build (avr-none, atmega32u4)",
+        cargo(&[NIGHTLY, "build", "--release", "--locked", "--target-dir"])
+            .arg(&target)
+            .current_dir(&board),
+    )?;
+    let elf = target.join("avr-none/release/mocas-touchboard.elf");
+    let hex = elf.with_extension("hex");
+    step(
+        "Intel HEX",
+        Command::new("avr-objcopy")
+            .args(["-O", "ihex", "-R", ".eeprom"])
+            .arg(&elf)
+            .arg(&hex),
+    )?;
+    let (flash, ram) = firmware_sizes(&elf)?;
+    eprintln!(
+        "firmware: flash {flash} of {FLASH_LIMIT} bytes ({:.1}%), static RAM {ram} of 2560 bytes; hex {}",
+        100.0 * flash as f64 / FLASH_LIMIT as f64,
+        hex.display()
+    );
+    if flash > FLASH_LIMIT {
+        return Err(format!("firmware flash {flash} exceeds {FLASH_LIMIT}"));
+    }
+    if ram > STATIC_RAM_LIMIT {
+        return Err(format!("firmware static RAM {ram} exceeds {STATIC_RAM_LIMIT}"));
+    }
+    Ok(elf)
+}
+
+/// Flash and RAM use of a firmware ELF: (text + data, data + bss).
+pub fn firmware_sizes(elf: &Path) -> Result<(u64, u64)> {
+    let sizes = section_sizes(elf)?;
+    let get = |name: &str| sizes.iter().find(|(n, _)| n == name).map(|(_, s)| *s).unwrap_or(0);
+    Ok((get(".text") + get(".data"), get(".data") + get(".bss")))
+}
+
+fn section_sizes(elf: &Path) -> Result<Vec<(String, u64)>> {
+    let out = Command::new("avr-size")
+        .arg("-A")
+        .arg(elf)
+        .output()
+        .map_err(|e| format!("avr-size (Debian binutils-avr) could not start: {e}"))?;
+    if !out.status.success() {
+        return Err(format!("avr-size failed: {}", String::from_utf8_lossy(&out.stderr)));
+    }
+    Ok(String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|line| {
+            let mut parts = line.split_whitespace();
+            let name = parts.next()?;
+            let size = parts.next()?.parse().ok()?;
+            name.starts_with('.').then(|| (name.to_string(), size))
+        })
+        .collect())
 }

@@ -1,0 +1,69 @@
+//! Timer/counter 1 as the device clock and the sample pacing tick.
+//!
+//! Prescaler 8 at 16 MHz: 2 counts a microsecond, overflow every 32.768 ms.
+//! `micros()` wraps every 2³² µs (71.6 minutes), like the protocol's
+//! timestamp. Compare A fires every millisecond; the main loop samples every
+//! `period_ms` of those ticks, which keeps the rate exact without drift.
+
+use crate::regs::{self, write_reg};
+use avr_device::interrupt::{self, Mutex};
+use core::cell::Cell;
+
+const TICKS_PER_MS: u16 = 2000;
+const TOV1: u8 = 1 << 0;
+
+static OVERFLOWS: Mutex<Cell<u32>> = Mutex::new(Cell::new(0));
+static MILLIS: Mutex<Cell<u16>> = Mutex::new(Cell::new(0));
+
+/// Starts the timer: normal mode, clk/8, compare-A and overflow interrupts.
+pub fn init() {
+    let tc = regs::tc1();
+    write_reg!(tc.tccr1a(), 0);
+    tc.ocr1a().write(|w| unsafe { w.bits(TICKS_PER_MS) });
+    write_reg!(tc.tccr1b(), 0b010); // CS11: clk/8
+    write_reg!(tc.timsk1(), (1 << 1) | TOV1); // OCIE1A | TOIE1
+}
+
+/// Microseconds since start-up, wrapping.
+pub fn micros() -> u32 {
+    interrupt::free(|cs| {
+        let tc = regs::tc1();
+        let mut overflows = OVERFLOWS.borrow(cs).get();
+        let count = tc.tcnt1().read().bits();
+        // An overflow that happened after interrupts were disabled is still
+        // pending: count it if the counter has visibly wrapped.
+        if tc.tifr1().read().bits() & TOV1 != 0 && count < 0x8000 {
+            overflows = overflows.wrapping_add(1);
+        }
+        overflows.wrapping_mul(32_768).wrapping_add(u32::from(count / 2))
+    })
+}
+
+/// Milliseconds since start-up, wrapping at 2¹⁶.
+pub fn millis() -> u16 {
+    interrupt::free(millis_in)
+}
+
+/// [`millis`] inside a critical section the caller already holds.
+pub fn millis_in(cs: interrupt::CriticalSection) -> u16 {
+    MILLIS.borrow(cs).get()
+}
+
+#[avr_device::interrupt(atmega32u4)]
+fn TIMER1_COMPA() {
+    let tc = regs::tc1();
+    let next = tc.ocr1a().read().bits().wrapping_add(TICKS_PER_MS);
+    tc.ocr1a().write(|w| unsafe { w.bits(next) });
+    interrupt::free(|cs| {
+        let m = MILLIS.borrow(cs);
+        m.set(m.get().wrapping_add(1));
+    });
+}
+
+#[avr_device::interrupt(atmega32u4)]
+fn TIMER1_OVF() {
+    interrupt::free(|cs| {
+        let o = OVERFLOWS.borrow(cs);
+        o.set(o.get().wrapping_add(1));
+    });
+}
