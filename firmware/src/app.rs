@@ -3,14 +3,15 @@
 //! [`App::tick`] from its timer and feeds received bytes to
 //! [`App::on_bytes`]; the simulated board does the same on the host.
 
-use crate::mpr121::{Config, Error as SensorError, Mpr121, SampleInterval, TOUCH_BOARD_ADDRESS};
+use crate::mpr121::{Config, Error as SensorError, Mpr121, RawReading, SampleInterval, TOUCH_BOARD_ADDRESS};
 use crate::pipeline::{filter::MAX_SHIFT, Sampler, SamplerConfig};
 use embedded_hal::i2c::{ErrorKind, I2c, NoAcknowledgeSource};
 use heapless::Deque;
 use mocas_protocol::frame::MAX_COMMAND_BODY_LEN;
 use mocas_protocol::{
-    encode_frame, BusFault, Command, CommandError, Deframer, DeviceInfo, DeviceMessage, Event, FirmwareVersion,
-    ResetCause, MAX_DEVICE_FRAME_LEN, PROTOCOL_VERSION, SCHEMA_HASH,
+    encode_frame, encode_sample_frame, BusFault, Command, CommandError, Deframer, DeviceInfo, DeviceMessage, Event,
+    FirmwareVersion, ResetCause, Sample, StatusFlags, MAX_DEVICE_FRAME_LEN, MAX_ELECTRODES, PROTOCOL_VERSION,
+    SCHEMA_HASH,
 };
 
 /// This firmware's version, from Cargo.
@@ -53,6 +54,9 @@ pub enum Action {
 const REINIT_EVERY_TICKS: u16 = 100;
 /// Minimum time between two command-link error reports.
 const LINK_REPORT_INTERVAL_US: u32 = 1_000_000;
+/// Samples between reads of the status registers (over-current, touch,
+/// out-of-range); the others read only the filtered data.
+const STATUS_EVERY_TICKS: u8 = 64;
 /// Events waiting for room on the transport.
 const EVENT_QUEUE: usize = 4;
 
@@ -75,6 +79,14 @@ pub struct App<I2C> {
     reported_link_errors: u16,
     last_link_report_us: u32,
     events: Deque<Event, EVENT_QUEUE>,
+    /// The last burst read, kept in place to avoid copying it every sample.
+    reading: RawReading,
+    /// Encoding buffer, kept so it is not zeroed for every frame.
+    frame: [u8; MAX_DEVICE_FRAME_LEN],
+    /// The sample being built, kept in place like `reading`.
+    sample: Sample,
+    /// Counts down to the next status read.
+    status_countdown: u8,
 }
 
 fn classify<E: embedded_hal::i2c::Error>(error: &SensorError<E>) -> BusFault {
@@ -86,6 +98,7 @@ fn classify<E: embedded_hal::i2c::Error>(error: &SensorError<E>) -> BusFault {
             ErrorKind::Bus => BusFault::BusStuck,
             _ => BusFault::Timeout,
         },
+        SensorError::StuckLow => BusFault::BusStuck,
         SensorError::NotReset { .. } | SensorError::Verify { .. } | SensorError::Config(_) => BusFault::Verify,
     }
 }
@@ -111,6 +124,16 @@ impl<I2C: I2c> App<I2C> {
             reported_link_errors: 0,
             last_link_report_us: 0,
             events: Deque::new(),
+            reading: RawReading::default(),
+            frame: [0; MAX_DEVICE_FRAME_LEN],
+            sample: Sample {
+                sequence: 0,
+                timestamp_us: 0,
+                status: StatusFlags::empty(),
+                dropped_frames: 0,
+                deltas: [0; MAX_ELECTRODES],
+            },
+            status_countdown: 0,
         }
     }
 
@@ -222,7 +245,7 @@ impl<I2C: I2c> App<I2C> {
             filter_shift: self.sampler.filter_shift(),
             sensor,
         };
-        send(tx, &DeviceMessage::Hello(info));
+        send(&mut self.frame, tx, &DeviceMessage::Hello(info));
     }
 
     fn note_fault<E: embedded_hal::i2c::Error>(&mut self, error: &SensorError<E>) {
@@ -244,7 +267,7 @@ impl<I2C: I2c> App<I2C> {
 
     fn flush_events(&mut self, tx: &mut impl Transport) {
         while let Some(event) = self.events.pop_front() {
-            if !send(tx, &DeviceMessage::Event(event.clone())) {
+            if !send(&mut self.frame, tx, &DeviceMessage::Event(event.clone())) {
                 let _ = self.events.push_front(event);
                 break;
             }
@@ -258,27 +281,87 @@ impl<I2C: I2c> App<I2C> {
         if !self.sensor_ok && self.ticks_since_init >= REINIT_EVERY_TICKS {
             self.bring_up(tx);
         }
-        let reading = if self.sensor_ok {
-            match self.sensor.read(self.config.electrodes) {
-                Ok(r) => {
-                    self.consecutive_faults = 0;
-                    Some(r)
-                }
-                Err(e) => {
-                    self.note_fault(&e);
-                    self.ticks_since_init = 0;
-                    None
-                }
-            }
+        let with_status = self.next_read_has_status();
+        let result = if self.sensor_ok {
+            Some(
+                self.sensor
+                    .read_into(self.config.electrodes, with_status, &mut self.reading),
+            )
         } else {
             None
         };
-        let (sample, event) = self.sampler.process(reading.as_ref(), now_us);
-        if let Some(event) = event {
+        self.finish_tick(result, now_us, tx);
+    }
+
+    /// Whether the next sample's burst read must include the status
+    /// registers (every [`STATUS_EVERY_TICKS`]th); advances the count. Board
+    /// code that runs the burst itself asks this before starting it.
+    pub fn next_read_has_status(&mut self) -> bool {
+        let with_status = self.status_countdown == 0;
+        self.status_countdown = if with_status {
+            STATUS_EVERY_TICKS - 1
+        } else {
+            self.status_countdown - 1
+        };
+        with_status
+    }
+
+    /// Where the next background burst read starts and how long it is.
+    pub fn burst_span(&self, with_status: bool) -> (u8, usize) {
+        crate::mpr121::driver::burst_span(self.config.electrodes, with_status)
+    }
+
+    /// One sample period for board code that ran the burst read in the
+    /// background (so the bus transfer overlaps the previous sample's
+    /// processing): `burst` is the bytes read per [`App::burst_span`] or the
+    /// bus error, `now_us` the time the read started. Only valid while
+    /// [`App::sensor_ok`]; otherwise call [`App::tick`].
+    pub fn tick_with_burst(&mut self, burst: Result<(&[u8], bool), I2C::Error>, now_us: u32, tx: &mut impl Transport) {
+        self.ticks_since_init = self.ticks_since_init.saturating_add(1);
+        let result = match burst {
+            Ok((bytes, with_status)) => Some(crate::mpr121::driver::parse_burst(
+                bytes,
+                self.config.electrodes,
+                with_status,
+                &mut self.reading,
+            )),
+            Err(e) => Some(Err(SensorError::Bus(e))),
+        };
+        self.finish_tick(result, now_us, tx);
+    }
+
+    /// Counts a sample period whose reading was lost (the board had to
+    /// discard a background read), so the drop shows in the stream.
+    pub fn count_missed_sample(&mut self) {
+        self.sampler.skip();
+    }
+
+    fn finish_tick(
+        &mut self,
+        result: Option<Result<(), SensorError<I2C::Error>>>,
+        now_us: u32,
+        tx: &mut impl Transport,
+    ) {
+        let read_ok = match result {
+            None => false,
+            Some(Ok(())) => {
+                self.consecutive_faults = 0;
+                true
+            }
+            Some(Err(e)) => {
+                self.note_fault(&e);
+                self.ticks_since_init = 0;
+                false
+            }
+        };
+        let reading = if read_ok { Some(&self.reading) } else { None };
+        if let Some(event) = self.sampler.process_into(reading, now_us, &mut self.sample) {
             self.queue(event);
         }
         self.flush_events(tx);
-        if !send(tx, &DeviceMessage::Sample(sample)) {
+        // The hot path: the sample's own encoder, not the generic one.
+        let n = encode_sample_frame(&self.sample, &mut self.frame);
+        if !tx.send(&self.frame[..n]) {
             self.sampler.count_dropped();
         }
         self.report_link_errors(now_us, tx);
@@ -365,10 +448,10 @@ impl<I2C: I2c> App<I2C> {
     }
 }
 
-/// Encodes and queues one message; `false` if the transport had no room.
-fn send(tx: &mut impl Transport, message: &DeviceMessage) -> bool {
-    let mut frame = [0u8; MAX_DEVICE_FRAME_LEN];
-    match encode_frame(message, &mut frame) {
+/// Encodes `message` into `frame` and queues it; `false` if the transport
+/// had no room.
+fn send(frame: &mut [u8; MAX_DEVICE_FRAME_LEN], tx: &mut impl Transport, message: &DeviceMessage) -> bool {
+    match encode_frame(message, frame) {
         Ok(n) => tx.send(&frame[..n]),
         // Cannot happen: the buffer is the compile-time maximum.
         Err(_) => false,

@@ -163,3 +163,12 @@ fn invalid_configurations_are_refused_before_any_write() {
     }
     bus.done();
 }
+
+#[test]
+fn an_all_zero_burst_is_a_stuck_bus() {
+    let expectations = [Transaction::write_read(A, vec![0x00], vec![0; 26])];
+    let mut bus = Mock::new(&expectations);
+    let err = Mpr121::new(&mut bus, A).read(11).unwrap_err();
+    assert_eq!(err, Error::StuckLow);
+    bus.done();
+}

@@ -8,23 +8,63 @@
 //! a frame (line noise, a half-sent frame after a reset) ends as its own bad
 //! frame instead of corrupting the good one behind it.
 
-use crate::message::{Command, DeviceMessage};
+use crate::message::{Command, DeviceMessage, Sample};
 use crate::Error;
 use postcard::experimental::max_size::MaxSize;
 use serde::{de::DeserializeOwned, Serialize};
 
 /// CRC-16/IBM-3740 (also called CRC-16/CCITT-FALSE): poly 0x1021, init
 /// 0xFFFF, no reflection, no final XOR; check value 0x29B1.
-pub const CRC_ALGORITHM: crc::Algorithm<u16> = crc::CRC_16_IBM_3740;
+pub const CRC_INIT: u16 = 0xFFFF;
 
-// A 512-byte table would be copied into the AVR's 2.5 KB of RAM, so the
-// firmware computes the CRC bit by bit; the host uses the table.
+/// The byte-wise lookup table of the MSB-first 0x1021 polynomial.
+const fn crc_table() -> [u16; 256] {
+    let mut table = [0u16; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut crc = (i as u16) << 8;
+        let mut bit = 0;
+        while bit < 8 {
+            crc = if crc & 0x8000 != 0 {
+                (crc << 1) ^ 0x1021
+            } else {
+                crc << 1
+            };
+            bit += 1;
+        }
+        table[i] = crc;
+        i += 1;
+    }
+    table
+}
+
+// On the AVR the table stays in flash (read with LPM): copied into RAM it
+// would take a fifth of the 2.5 KB.
 #[cfg(target_arch = "avr")]
-type CrcImpl = crc::NoTable;
+avr_progmem::progmem! {
+    static progmem CRC_TABLE: [u16; 256] = crc_table();
+}
 #[cfg(not(target_arch = "avr"))]
-type CrcImpl = crc::Table<1>;
+static CRC_TABLE: [u16; 256] = crc_table();
 
-const CRC: crc::Crc<u16, CrcImpl> = crc::Crc::<u16, CrcImpl>::new(&CRC_ALGORITHM);
+#[inline(always)]
+fn crc_table_at(index: u8) -> u16 {
+    #[cfg(target_arch = "avr")]
+    return CRC_TABLE.load_at(usize::from(index));
+    #[cfg(not(target_arch = "avr"))]
+    return CRC_TABLE[usize::from(index)];
+}
+
+/// Adds one byte to a running CRC-16/IBM-3740 (one table lookup a byte).
+#[inline]
+pub fn crc16_update(crc: u16, byte: u8) -> u16 {
+    (crc << 8) ^ crc_table_at((crc >> 8) as u8 ^ byte)
+}
+
+/// CRC-16/IBM-3740 of `bytes`.
+pub fn crc16(bytes: &[u8]) -> u16 {
+    bytes.iter().fold(CRC_INIT, |crc, &b| crc16_update(crc, b))
+}
 
 /// Bytes of CRC after the payload.
 pub const CRC_LEN: usize = 2;
@@ -58,30 +98,161 @@ const fn max(a: usize, b: usize) -> usize {
     }
 }
 
+// Every payload plus CRC is shorter than one COBS block (254 bytes), which
+// is what lets `encode_frame` stuff the bytes in place.
+const _: () = assert!(MAX_PAYLOAD_LEN + CRC_LEN < 254);
+
 /// Encodes `message` as a complete frame into `out` and returns its length.
 ///
 /// `out` of [`MAX_DEVICE_FRAME_LEN`] (or [`MAX_COMMAND_FRAME_LEN`]) bytes is
-/// always large enough.
+/// always large enough. The payload is serialised straight into its final
+/// place and byte-stuffed there, so encoding copies nothing: with fewer than
+/// 254 bytes, COBS leaves every non-zero byte where it is, turns each zero
+/// into the distance to the next one, and puts the first distance in front.
 pub fn encode_frame<M: Serialize + MaxSize>(message: &M, out: &mut [u8]) -> Result<usize, Error> {
-    let mut raw = [0u8; MAX_PAYLOAD_LEN + CRC_LEN];
-    let payload_len = postcard::to_slice(message, &mut raw[..MAX_PAYLOAD_LEN])
-        .map_err(|e| match e {
-            postcard::Error::SerializeBufferFull => Error::BufferTooSmall,
-            _ => Error::Serialize,
-        })?
-        .len();
-    let crc = CRC.checksum(&raw[..payload_len]);
-    raw[payload_len..payload_len + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
-    let raw = &raw[..payload_len + CRC_LEN];
-
-    if out.len() < 2 {
+    if out.len() < 2 + 1 + CRC_LEN + 1 {
         return Err(Error::BufferTooSmall);
     }
-    let body_end = out.len() - 1;
+    // Layout: [0] delimiter, [1] first COBS code, [2..] payload ‖ CRC, then
+    // the closing delimiter.
+    let room = (out.len() - 3).min(MAX_PAYLOAD_LEN + CRC_LEN);
+    let payload_len = postcard::serialize_with_flavor(
+        message,
+        ByteCursor {
+            buf: &mut out[2..2 + room],
+            len: 0,
+        },
+    )
+    .map_err(|e| match e {
+        postcard::Error::SerializeBufferFull => Error::BufferTooSmall,
+        _ => Error::Serialize,
+    })?;
+    if payload_len + CRC_LEN > room {
+        return Err(Error::BufferTooSmall);
+    }
+    let crc = crc16(&out[2..2 + payload_len]);
+    out[2 + payload_len..2 + payload_len + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
+    let end = 2 + payload_len + CRC_LEN; // index of the closing delimiter
+                                         // Stuff from the back: each zero (and the code slot at [1]) gets the
+                                         // distance to the next zero or to the end.
+    stuff_in_place(out, end);
+    Ok(end + 1)
+}
+
+/// Encodes a [`DeviceMessage::Sample`] frame, byte for byte what
+/// [`encode_frame`] produces for it, without going through serde.
+///
+/// This is the firmware's hot path (1,000 times a second on an 8-bit CPU),
+/// where the generic serialiser's cost matters. `tests/fast_path.rs` checks
+/// the two encoders agree on arbitrary samples.
+pub fn encode_sample_frame(sample: &Sample, out: &mut [u8; MAX_DEVICE_FRAME_LEN]) -> usize {
+    // Payload first (plain stores), then the CRC over it in one tight loop:
+    // folding the CRC into every store made the AVR loop several times
+    // longer.
+    // LEB128 from the little-endian bytes with 8-bit operations only: a
+    // `u32 >> 7` is a four-register shift loop on the AVR.
+    #[inline(always)]
+    fn varint(out: &mut [u8; MAX_DEVICE_FRAME_LEN], at: &mut usize, v: u32) {
+        let [b0, b1, b2, b3] = v.to_le_bytes();
+        let groups = [
+            b0 & 0x7F,
+            ((b0 >> 7) | (b1 << 1)) & 0x7F,
+            ((b1 >> 6) | (b2 << 2)) & 0x7F,
+            ((b2 >> 5) | (b3 << 3)) & 0x7F,
+            b3 >> 4,
+        ];
+        let count = if v < 1 << 7 {
+            1
+        } else if v < 1 << 14 {
+            2
+        } else if v < 1 << 21 {
+            3
+        } else if v < 1 << 28 {
+            4
+        } else {
+            5
+        };
+        for (i, &g) in groups.iter().enumerate().take(count) {
+            out[*at] = if i + 1 < count { g | 0x80 } else { g };
+            *at += 1;
+        }
+    }
+    const _: () = assert!(2 + MAX_PAYLOAD_LEN + CRC_LEN < MAX_DEVICE_FRAME_LEN);
+    let mut at = 2;
+    out[at] = SAMPLE_VARIANT;
+    at += 1;
+    varint(out, &mut at, sample.sequence);
+    varint(out, &mut at, sample.timestamp_us);
+    varint(out, &mut at, u32::from(sample.status.0));
+    varint(out, &mut at, sample.dropped_frames);
+    for &d in &sample.deltas {
+        // postcard's zigzag for i16; most deltas fit one byte.
+        let zz = ((d << 1) ^ (d >> 15)) as u16;
+        if zz < 0x80 {
+            out[at] = zz as u8;
+            at += 1;
+        } else {
+            varint(out, &mut at, u32::from(zz));
+        }
+    }
+    let crc = crc16(&out[2..at]).to_le_bytes();
+    out[at] = crc[0];
+    out[at + 1] = crc[1];
+    let end = at + CRC_LEN;
+    stuff_in_place(out, end);
+    end + 1
+}
+
+/// postcard's variant index of [`DeviceMessage::Sample`].
+const SAMPLE_VARIANT: u8 = 1;
+
+/// COBS in place for a frame whose payload ‖ CRC occupies `out[2..end]`:
+/// writes the codes and both delimiters.
+#[inline]
+fn stuff_in_place(out: &mut [u8], end: usize) {
+    let mut next = end;
+    for i in (1..end).rev() {
+        if i == 1 || out[i] == 0 {
+            out[i] = (next - i) as u8;
+            next = i;
+        }
+    }
     out[0] = 0;
-    let body_len = cobs::try_encode(raw, &mut out[1..body_end]).map_err(|_| Error::BufferTooSmall)?;
-    out[1 + body_len] = 0;
-    Ok(body_len + 2)
+    out[end] = 0;
+}
+
+/// postcard output into a slice, one byte at a time. postcard's own slice
+/// flavour copies each varint with `copy_from_slice`, which on the AVR is a
+/// call into a generic `memcpy` per field; pushing bytes is several times
+/// cheaper there and no slower on the host.
+struct ByteCursor<'a> {
+    buf: &'a mut [u8],
+    len: usize,
+}
+
+impl postcard::ser_flavors::Flavor for ByteCursor<'_> {
+    type Output = usize;
+
+    #[inline]
+    fn try_push(&mut self, byte: u8) -> postcard::Result<()> {
+        match self.buf.get_mut(self.len) {
+            Some(slot) => {
+                *slot = byte;
+                self.len += 1;
+                Ok(())
+            }
+            None => Err(postcard::Error::SerializeBufferFull),
+        }
+    }
+
+    #[inline]
+    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
+        data.iter().try_for_each(|&b| self.try_push(b))
+    }
+
+    fn finalize(self) -> postcard::Result<usize> {
+        Ok(self.len)
+    }
 }
 
 /// Decodes one frame body (the bytes between two delimiters, without them).
@@ -100,7 +271,7 @@ pub fn decode_frame<M: DeserializeOwned>(body: &mut [u8]) -> Result<M, Error> {
     }
     let (payload, crc_bytes) = raw.split_at(raw.len() - CRC_LEN);
     let sent = u16::from_le_bytes([crc_bytes[0], crc_bytes[1]]);
-    if CRC.checksum(payload) != sent {
+    if crc16(payload) != sent {
         return Err(Error::Crc);
     }
     let (message, rest) = postcard::take_from_bytes::<M>(payload).map_err(|_| Error::Decode)?;
@@ -117,6 +288,32 @@ mod tests {
     #[test]
     fn crc_check_value() {
         // The catalogue check value: CRC of ASCII "123456789".
-        assert_eq!(CRC.checksum(b"123456789"), 0x29B1);
+        assert_eq!(crc16(b"123456789"), 0x29B1);
+        assert_eq!(crc16(b""), 0xFFFF);
+    }
+
+    #[test]
+    fn crc_matches_the_bitwise_definition() {
+        fn bitwise(bytes: &[u8]) -> u16 {
+            let mut crc = 0xFFFFu16;
+            for &b in bytes {
+                crc ^= (b as u16) << 8;
+                for _ in 0..8 {
+                    crc = if crc & 0x8000 != 0 {
+                        (crc << 1) ^ 0x1021
+                    } else {
+                        crc << 1
+                    };
+                }
+            }
+            crc
+        }
+        let mut data = [0u8; 256];
+        for (i, d) in data.iter_mut().enumerate() {
+            *d = (i as u8).wrapping_mul(37).wrapping_add(11);
+        }
+        for len in 0..=data.len() {
+            assert_eq!(crc16(&data[..len]), bitwise(&data[..len]), "length {len}");
+        }
     }
 }

@@ -22,6 +22,6 @@ pub mod schema;
 
 pub use deframer::{Deframer, DeframerStats, Feed};
 pub use error::Error;
-pub use frame::{decode_frame, encode_frame, MAX_COMMAND_FRAME_LEN, MAX_DEVICE_FRAME_LEN};
+pub use frame::{decode_frame, encode_frame, encode_sample_frame, MAX_COMMAND_FRAME_LEN, MAX_DEVICE_FRAME_LEN};
 pub use message::*;
 pub use schema::{PROTOCOL_VERSION, SCHEMA_HASH};

@@ -84,10 +84,9 @@ fn crc_error_is_counted_as_crc() {
 fn good_crc_bad_payload_is_a_decode_error() {
     // A frame built by hand with a valid CRC over a payload whose variant
     // index (9) no DeviceMessage has: what a peer with another schema sends.
-    let crc = crc::Crc::<u16>::new(&mocas_protocol::frame::CRC_ALGORITHM);
     let payload = [9u8, 1, 2];
     let mut raw = payload.to_vec();
-    raw.extend_from_slice(&crc.checksum(&payload).to_le_bytes());
+    raw.extend_from_slice(&mocas_protocol::frame::crc16(&payload).to_le_bytes());
     let mut body = vec![0u8; cobs::max_encoding_length(raw.len())];
     let n = cobs::encode(&raw, &mut body);
     let stream = [&[0u8][..], &body[..n], &[0u8][..]].concat();

@@ -94,6 +94,16 @@ fn test_all() -> Result {
         &mut cargo(&["fmt", "--all", "--check", "--manifest-path", "protocol/fuzz/Cargo.toml"]),
     )?;
     step(
+        "fmt (firmware board)",
+        &mut cargo(&[
+            "fmt",
+            "--all",
+            "--check",
+            "--manifest-path",
+            "firmware/board/Cargo.toml",
+        ]),
+    )?;
+    step(
         "clippy",
         &mut cargo(&[
             "clippy",

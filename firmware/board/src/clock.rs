@@ -2,8 +2,9 @@
 //!
 //! Prescaler 8 at 16 MHz: 2 counts a microsecond, overflow every 32.768 ms.
 //! `micros()` wraps every 2³² µs (71.6 minutes), like the protocol's
-//! timestamp. Compare A fires every millisecond; the main loop samples every
-//! `period_ms` of those ticks, which keeps the rate exact without drift.
+//! timestamp. Compare A fires every millisecond and drives the TWI timeout
+//! and the sample schedule (`schedule.rs`), so the rate is exact without
+//! drift.
 
 use crate::regs::{self, write_reg};
 use avr_device::interrupt::{self, Mutex};
@@ -13,7 +14,6 @@ const TICKS_PER_MS: u16 = 2000;
 const TOV1: u8 = 1 << 0;
 
 static OVERFLOWS: Mutex<Cell<u32>> = Mutex::new(Cell::new(0));
-static MILLIS: Mutex<Cell<u16>> = Mutex::new(Cell::new(0));
 
 /// Starts the timer: normal mode, clk/8, compare-A and overflow interrupts.
 pub fn init() {
@@ -39,25 +39,13 @@ pub fn micros() -> u32 {
     })
 }
 
-/// Milliseconds since start-up, wrapping at 2¹⁶.
-pub fn millis() -> u16 {
-    interrupt::free(millis_in)
-}
-
-/// [`millis`] inside a critical section the caller already holds.
-pub fn millis_in(cs: interrupt::CriticalSection) -> u16 {
-    MILLIS.borrow(cs).get()
-}
-
 #[avr_device::interrupt(atmega32u4)]
 fn TIMER1_COMPA() {
     let tc = regs::tc1();
     let next = tc.ocr1a().read().bits().wrapping_add(TICKS_PER_MS);
     tc.ocr1a().write(|w| unsafe { w.bits(next) });
-    interrupt::free(|cs| {
-        let m = MILLIS.borrow(cs);
-        m.set(m.get().wrapping_add(1));
-    });
+    crate::twi::on_millisecond();
+    crate::schedule::on_millisecond();
 }
 
 #[avr_device::interrupt(atmega32u4)]

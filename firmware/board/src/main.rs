@@ -7,12 +7,14 @@
 
 mod clock;
 mod regs;
+mod ring;
+mod schedule;
 mod sleep;
 mod twi;
 mod usart;
 mod watchdog;
 
-use mocas_firmware::mpr121::Config;
+use mocas_firmware::mpr121::{Config, TOUCH_BOARD_ADDRESS};
 use mocas_firmware::{Action, App};
 
 #[panic_handler]
@@ -24,6 +26,17 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
     }
 }
 
+/// Tells the timer what the next background burst reads, and turns bursts
+/// on or off with the sensor's health.
+fn arm_next_burst(app: &mut App<twi::Twi>) {
+    if app.sensor_ok() {
+        let with_status = app.next_read_has_status();
+        let (pointer, len) = app.burst_span(with_status);
+        schedule::set_next_burst(pointer, len, with_status);
+    }
+    twi::enable_bursts(app.sensor_ok());
+}
+
 #[avr_device::entry]
 fn main() -> ! {
     let cause = watchdog::reset_cause();
@@ -31,47 +44,57 @@ fn main() -> ! {
     clock::init();
     sleep::init();
     let mut serial = usart::Usart1::new();
-    let twi = twi::Twi::new();
+    let twi = twi::Twi::new(TOUCH_BOARD_ADDRESS);
     // Safety: every static the interrupt handlers touch is initialised.
     unsafe { avr_device::interrupt::enable() };
 
     let mut app = App::new(twi, Config::default(), 0);
     app.start(cause, &mut serial);
+    schedule::set_period_ms((app.sample_period_us() / 1000) as u8);
+    arm_next_burst(&mut app);
 
-    let mut period_ms = (app.sample_period_us() / 1000) as u16;
-    let mut next_sample = clock::millis().wrapping_add(period_ms);
     let mut received = [0u8; 16];
+    let mut burst = [0u8; twi::BUFFER];
     loop {
         watchdog::feed();
         let n = serial.receive(&mut received);
         if n > 0 {
             match app.on_bytes(&received[..n], &mut serial) {
                 Action::None => {}
-                Action::SetSamplePeriod(us) => {
-                    period_ms = (us / 1000) as u16;
-                    next_sample = clock::millis().wrapping_add(period_ms);
-                }
+                Action::SetSamplePeriod(us) => schedule::set_period_ms((us / 1000) as u8),
                 Action::EnterBootloader => {
                     serial.flush();
                     watchdog::enter_bootloader();
                 }
             }
+            arm_next_burst(&mut app);
         }
-        // Signed distance to the next sample time, robust to wrap-around.
-        let due = clock::millis().wrapping_sub(next_sample) as i16 >= 0;
-        if due {
-            app.tick(clock::micros(), &mut serial);
-            next_sample = next_sample.wrapping_add(period_ms);
-            if (clock::millis().wrapping_sub(next_sample) as i16) > 0 {
-                // Fell more than a period behind (bus recovery, a slow
-                // command): restart the schedule rather than burst.
-                next_sample = clock::millis().wrapping_add(period_ms);
-            }
+        for _ in 0..schedule::take_missed() {
+            app.count_missed_sample();
+        }
+        if twi::take_discarded() {
+            app.count_missed_sample();
+        }
+        // The normal path: a background burst finished. Arm the next one
+        // first, since the timer may start it while this one is processed.
+        if let Some((result, at_us)) = twi::take_burst(&mut burst) {
+            arm_next_burst(&mut app);
+            let burst = result.map(|(len, with_status)| (&burst[..len], with_status));
+            app.tick_with_burst(burst, at_us, &mut serial);
+            // More may have arrived meanwhile; look again before sleeping.
+            sleep::notify();
             continue;
         }
-        sleep::until(|cs| {
-            let tick = clock::millis_in(cs).wrapping_sub(next_sample) as i16 >= 0;
-            (tick || usart::Usart1::has_input(cs)).then_some(())
-        });
+        // The sensor is down: sample times still produce frames (flagged
+        // I2C error) and retry the sensor's initialisation.
+        if !app.sensor_ok() && schedule::take_due() {
+            app.tick(clock::micros(), &mut serial);
+            arm_next_burst(&mut app);
+            sleep::notify();
+            continue;
+        }
+        // Sleep through the wake-ups that need nothing from the main loop
+        // (every TWI byte and every transmitted byte wakes the CPU).
+        sleep::until_work();
     }
 }

@@ -1,7 +1,8 @@
 //! Idle sleep without lost wake-ups.
 
 use crate::regs::{self, write_reg};
-use avr_device::interrupt::{self, CriticalSection};
+use avr_device::interrupt;
+use core::sync::atomic::{AtomicU8, Ordering};
 
 /// Selects idle mode (SMCR: SM = 000, SE = 1): the CPU stops, timers, TWI
 /// and USART keep running and wake it.
@@ -9,22 +10,40 @@ pub fn init() {
     write_reg!(regs::cpu().smcr(), 0x01);
 }
 
-/// Checks `ready` with interrupts off; if it has nothing, sleeps until the
-/// next interrupt and returns `None`. `SEI` followed by `SLEEP` is atomic on
-/// AVR (the instruction after SEI runs before any pending interrupt), so an
-/// interrupt that arrives after the check still wakes the sleep.
-pub fn until<T>(ready: impl FnOnce(CriticalSection) -> Option<T>) -> Option<T> {
-    interrupt::disable();
-    // Safety: interrupts are disabled just above.
-    let cs = unsafe { CriticalSection::new() };
-    let result = ready(cs);
-    if result.is_some() {
-        // Safety: re-enables what `disable` turned off; no critical section
-        // is alive past this point.
-        unsafe { interrupt::enable() };
-        return result;
+/// Sleeps until `flag` no longer holds `value`; returns its new value. The
+/// check is done with interrupts off, and `SEI` followed by `SLEEP` is atomic
+/// on AVR (the instruction after SEI runs before any pending interrupt), so
+/// an interrupt that arrives after the check still ends the sleep.
+#[inline(always)]
+pub fn while_equal(flag: &AtomicU8, value: u8) -> u8 {
+    loop {
+        interrupt::disable();
+        let now = flag.load(Ordering::SeqCst);
+        if now != value {
+            // Safety: re-enables what `disable` turned off.
+            unsafe { interrupt::enable() };
+            return now;
+        }
+        // Safety: see `until`.
+        unsafe { core::arch::asm!("sei", "sleep") };
     }
-    // Safety: as above; `sleep` only pauses the CPU.
-    unsafe { core::arch::asm!("sei", "sleep") };
-    None
+}
+
+/// Set by the interrupt handlers whose events the main loop acts on (a
+/// finished TWI job, a received byte, a sample time); cleared by the main
+/// loop before it looks for work. The many wake-ups that need nothing (each
+/// TWI byte, each transmitted byte) then cost one load and a compare.
+pub static WORK: AtomicU8 = AtomicU8::new(1);
+
+/// Marks work for the main loop (from an interrupt handler).
+#[inline(always)]
+pub fn notify() {
+    WORK.store(1, Ordering::SeqCst);
+}
+
+/// Sleeps until some handler called [`notify`], and clears the mark.
+#[inline(always)]
+pub fn until_work() {
+    while_equal(&WORK, 0);
+    WORK.store(0, Ordering::SeqCst);
 }

@@ -1,18 +1,26 @@
-//! Interrupt-driven TWI master at 400 kHz implementing
-//! `embedded_hal::i2c::I2c` (ATmega32U4 datasheet, section 20 "2-wire Serial
-//! Interface"; status codes from tables 20-3 and 20-4).
+//! Interrupt-driven TWI master at 400 kHz (ATmega32U4 datasheet, section 20
+//! "2-wire Serial Interface"; status codes from tables 20-3 and 20-4).
 //!
-//! Each operation of a transaction runs in the TWI interrupt; the caller
-//! sleeps in idle mode until it ends, so a 26-byte burst read costs the CPU
-//! only the interrupt handlers, not 0.6 ms of spinning. Every wait has a
-//! timeout, and a timeout or bus error triggers the usual recovery: clock
-//! SCL until the slave releases SDA, then a STOP.
+//! Two ways in:
+//! - [`Twi`] implements `embedded_hal::i2c::I2c` for the driver's set-up and
+//!   recovery traffic: each operation runs in the interrupt handler while
+//!   the caller sleeps in idle mode.
+//! - The sample burst runs in the background: the 1 ms timer interrupt calls
+//!   [`start_burst`] at each sample time, and the main loop collects it with
+//!   [`take_burst`]. The 0.55 ms transfer then overlaps the previous
+//!   sample's processing instead of adding to it; the two together would
+//!   not fit a 1 ms period.
+//!
+//! Every wait has a timeout (counted down by the 1 ms tick), and a timeout
+//! or bus error triggers the usual recovery: clock SCL until the slave
+//! releases SDA, then a STOP.
 
-use crate::clock;
 use crate::regs::{self, write_reg};
 use crate::sleep;
 use avr_device::interrupt::{self, Mutex};
-use core::cell::{Cell, RefCell};
+use core::cell::Cell;
+use core::cell::UnsafeCell;
+use core::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use embedded_hal::i2c::{self, ErrorKind, ErrorType, NoAcknowledgeSource, Operation};
 
 const TWINT: u8 = 1 << 7;
@@ -35,13 +43,27 @@ mod status {
     pub const SLA_R_NACK: u8 = 0x48;
     pub const DATA_R_ACK: u8 = 0x50;
     pub const DATA_R_NACK: u8 = 0x58;
-    pub const BUS_ERROR: u8 = 0x00;
 }
 
-/// Longest single operation (the MPR121 burst read is 26 bytes).
-const BUFFER: usize = 32;
-/// Time allowed for one operation: 32 bytes at 400 kHz take 0.75 ms.
-const OPERATION_TIMEOUT_US: u32 = 2_000;
+/// Progress of the current job, shared with the interrupt handler as one
+/// byte: whoever it says owns the job.
+mod outcome {
+    pub const IDLE: u8 = 0;
+    pub const RUNNING: u8 = 1;
+    pub const DONE: u8 = 2;
+    pub const ADDRESS_NACK: u8 = 3;
+    pub const DATA_NACK: u8 = 4;
+    pub const ARBITRATION: u8 = 5;
+    pub const BUS: u8 = 6;
+    pub const TIMEOUT: u8 = 7;
+}
+
+/// Longest single transfer (the MPR121 burst with status is 26 bytes); a
+/// power of two for the assembly's index mask.
+pub const BUFFER: usize = 32;
+/// Time allowed for one job: 32 bytes at 400 kHz take 0.8 ms; the 1 ms
+/// tick's granularity makes this 2–3 ms.
+const TIMEOUT_MS: u8 = 3;
 
 /// A bus error, with the embedded-hal kind the driver maps to a fault.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -53,32 +75,165 @@ impl i2c::Error for TwiError {
     }
 }
 
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Outcome {
-    Running,
-    Done,
-    Failed(ErrorKind),
-}
-
-/// The operation the interrupt handler is working on.
+/// One job: optionally write `write_len` bytes, then optionally (after a
+/// repeated START) read `read_len` bytes, then STOP if `stop`. `repr(C)`
+/// fixes the field offsets the assembly fast path uses.
+#[repr(C)]
 struct Job {
-    sla: u8,
-    len: u8,
+    address: u8,
+    write_len: u8,
+    read_len: u8,
     index: u8,
+    reading: bool,
     stop: bool,
     buf: [u8; BUFFER],
 }
 
-static JOB: Mutex<RefCell<Job>> = Mutex::new(RefCell::new(Job {
-    sla: 0,
-    len: 0,
+/// The job, owned by the interrupt handler while OUTCOME is RUNNING and by
+/// the main loop otherwise; ownership changes only through that one-byte
+/// atomic, so no lock is needed.
+struct JobCell(UnsafeCell<Job>);
+// Safety: see above.
+unsafe impl Sync for JobCell {}
+
+static JOB: JobCell = JobCell(UnsafeCell::new(Job {
+    address: 0,
+    write_len: 0,
+    read_len: 0,
     index: 0,
+    reading: false,
     stop: true,
     buf: [0; BUFFER],
 }));
-static OUTCOME: Mutex<Cell<Outcome>> = Mutex::new(Cell::new(Outcome::Done));
+static OUTCOME: AtomicU8 = AtomicU8::new(outcome::IDLE);
+static MS_LEFT: AtomicU8 = AtomicU8::new(0);
+/// The running or finished job is a background burst (not yet taken).
+static BURST: AtomicBool = AtomicBool::new(false);
+/// Set by the main loop while the sensor is up; the timer only starts
+/// bursts when it is.
+static BURSTS_ENABLED: AtomicBool = AtomicBool::new(false);
+/// A foreground transaction is in progress: no bursts may start.
+static FOREGROUND: AtomicBool = AtomicBool::new(false);
+/// Sample time (µs) of the burst in flight.
+static BURST_TIME_US: Mutex<Cell<u32>> = Mutex::new(Cell::new(0));
+/// Whether the burst in flight starts at the status registers.
+static BURST_STATUS: AtomicBool = AtomicBool::new(false);
 
-/// The TWI master. Only one exists.
+/// The MPR121's address, set once by the board.
+static ADDRESS: AtomicU8 = AtomicU8::new(0);
+
+fn begin(address: u8, write: &[u8], read_len: usize, stop: bool) {
+    // Safety: OUTCOME is not RUNNING, so the caller owns the job.
+    let job = unsafe { &mut *JOB.0.get() };
+    job.address = address;
+    job.write_len = write.len() as u8;
+    job.read_len = read_len as u8;
+    job.index = 0;
+    job.reading = write.is_empty();
+    job.stop = stop;
+    job.buf[..write.len()].copy_from_slice(write);
+    MS_LEFT.store(TIMEOUT_MS, Ordering::SeqCst);
+    OUTCOME.store(outcome::RUNNING, Ordering::SeqCst);
+    write_reg!(regs::twi().twcr(), TWINT | TWSTA | TWEN | TWIE);
+}
+
+fn error_of(outcome: u8) -> ErrorKind {
+    match outcome {
+        outcome::ADDRESS_NACK => ErrorKind::NoAcknowledge(NoAcknowledgeSource::Address),
+        outcome::DATA_NACK => ErrorKind::NoAcknowledge(NoAcknowledgeSource::Data),
+        outcome::ARBITRATION => ErrorKind::ArbitrationLoss,
+        outcome::BUS => ErrorKind::Bus,
+        _ => ErrorKind::Other,
+    }
+}
+
+/// After a failed job: a bus error, a lost bus or a timeout (the slave may be
+/// holding SDA) needs the bus freed before the next attempt.
+fn settle_failure(kind: ErrorKind) {
+    if matches!(kind, ErrorKind::Bus | ErrorKind::ArbitrationLoss | ErrorKind::Other) {
+        recover();
+    }
+}
+
+/// Called from the 1 ms timer interrupt: times out a stuck job.
+#[inline(always)]
+pub fn on_millisecond() {
+    if OUTCOME.load(Ordering::SeqCst) == outcome::RUNNING {
+        let left = MS_LEFT.load(Ordering::SeqCst);
+        if left == 0 {
+            write_reg!(regs::twi().twcr(), TWEN); // no more TWI interrupts
+            OUTCOME.store(outcome::TIMEOUT, Ordering::SeqCst);
+            sleep::notify();
+        } else {
+            MS_LEFT.store(left - 1, Ordering::SeqCst);
+        }
+    }
+}
+
+/// Lets the timer start background bursts (while the sensor is up).
+pub fn enable_bursts(on: bool) {
+    BURSTS_ENABLED.store(on, Ordering::SeqCst);
+}
+
+/// Whether background bursts are on.
+pub fn bursts_enabled() -> bool {
+    BURSTS_ENABLED.load(Ordering::SeqCst)
+}
+
+/// From the timer interrupt at a sample time: starts the burst read
+/// (`pointer`, `len` bytes) if the bus is free. Returns `false` if it could
+/// not (previous burst not yet taken, a foreground transaction, or bursts
+/// disabled), which the caller counts as a missed sample.
+pub fn start_burst(pointer: u8, len: usize, with_status: bool, now_us: u32) -> bool {
+    if !BURSTS_ENABLED.load(Ordering::SeqCst) || FOREGROUND.load(Ordering::SeqCst) {
+        return false;
+    }
+    if OUTCOME.load(Ordering::SeqCst) != outcome::IDLE {
+        return false;
+    }
+    BURST.store(true, Ordering::SeqCst);
+    interrupt::free(|cs| BURST_TIME_US.borrow(cs).set(now_us));
+    BURST_STATUS.store(with_status, Ordering::SeqCst);
+    begin(ADDRESS.load(Ordering::SeqCst), &[pointer], len.min(BUFFER), true);
+    true
+}
+
+/// Whether a finished burst is waiting for [`take_burst`] (checked by the
+/// sleep loop).
+pub fn burst_ready() -> bool {
+    BURST.load(Ordering::SeqCst) && OUTCOME.load(Ordering::SeqCst) > outcome::RUNNING
+}
+
+/// What a finished burst gave: the number of bytes and whether they start
+/// at the status registers, or the bus error.
+pub type BurstResult = Result<(usize, bool), TwiError>;
+
+/// A finished burst, copied into `out`, with its sample time. The bus is
+/// free for the next burst as soon as this returns, so processing the sample
+/// overlaps the next transfer.
+pub fn take_burst(out: &mut [u8; BUFFER]) -> Option<(BurstResult, u32)> {
+    if !burst_ready() {
+        return None;
+    }
+    let state = OUTCOME.load(Ordering::SeqCst);
+    let time = interrupt::free(|cs| BURST_TIME_US.borrow(cs).get());
+    let result = if state == outcome::DONE {
+        // Safety: the job has ended, so the main loop owns it.
+        let job = unsafe { &*JOB.0.get() };
+        let len = usize::from(job.read_len).min(BUFFER);
+        out[..len].copy_from_slice(&job.buf[..len]);
+        Ok((len, BURST_STATUS.load(Ordering::SeqCst)))
+    } else {
+        let kind = error_of(state);
+        settle_failure(kind);
+        Err(TwiError(kind))
+    };
+    BURST.store(false, Ordering::SeqCst);
+    OUTCOME.store(outcome::IDLE, Ordering::SeqCst);
+    Some((result, time))
+}
+
+/// The TWI master for foreground transactions. Only one exists.
 pub struct Twi {
     _private: (),
 }
@@ -86,49 +241,26 @@ pub struct Twi {
 impl Twi {
     /// Enables the TWI at 400 kHz: SCL = F_CPU / (16 + 2·TWBR·1) with
     /// TWBR = 12 at 16 MHz. The Touch Board has pull-ups on SDA/SCL.
-    pub fn new() -> Self {
+    pub fn new(sensor_address: u8) -> Self {
         let twi = regs::twi();
         write_reg!(twi.twsr(), 0); // prescaler 1
         write_reg!(twi.twbr(), 12);
         write_reg!(twi.twcr(), TWEN);
+        ADDRESS.store(sensor_address, Ordering::SeqCst);
         Twi { _private: () }
     }
 
-    fn run(&mut self, sla: u8, write: Option<&[u8]>, len: usize, stop: bool) -> Result<(), ErrorKind> {
-        interrupt::free(|cs| {
-            let mut job = JOB.borrow(cs).borrow_mut();
-            job.sla = sla;
-            job.len = len as u8;
-            job.index = 0;
-            job.stop = stop;
-            if let Some(bytes) = write {
-                job.buf[..len].copy_from_slice(bytes);
-            }
-            OUTCOME.borrow(cs).set(Outcome::Running);
-        });
-        // (Repeated) START; the handler takes it from there.
-        write_reg!(regs::twi().twcr(), TWINT | TWSTA | TWEN | TWIE);
-        let started = clock::micros();
-        loop {
-            let outcome = sleep::until(|cs| {
-                let o = OUTCOME.borrow(cs).get();
-                (o != Outcome::Running).then_some(o)
-            });
-            match outcome {
-                Some(Outcome::Done) => return Ok(()),
-                Some(Outcome::Failed(kind)) => {
-                    if kind == ErrorKind::Bus || kind == ErrorKind::ArbitrationLoss {
-                        recover();
-                    }
-                    return Err(kind);
-                }
-                _ => {}
-            }
-            if clock::micros().wrapping_sub(started) > OPERATION_TIMEOUT_US {
-                recover();
-                return Err(ErrorKind::Other);
-            }
+    fn run(&mut self, address: u8, write: &[u8], read_len: usize, stop: bool) -> Result<(), ErrorKind> {
+        begin(address, write, read_len, stop);
+        // Woken by every TWI interrupt (one a byte) and the 1 ms tick.
+        let state = sleep::while_equal(&OUTCOME, outcome::RUNNING);
+        OUTCOME.store(outcome::IDLE, Ordering::SeqCst);
+        if state == outcome::DONE {
+            return Ok(());
         }
+        let kind = error_of(state);
+        settle_failure(kind);
+        Err(kind)
     }
 }
 
@@ -168,100 +300,183 @@ impl ErrorType for Twi {
 
 impl i2c::I2c for Twi {
     fn transaction(&mut self, address: u8, operations: &mut [Operation<'_>]) -> Result<(), Self::Error> {
+        FOREGROUND.store(true, Ordering::SeqCst);
+        // A background burst may be in flight: let it finish. Its result is
+        // dropped, and the board counts the sample as missed.
+        while BURST.load(Ordering::SeqCst) {
+            sleep::while_equal(&OUTCOME, outcome::RUNNING);
+            BURST.store(false, Ordering::SeqCst);
+            let state = OUTCOME.load(Ordering::SeqCst);
+            OUTCOME.store(outcome::IDLE, Ordering::SeqCst);
+            if state != outcome::DONE {
+                settle_failure(error_of(state));
+            }
+            DISCARDED.store(true, Ordering::SeqCst);
+        }
         let last = operations.len().saturating_sub(1);
+        let mut result = Ok(());
         for (i, op) in operations.iter_mut().enumerate() {
             let stop = i == last;
-            let result = match op {
-                Operation::Write(bytes) if bytes.len() <= BUFFER => {
-                    self.run(address << 1, Some(bytes), bytes.len(), stop)
-                }
-                Operation::Read(buf) if !buf.is_empty() && buf.len() <= BUFFER => {
-                    let r = self.run((address << 1) | 1, None, buf.len(), stop);
+            let r = match op {
+                Operation::Write(bytes) if bytes.len() <= BUFFER => self.run(address, bytes, 0, stop),
+                Operation::Read([]) => Ok(()),
+                Operation::Read(buf) if buf.len() <= BUFFER => {
+                    let r = self.run(address, &[], buf.len(), stop);
                     if r.is_ok() {
-                        interrupt::free(|cs| buf.copy_from_slice(&JOB.borrow(cs).borrow().buf[..buf.len()]));
+                        // Safety: the job has ended, so the caller owns it.
+                        let job = unsafe { &*JOB.0.get() };
+                        buf.copy_from_slice(&job.buf[..buf.len()]);
                     }
                     r
                 }
-                Operation::Read([]) => Ok(()),
                 _ => Err(ErrorKind::Overrun),
             };
-            if let Err(kind) = result {
-                return Err(TwiError(kind));
+            if let Err(kind) = r {
+                result = Err(TwiError(kind));
+                break;
             }
         }
-        Ok(())
+        FOREGROUND.store(false, Ordering::SeqCst);
+        result
     }
 }
 
-#[avr_device::interrupt(atmega32u4)]
-fn TWI() {
+/// A background burst was thrown away by a foreground transaction.
+static DISCARDED: AtomicBool = AtomicBool::new(false);
+
+/// Whether a background burst was discarded since the last call.
+pub fn take_discarded() -> bool {
+    let discarded = DISCARDED.load(Ordering::SeqCst);
+    DISCARDED.store(false, Ordering::SeqCst);
+    discarded
+}
+
+// TWI interrupt (vector 36). A burst read is mostly "data received, ACK
+// sent" (status 0x50): that case is handled here in assembly in about 40
+// cycles, a third of the compiled handler's cost, and everything else jumps
+// to `twi_slow`. Offsets: Job.read_len = 2, Job.index = 3, Job.buf = 6;
+// TWSR = 0xB9, TWDR = 0xBB, TWCR = 0xBC.
+core::arch::global_asm!(
+    ".global __vector_36",
+    "__vector_36:",
+    "push r24",
+    "in r24, 0x3f",
+    "push r24",
+    "push r25",
+    "push r30",
+    "push r31",
+    "lds r24, 0xB9",
+    "andi r24, 0xF8",
+    "cpi r24, 0x50",
+    "brne 1f",
+    "lds r25, {job}+3",
+    "mov r30, r25",
+    "andi r30, {mask}",
+    "ldi r31, 0",
+    "subi r30, lo8(-({job}+6))",
+    "sbci r31, hi8(-({job}+6))",
+    "lds r24, 0xBB",
+    "st Z, r24",
+    "inc r25",
+    "sts {job}+3, r25",
+    "inc r25",
+    "lds r24, {job}+2",
+    "cp r25, r24",
+    "ldi r24, {go}",
+    "brsh 2f",
+    "ori r24, {ack}",
+    "2:",
+    "sts 0xBC, r24",
+    "pop r31",
+    "pop r30",
+    "pop r25",
+    "pop r24",
+    "out 0x3f, r24",
+    "pop r24",
+    "reti",
+    "1:",
+    "pop r31",
+    "pop r30",
+    "pop r25",
+    "pop r24",
+    "out 0x3f, r24",
+    "pop r24",
+    "jmp {slow}",
+    job = sym JOB,
+    mask = const BUFFER - 1,
+    go = const TWINT | TWEN | TWIE,
+    ack = const TWEA,
+    slow = sym twi_slow,
+);
+
+/// Every TWI state but the common data-received one (see the assembly
+/// above, which jumps here with all registers as the interrupt found them).
+#[no_mangle]
+extern "avr-interrupt" fn twi_slow() {
     let twi = regs::twi();
-    interrupt::free(|cs| {
-        let mut job = JOB.borrow(cs).borrow_mut();
-        let outcome = OUTCOME.borrow(cs);
-        let finish = |job: &Job, result: Outcome| {
-            if job.stop || result != Outcome::Done {
-                write_reg!(twi.twcr(), TWINT | TWSTO | TWEN);
-            } else {
-                // Keep SCL held (TWINT stays set) for the repeated START of
-                // the next operation; no more interrupts until then.
-                write_reg!(twi.twcr(), TWEN);
-            }
-            outcome.set(result);
-        };
-        match twi.twsr().read().bits() & 0xF8 {
-            status::START | status::REPEATED_START => {
-                write_reg!(twi.twdr(), job.sla);
-                write_reg!(twi.twcr(), TWINT | TWEN | TWIE);
-            }
-            status::SLA_W_ACK | status::DATA_W_ACK => {
-                if job.index < job.len {
-                    let byte = job.buf[usize::from(job.index)];
-                    job.index += 1;
-                    write_reg!(twi.twdr(), byte);
-                    write_reg!(twi.twcr(), TWINT | TWEN | TWIE);
-                } else {
-                    finish(&job, Outcome::Done);
-                }
-            }
-            status::SLA_R_ACK => {
-                // ACK every byte but the last.
-                let ack = if job.len > 1 { TWEA } else { 0 };
-                write_reg!(twi.twcr(), TWINT | TWEN | TWIE | ack);
-            }
-            status::DATA_R_ACK => {
-                let i = usize::from(job.index);
-                job.buf[i] = twi.twdr().read().bits();
-                job.index += 1;
-                let ack = if job.index + 1 < job.len { TWEA } else { 0 };
-                write_reg!(twi.twcr(), TWINT | TWEN | TWIE | ack);
-            }
-            status::DATA_R_NACK => {
-                let i = usize::from(job.index).min(BUFFER - 1);
-                job.buf[i] = twi.twdr().read().bits();
-                job.index += 1;
-                finish(&job, Outcome::Done);
-            }
-            status::SLA_W_NACK | status::SLA_R_NACK => finish(
-                &job,
-                Outcome::Failed(ErrorKind::NoAcknowledge(NoAcknowledgeSource::Address)),
-            ),
-            status::DATA_W_NACK => finish(
-                &job,
-                Outcome::Failed(ErrorKind::NoAcknowledge(NoAcknowledgeSource::Data)),
-            ),
-            status::ARBITRATION_LOST => {
-                write_reg!(twi.twcr(), TWINT | TWEN);
-                outcome.set(Outcome::Failed(ErrorKind::ArbitrationLoss));
-            }
-            status::BUS_ERROR => {
-                write_reg!(twi.twcr(), TWINT | TWSTO | TWEN);
-                outcome.set(Outcome::Failed(ErrorKind::Bus));
-            }
-            _ => {
-                write_reg!(twi.twcr(), TWINT | TWSTO | TWEN);
-                outcome.set(Outcome::Failed(ErrorKind::Other));
-            }
+    // Safety: the handler only runs while a job is RUNNING, when it owns the
+    // job (a timed-out job has TWIE cleared first).
+    let job = unsafe { &mut *JOB.0.get() };
+    let result = match twi.twsr().read().bits() & 0xF8 {
+        status::START | status::REPEATED_START => {
+            let rw = if job.reading { 1 } else { 0 };
+            write_reg!(twi.twdr(), (job.address << 1) | rw);
+            write_reg!(twi.twcr(), TWINT | TWEN | TWIE);
+            return;
         }
-    });
+        status::SLA_W_ACK | status::DATA_W_ACK => {
+            if job.index < job.write_len {
+                let byte = job.buf[usize::from(job.index) % BUFFER];
+                job.index += 1;
+                write_reg!(twi.twdr(), byte);
+                write_reg!(twi.twcr(), TWINT | TWEN | TWIE);
+                return;
+            }
+            if job.read_len > 0 {
+                // Repeated START for the read phase.
+                job.reading = true;
+                job.index = 0;
+                write_reg!(twi.twcr(), TWINT | TWSTA | TWEN | TWIE);
+                return;
+            }
+            outcome::DONE
+        }
+        status::SLA_R_ACK => {
+            // ACK every byte but the last.
+            let ack = if job.read_len > 1 { TWEA } else { 0 };
+            write_reg!(twi.twcr(), TWINT | TWEN | TWIE | ack);
+            return;
+        }
+        status::DATA_R_ACK => {
+            job.buf[usize::from(job.index) % BUFFER] = twi.twdr().read().bits();
+            job.index += 1;
+            let ack = if job.index + 1 < job.read_len { TWEA } else { 0 };
+            write_reg!(twi.twcr(), TWINT | TWEN | TWIE | ack);
+            return;
+        }
+        status::DATA_R_NACK => {
+            job.buf[usize::from(job.index) % BUFFER] = twi.twdr().read().bits();
+            job.index += 1;
+            outcome::DONE
+        }
+        status::SLA_W_NACK | status::SLA_R_NACK => outcome::ADDRESS_NACK,
+        status::DATA_W_NACK => outcome::DATA_NACK,
+        status::ARBITRATION_LOST => {
+            // The bus is someone else's: release it without a STOP.
+            write_reg!(twi.twcr(), TWINT | TWEN);
+            OUTCOME.store(outcome::ARBITRATION, Ordering::SeqCst);
+            sleep::notify();
+            return;
+        }
+        _ => outcome::BUS,
+    };
+    if job.stop || result != outcome::DONE {
+        write_reg!(twi.twcr(), TWINT | TWSTO | TWEN);
+    } else {
+        // Keep SCL held (TWINT stays set) for the repeated START of the next
+        // operation; no more interrupts until then.
+        write_reg!(twi.twcr(), TWEN);
+    }
+    OUTCOME.store(result, Ordering::SeqCst);
+    sleep::notify();
 }

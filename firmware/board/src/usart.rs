@@ -3,14 +3,14 @@
 //! 1 Mbaud at 16 MHz, table 18-12).
 
 use crate::regs::{self, write_reg};
-use avr_device::interrupt::{self, Mutex};
-use core::cell::RefCell;
-use heapless::Deque;
+use crate::ring::Ring;
+use avr_device::interrupt;
 use mocas_firmware::Transport;
 
-/// Room for three largest frames: a sample (≤ 60 bytes, typically 28) takes
-/// 0.28 ms at 1 Mbaud, so at 1 kHz the queue stays short.
-const TX_QUEUE: usize = 192;
+/// Room for four largest frames: a sample (≤ 60 bytes, typically 28) takes
+/// 0.28 ms at 1 Mbaud, so at 1 kHz the queue stays short. Must be 256 for the
+/// assembly handler's index arithmetic.
+const TX_QUEUE: usize = 256;
 const RX_QUEUE: usize = 32;
 
 const RXCIE1: u8 = 1 << 7;
@@ -21,8 +21,10 @@ const U2X1: u8 = 1 << 1;
 const UCSZ_8BIT: u8 = 0b011 << 1;
 const TXC1: u8 = 1 << 6;
 
-static TX: Mutex<RefCell<Deque<u8, TX_QUEUE>>> = Mutex::new(RefCell::new(Deque::new()));
-static RX: Mutex<RefCell<Deque<u8, RX_QUEUE>>> = Mutex::new(RefCell::new(Deque::new()));
+/// Main loop → UDRE interrupt.
+static TX: Ring<TX_QUEUE> = Ring::new();
+/// RX interrupt → main loop.
+static RX: Ring<RX_QUEUE> = Ring::new();
 
 /// The serial transport.
 pub struct Usart1 {
@@ -42,80 +44,98 @@ impl Usart1 {
 
     /// Moves received bytes into `out`; returns how many.
     pub fn receive(&mut self, out: &mut [u8]) -> usize {
-        interrupt::free(|cs| {
-            let mut rx = RX.borrow(cs).borrow_mut();
-            let mut n = 0;
-            while n < out.len() {
-                match rx.pop_front() {
-                    Some(b) => {
-                        out[n] = b;
-                        n += 1;
-                    }
-                    None => break,
+        let mut n = 0;
+        while n < out.len() {
+            match RX.pop() {
+                Some(b) => {
+                    out[n] = b;
+                    n += 1;
                 }
+                None => break,
             }
-            n
-        })
+        }
+        n
     }
 
-    /// Whether received bytes are waiting (checked inside a critical section
-    /// by the sleep loop).
-    pub fn has_input(cs: interrupt::CriticalSection) -> bool {
-        !RX.borrow(cs).borrow().is_empty()
-    }
-
-    /// Waits until every queued byte has left the shift register.
+    /// Waits until every queued byte has left the shift register (bounded:
+    /// 64 byte times at most once the ring is empty).
     pub fn flush(&mut self) {
-        loop {
-            let empty = interrupt::free(|cs| TX.borrow(cs).borrow().is_empty());
-            let u = regs::usart1();
-            if empty && u.ucsr1a().read().bits() & TXC1 != 0 {
+        while !TX.is_empty() {}
+        let u = regs::usart1();
+        for _ in 0..64 {
+            if u.ucsr1a().read().bits() & TXC1 != 0 {
                 return;
             }
-            if empty && u.ucsr1b().read().bits() & UDRIE1 == 0 {
-                // Nothing queued and nothing was sent since TXC was cleared.
-                avr_device::asm::delay_cycles(200);
-                return;
-            }
+            avr_device::asm::delay_cycles(160); // one byte time at 1 Mbaud
         }
     }
 }
 
 impl Transport for Usart1 {
     fn send(&mut self, frame: &[u8]) -> bool {
-        interrupt::free(|cs| {
-            let mut tx = TX.borrow(cs).borrow_mut();
-            if tx.capacity() - tx.len() < frame.len() {
-                return false;
-            }
-            for &b in frame {
-                let _ = tx.push_back(b);
-            }
-            let u = regs::usart1();
-            // Clear TXC (write one) so `flush` sees the end of this data.
+        if !TX.push_all(frame) {
+            return false;
+        }
+        let u = regs::usart1();
+        interrupt::free(|_| {
+            // Clear TXC (write one) so `flush` sees the end of this data,
+            // and let the UDRE interrupt drain the ring.
             write_reg!(u.ucsr1a(), U2X1 | TXC1);
             write_reg!(u.ucsr1b(), RXCIE1 | RXEN1 | TXEN1 | UDRIE1);
-            true
-        })
+        });
+        true
     }
 }
 
-#[avr_device::interrupt(atmega32u4)]
-fn USART1_UDRE() {
-    interrupt::free(|cs| {
-        let u = regs::usart1();
-        match TX.borrow(cs).borrow_mut().pop_front() {
-            Some(b) => write_reg!(u.udr1(), b),
-            None => write_reg!(u.ucsr1b(), RXCIE1 | RXEN1 | TXEN1),
-        }
-    });
-}
+// USART1 data-register-empty handler (vector 26), in assembly.
+//
+// At 1 Mbaud this runs once every 160 cycles while a frame goes out, so its
+// cost is most of the transmit cost: the compiled Rust version took about 95
+// cycles (it saved 13 registers for 16-bit index arithmetic); this takes
+// about 35. It pops one byte from the `TX` ring (256 bytes, so the u8 tail
+// wraps by itself) into UDR1, or, when the ring is empty, turns its own
+// interrupt off by writing UCSR1B without UDRIE1.
+core::arch::global_asm!(
+    ".global __vector_26",
+    "__vector_26:",
+    "push r24",
+    "in r24, 0x3f", // SREG
+    "push r24",
+    "push r30",
+    "push r31",
+    "lds r30, {ring}+{tail}",
+    "lds r24, {ring}+{head}",
+    "cp r30, r24",
+    "breq 1f",
+    "ldi r31, 0",
+    "subi r30, lo8(-({ring}))",
+    "sbci r31, hi8(-({ring}))",
+    "ld r24, Z",
+    "sts 0xCE, r24", // UDR1
+    "lds r24, {ring}+{tail}",
+    "inc r24",
+    "sts {ring}+{tail}, r24",
+    "rjmp 2f",
+    "1:",
+    "ldi r24, {idle}",
+    "sts 0xC9, r24", // UCSR1B
+    "2:",
+    "pop r31",
+    "pop r30",
+    "pop r24",
+    "out 0x3f, r24",
+    "pop r24",
+    "reti",
+    ring = sym TX,
+    head = const TX_QUEUE,
+    tail = const TX_QUEUE + 1,
+    idle = const RXCIE1 | RXEN1 | TXEN1,
+);
 
 #[avr_device::interrupt(atmega32u4)]
 fn USART1_RX() {
-    interrupt::free(|cs| {
-        let byte = regs::usart1().udr1().read().bits();
-        // A full queue drops the byte; the de-framer resyncs and counts it.
-        let _ = RX.borrow(cs).borrow_mut().push_back(byte);
-    });
+    let byte = regs::usart1().udr1().read().bits();
+    // A full ring drops the byte; the de-framer resyncs and counts it.
+    RX.push(byte);
+    crate::sleep::notify();
 }

@@ -32,6 +32,10 @@ pub enum Error<E> {
     },
     /// The configuration is invalid.
     Config(ConfigError),
+    /// Every data byte of a burst read was 0x00: what a master reads when
+    /// SDA is held low (a stuck slave or a short), since a low SDA also looks
+    /// like an ACK. Real data is never all zero with auto-configured charge.
+    StuckLow,
 }
 
 impl<E> From<E> for Error<E> {
@@ -53,6 +57,60 @@ pub struct RawReading {
     pub out_of_range: u16,
     /// 10-bit filtered data per electrode; slots past the enabled count are 0.
     pub filtered: [u16; 12],
+}
+
+/// Where a burst read starts and how many bytes it takes: from 0x00 (status
+/// included) or from the filtered data at 0x04.
+pub const fn burst_span(electrodes: u8, status: bool) -> (u8, usize) {
+    let n = if electrodes == 0 {
+        1
+    } else if electrodes > 12 {
+        12
+    } else {
+        electrodes as usize
+    };
+    if status {
+        (reg::TOUCH_STATUS_L, 4 + 2 * n)
+    } else {
+        (reg::FILTERED_DATA, 2 * n)
+    }
+}
+
+/// Decodes the bytes of a burst read (as laid out by [`burst_span`]) into
+/// `out`. Used by [`Mpr121::read_into`] and by board code that runs the
+/// burst in the background. Without `status`, the status fields of `out`
+/// are left as they were.
+pub fn parse_burst<E>(bytes: &[u8], electrodes: u8, status: bool, out: &mut RawReading) -> Result<(), Error<E>> {
+    let (_, len) = burst_span(electrodes, status);
+    let n = (electrodes as usize).clamp(1, 12);
+    if bytes.len() < len {
+        return Err(Error::Verify {
+            register: reg::FILTERED_DATA,
+            expected: len as u8,
+            found: bytes.len() as u8,
+        });
+    }
+    let data = if status { &bytes[4..len] } else { &bytes[..len] };
+    // One pass: decode and OR everything together for the stuck-bus check.
+    let mut any = 0u8;
+    for e in 0..12 {
+        out.filtered[e] = if e < n {
+            let (lo, hi) = (data[2 * e], data[2 * e + 1]);
+            any |= lo | hi;
+            u16::from_le_bytes([lo, hi & 0x03])
+        } else {
+            0
+        };
+    }
+    if any == 0 {
+        return Err(Error::StuckLow);
+    }
+    if status {
+        out.touch = u16::from_le_bytes([bytes[0], bytes[1] & !reg::OVCF]);
+        out.over_current = bytes[1] & reg::OVCF != 0;
+        out.out_of_range = u16::from_le_bytes([bytes[2], bytes[3]]);
+    }
+    Ok(())
 }
 
 /// An MPR121 on an I2C bus.
@@ -149,19 +207,22 @@ impl<I2C: I2c> Mpr121<I2C> {
     /// One burst read from register 0x00 through the filtered data of the
     /// last enabled electrode: 4 + 2 × `electrodes` bytes in one transaction.
     pub fn read(&mut self, electrodes: u8) -> Result<RawReading, Error<I2C::Error>> {
-        let n = usize::from(electrodes.clamp(1, 12));
-        let mut buf = [0u8; 4 + 24];
-        self.read_registers(reg::TOUCH_STATUS_L, &mut buf[..4 + 2 * n])?;
-        let mut reading = RawReading {
-            touch: u16::from_le_bytes([buf[0], buf[1] & !reg::OVCF]),
-            over_current: buf[1] & reg::OVCF != 0,
-            out_of_range: u16::from_le_bytes([buf[2], buf[3]]),
-            filtered: [0; 12],
-        };
-        for (e, value) in reading.filtered.iter_mut().take(n).enumerate() {
-            *value = u16::from_le_bytes([buf[4 + 2 * e], buf[5 + 2 * e]]) & 0x03FF;
-        }
+        let mut reading = RawReading::default();
+        self.read_into(electrodes, true, &mut reading)?;
         Ok(reading)
+    }
+
+    /// Burst read into a caller's buffer (the firmware's hot path). With
+    /// `status` the read starts at 0x00 and also refreshes the touch,
+    /// over-current and out-of-range fields; without it, it starts at the
+    /// filtered data (0x04) and leaves those fields as they were, which
+    /// saves four bytes of bus time on most samples. On error `out` is
+    /// unspecified.
+    pub fn read_into(&mut self, electrodes: u8, status: bool, out: &mut RawReading) -> Result<(), Error<I2C::Error>> {
+        let mut buf = [0u8; 4 + 24];
+        let (start, len) = burst_span(electrodes, status);
+        self.read_registers(start, &mut buf[..len])?;
+        parse_burst(&buf[..len], electrodes, status, out)
     }
 
     /// The chip's own baselines (upper 8 of 10 bits) — diagnostic only, since

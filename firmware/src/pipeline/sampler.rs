@@ -97,6 +97,14 @@ impl Sampler {
         self.dropped = self.dropped.wrapping_add(1);
     }
 
+    /// Counts a sample period that produced no reading at all (the board
+    /// could not start its read): the sequence number moves on and the drop
+    /// count with it, so the host sees an explained gap.
+    pub fn skip(&mut self) {
+        self.sequence = self.sequence.wrapping_add(1);
+        self.count_dropped();
+    }
+
     /// Samples dropped so far.
     pub fn dropped(&self) -> u32 {
         self.dropped
@@ -106,13 +114,26 @@ impl Sampler {
     /// `timestamp_us` into a sample, and an event when a capture ended or
     /// was refused.
     pub fn process(&mut self, reading: Option<&RawReading>, timestamp_us: u32) -> (Sample, Option<Event>) {
+        let mut sample = Sample {
+            sequence: 0,
+            timestamp_us: 0,
+            status: StatusFlags::empty(),
+            dropped_frames: 0,
+            deltas: [0; MAX_ELECTRODES],
+        };
+        let event = self.process_into(reading, timestamp_us, &mut sample);
+        (sample, event)
+    }
+
+    /// [`Sampler::process`] writing into `out`, so that the firmware's hot
+    /// path builds the sample where it is encoded instead of moving it.
+    pub fn process_into(&mut self, reading: Option<&RawReading>, timestamp_us: u32, out: &mut Sample) -> Option<Event> {
         let mut status = StatusFlags::empty();
         let mut event = None;
-        let mut deltas = [0i16; MAX_ELECTRODES];
         match reading {
             None => {
                 status.insert(StatusFlags::I2C_ERROR);
-                deltas = self.last_deltas;
+                out.deltas = self.last_deltas;
             }
             Some(reading) => {
                 status.set(StatusFlags::OVER_CURRENT, reading.over_current);
@@ -135,27 +156,25 @@ impl Sampler {
                         }
                     }
                 }
+                out.deltas = [0; MAX_ELECTRODES];
                 if self.capture.is_none() {
                     for e in 0..n {
                         // Both are 10-bit, so the difference fits an i16.
-                        deltas[e] = self.baseline[e] as i16 - reading.filtered[e] as i16;
+                        out.deltas[e] = self.baseline[e] as i16 - reading.filtered[e] as i16;
                     }
-                    self.filter.apply(&mut deltas);
+                    self.filter.apply(&mut out.deltas);
                 }
-                self.last_deltas = deltas;
+                self.last_deltas = out.deltas;
             }
         }
         status.set(StatusFlags::BASELINE_CAPTURING, self.capture.is_some());
         status.set(StatusFlags::NOT_AT_REST, self.not_at_rest);
         status.set(StatusFlags::FILTERED, self.filter.shift() > 0);
-        let sample = Sample {
-            sequence: self.sequence,
-            timestamp_us,
-            status,
-            dropped_frames: self.dropped,
-            deltas,
-        };
+        out.sequence = self.sequence;
+        out.timestamp_us = timestamp_us;
+        out.status = status;
+        out.dropped_frames = self.dropped;
         self.sequence = self.sequence.wrapping_add(1);
-        (sample, event)
+        event
     }
 }

@@ -47,6 +47,7 @@ pub struct VirtualMpr121 {
     rng: SmallRng,
     now_us: u64,
     next_conversion_us: u64,
+    last_conversion_us: u64,
     /// The chip's internal 10-bit baselines (the registers hold the top 8).
     baseline10: [u16; 12],
     fault: BusFaultMode,
@@ -74,6 +75,7 @@ impl VirtualMpr121 {
             rng: SmallRng::seed_from_u64(seed),
             now_us: 0,
             next_conversion_us: 0,
+            last_conversion_us: 0,
             baseline10: [0; 12],
             fault: BusFaultMode::None,
             over_current: false,
@@ -142,6 +144,11 @@ impl VirtualMpr121 {
         self.over_current = on;
     }
 
+    /// When the data in the registers was converted, model time in µs.
+    pub fn last_conversion_us(&self) -> u64 {
+        self.last_conversion_us
+    }
+
     /// The model's clock.
     pub fn now_us(&self) -> u64 {
         self.now_us
@@ -161,6 +168,7 @@ impl VirtualMpr121 {
         let esi = self.sample_interval_us();
         while self.next_conversion_us + esi <= now_us {
             self.next_conversion_us += esi;
+            self.last_conversion_us = self.next_conversion_us;
             self.convert();
         }
     }
@@ -245,6 +253,7 @@ impl VirtualMpr121 {
         if self.regs[reg::ACCR0 as usize] & accr0::ACE != 0 {
             self.auto_configure();
         }
+        self.last_conversion_us = self.now_us;
         self.convert();
         let cl = self.regs[reg::ECR as usize] & ecr::CL_MASK;
         for e in 0..self.running_electrodes() {

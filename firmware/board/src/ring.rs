@@ -1,0 +1,111 @@
+//! A single-producer single-consumer byte ring for passing bytes between
+//! the main loop and one interrupt handler without critical sections.
+//!
+//! Indices are `u8` and the capacity a power of two up to 256, so an index
+//! update is a single-byte store (atomic on AVR) and wrapping is free. One
+//! side only ever writes `head`, the other only `tail`.
+
+use core::cell::UnsafeCell;
+use core::sync::atomic::{AtomicU8, Ordering};
+
+/// A ring of `N` bytes (a power of two, at most 256) holding up to `N - 1`.
+///
+/// `repr(C)` fixes the layout (`buf`, then `head` at offset `N`, then `tail`
+/// at `N + 1`) for the assembly transmit handler in `usart.rs`.
+#[repr(C)]
+pub struct Ring<const N: usize> {
+    buf: UnsafeCell<[u8; N]>,
+    head: AtomicU8,
+    tail: AtomicU8,
+}
+
+// Safety: the producer only writes slots between `head` and `tail` that the
+// consumer does not read until `head` moves past them, and vice versa; the
+// index stores are single-byte and so atomic on AVR.
+unsafe impl<const N: usize> Sync for Ring<N> {}
+
+impl<const N: usize> Ring<N> {
+    const MASK: u8 = {
+        assert!(N.is_power_of_two() && N <= 256);
+        (N - 1) as u8
+    };
+
+    /// An empty ring.
+    pub const fn new() -> Self {
+        Ring {
+            buf: UnsafeCell::new([0; N]),
+            head: AtomicU8::new(0),
+            tail: AtomicU8::new(0),
+        }
+    }
+
+    /// Bytes waiting.
+    #[inline(always)]
+    pub fn len(&self) -> usize {
+        usize::from(
+            self.head
+                .load(Ordering::SeqCst)
+                .wrapping_sub(self.tail.load(Ordering::SeqCst))
+                & Self::MASK,
+        )
+    }
+
+    /// Whether nothing is waiting.
+    #[inline(always)]
+    pub fn is_empty(&self) -> bool {
+        self.head.load(Ordering::SeqCst) == self.tail.load(Ordering::SeqCst)
+    }
+
+    /// Free space.
+    #[inline(always)]
+    pub fn room(&self) -> usize {
+        N - 1 - self.len()
+    }
+
+    /// Producer side: appends a byte; `false` when full.
+    #[inline(always)]
+    pub fn push(&self, byte: u8) -> bool {
+        let head = self.head.load(Ordering::SeqCst);
+        let next = head.wrapping_add(1) & Self::MASK;
+        if next == self.tail.load(Ordering::SeqCst) {
+            return false;
+        }
+        // Safety: slot `head` is not visible to the consumer until the store
+        // of `next` below.
+        unsafe { (*self.buf.get())[usize::from(head)] = byte };
+        self.head.store(next, Ordering::SeqCst);
+        true
+    }
+
+    /// Producer side: appends all of `bytes` or, when there is not room for
+    /// all of them, nothing. One index store for the whole slice.
+    #[inline(always)]
+    pub fn push_all(&self, bytes: &[u8]) -> bool {
+        if bytes.len() > self.room() {
+            return false;
+        }
+        let mut head = self.head.load(Ordering::SeqCst);
+        for &b in bytes {
+            // Safety: these slots lie between head and tail, unseen by the
+            // consumer until the store below.
+            unsafe { (*self.buf.get())[usize::from(head)] = b };
+            head = head.wrapping_add(1) & Self::MASK;
+        }
+        self.head.store(head, Ordering::SeqCst);
+        true
+    }
+
+    /// Consumer side: takes the oldest byte.
+    #[inline(always)]
+    pub fn pop(&self) -> Option<u8> {
+        let tail = self.tail.load(Ordering::SeqCst);
+        if tail == self.head.load(Ordering::SeqCst) {
+            return None;
+        }
+        // Safety: the producer does not write slot `tail` until the store
+        // below frees it.
+        let byte = unsafe { (*self.buf.get())[usize::from(tail)] };
+        self.tail.store(tail.wrapping_add(1) & Self::MASK, Ordering::SeqCst);
+        Some(byte)
+    }
+}

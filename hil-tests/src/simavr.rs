@@ -1,0 +1,321 @@
+//! The real firmware ELF in simavr's ATmega32U4 at 16 MHz, with the virtual
+//! MPR121 answering on the TWI bus and USART1 connected to byte buffers.
+//!
+//! simavr's TWI model is message based: the master's START/address, data
+//! bytes and STOP arrive as IRQ messages and the slave answers with ACK or
+//! data messages. It charges no time for START, repeated START, STOP or the
+//! SLA+W byte (see `avr_twi.c`), so a simulated burst read is about 12 bit
+//! times (30 µs at 400 kHz) shorter than on a real bus; figures that depend
+//! on bus time add it by calculation ([`UNCHARGED_BUS_US_PER_READ`]).
+
+use mocas_firmware::sim::{BusFaultMode, SimSensor};
+use simavr_ffi as ffi;
+use std::ffi::CString;
+use std::os::raw::c_void;
+use std::path::Path;
+
+/// Bus time a burst read takes on a real 400 kHz bus but not in simavr:
+/// START, SLA+W, repeated START and STOP, ≈ 12 bit times of 2.5 µs.
+pub const UNCHARGED_BUS_US_PER_READ: f64 = 30.0;
+
+const fn ioctl(a: u8, b: u8, c: u8, d: u8) -> u32 {
+    ((a as u32) << 24) | ((b as u32) << 16) | ((c as u32) << 8) | d as u32
+}
+// simavr's AVR_IOCTL_* are function-like macros, which bindgen skips.
+const IOCTL_TWI_GETIRQ: u32 = ioctl(b't', b'w', b'i', 0);
+const IOCTL_UART_GETIRQ: u32 = ioctl(b'u', b'a', b'r', b'1');
+const IOCTL_UART_GET_FLAGS: u32 = ioctl(b'u', b'a', b'g', b'1');
+const IOCTL_UART_SET_FLAGS: u32 = ioctl(b'u', b'a', b's', b'1');
+const UART_FLAG_STDIO: u32 = 1 << 1;
+const UART_IRQ_INPUT: i32 = 0;
+const UART_IRQ_OUTPUT: i32 = 1;
+const TWI_IRQ_INPUT: i32 = 0;
+const TWI_IRQ_OUTPUT: i32 = 1;
+const TWI_COND_START: u8 = 1 << 0;
+const TWI_COND_STOP: u8 = 1 << 1;
+const TWI_COND_ACK: u8 = 1 << 3;
+const TWI_COND_WRITE: u8 = 1 << 4;
+const TWI_COND_READ: u8 = 1 << 5;
+
+/// The CPU clock of the Touch Board.
+pub const F_CPU: u64 = 16_000_000;
+
+/// What the bus side of the harness sees and records. Lives in a `Box` so
+/// the IRQ callbacks can hold a stable pointer to it.
+pub struct Bench {
+    /// The virtual MPR121 with its foam taxels.
+    pub sensor: SimSensor,
+    /// Bytes the firmware sent on USART1, with the cycle each one finished.
+    pub uart_out: Vec<(u64, u8)>,
+    /// For each burst read of sensor data (a read transaction from register
+    /// 0x00 or 0x04): the cycle of its START and the model time of the
+    /// conversion it returned.
+    pub burst_reads: Vec<(u64, u64)>,
+    /// Bus transactions seen.
+    pub transactions: u64,
+    twi_input: *mut ffi::avr_irq_t,
+    avr: *mut ffi::avr_t,
+    last_pointer: u8,
+    read_started: bool,
+}
+
+impl Bench {
+    fn cycle(&self) -> u64 {
+        // Safety: `avr` outlives the bench (both are dropped together).
+        unsafe { (*self.avr).cycle }
+    }
+
+    fn answer(&self, msg: u8, addr: u8, data: u8) {
+        // Safety: the TWI input IRQ belongs to the live simulation.
+        unsafe { ffi::avr_raise_irq(self.twi_input, ffi::avr_twi_irq_msg(msg, addr, data)) };
+    }
+
+    fn on_twi(&mut self, value: u32) {
+        let msg = (value >> 8) as u8;
+        let addr = (value >> 16) as u8;
+        let data = (value >> 24) as u8;
+        let now_us = self.cycle() * 1_000_000 / F_CPU;
+        self.sensor.advance_to(now_us);
+        let stuck = self.sensor.chip().fault() == BusFaultMode::SdaStuckLow;
+        if msg & TWI_COND_STOP != 0 {
+            self.sensor.chip_mut().bus_stop();
+            self.read_started = false;
+        }
+        if msg & TWI_COND_START != 0 {
+            self.transactions += 1;
+            let read = addr & 1 != 0;
+            // A low SDA reads as ACK to the master.
+            if stuck || self.sensor.chip_mut().bus_start(addr >> 1, read) {
+                if read && (self.last_pointer == 0x00 || self.last_pointer == 0x04) {
+                    self.burst_reads
+                        .push((self.cycle(), self.sensor.chip().last_conversion_us()));
+                }
+                self.read_started = read;
+                self.answer(TWI_COND_ACK, addr, 1);
+            }
+        } else if msg & TWI_COND_WRITE != 0 {
+            if !self.read_started {
+                // First byte after SLA+W is the register pointer.
+                self.last_pointer = data;
+            }
+            if stuck || self.sensor.chip_mut().bus_write(data) {
+                self.answer(TWI_COND_ACK, addr, 1);
+            }
+        } else if msg & TWI_COND_READ != 0 {
+            let byte = if stuck { 0 } else { self.sensor.chip_mut().bus_read() };
+            self.answer(TWI_COND_READ, addr, byte);
+        }
+    }
+}
+
+unsafe extern "C" fn twi_hook(_irq: *mut ffi::avr_irq_t, value: u32, param: *mut c_void) {
+    // Safety: `param` is the boxed bench registered below.
+    let bench = unsafe { &mut *(param as *mut Bench) };
+    bench.on_twi(value);
+}
+
+unsafe extern "C" fn uart_hook(_irq: *mut ffi::avr_irq_t, value: u32, param: *mut c_void) {
+    // Safety: as above.
+    let bench = unsafe { &mut *(param as *mut Bench) };
+    let cycle = bench.cycle();
+    bench.uart_out.push((cycle, value as u8));
+}
+
+unsafe extern "C" fn no_sleep(_avr: *mut ffi::avr_t, _how_long: ffi::avr_cycle_count_t) {
+    // simavr's default sleep callback waits in real time; the tests want
+    // simulated time only.
+}
+
+/// One simulated Touch Board.
+pub struct Simulation {
+    avr: *mut ffi::avr_t,
+    bench: Box<Bench>,
+    uart_input: *mut ffi::avr_irq_t,
+    /// CPU cycles spent running (not asleep).
+    pub busy_cycles: u64,
+    /// CPU cycles spent asleep in the firmware's idle wait.
+    pub idle_cycles: u64,
+    /// When set, busy cycles by program counter (byte address), for
+    /// profiling the firmware.
+    pub profile: Option<std::collections::HashMap<u32, u64>>,
+    crashed: bool,
+}
+
+/// Failures of the harness itself.
+#[derive(Debug)]
+pub enum HarnessError {
+    /// The ELF could not be read.
+    Elf(String),
+    /// simavr has no such MCU.
+    Mcu,
+}
+
+impl std::fmt::Display for HarnessError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HarnessError::Elf(p) => write!(f, "cannot load firmware ELF {p}"),
+            HarnessError::Mcu => write!(f, "simavr has no atmega32u4 core"),
+        }
+    }
+}
+
+impl std::error::Error for HarnessError {}
+
+impl Simulation {
+    /// Loads `elf` into a fresh ATmega32U4 with `sensor` on the bus.
+    pub fn new(elf: &Path, sensor: SimSensor) -> Result<Self, HarnessError> {
+        let path =
+            CString::new(elf.to_string_lossy().as_bytes()).map_err(|_| HarnessError::Elf(elf.display().to_string()))?;
+        let mcu = CString::new("atmega32u4").expect("no NUL");
+        // Safety: plain simavr set-up calls on pointers it returns; every
+        // pointer is checked before use.
+        unsafe {
+            let mut firmware: ffi::elf_firmware_t = std::mem::zeroed();
+            if ffi::elf_read_firmware(path.as_ptr(), &mut firmware) != 0 {
+                return Err(HarnessError::Elf(elf.display().to_string()));
+            }
+            let avr = ffi::avr_make_mcu_by_name(mcu.as_ptr());
+            if avr.is_null() {
+                return Err(HarnessError::Mcu);
+            }
+            ffi::avr_init(avr);
+            (*avr).frequency = F_CPU as u32;
+            (*avr).sleep = Some(no_sleep);
+            ffi::avr_load_firmware(avr, &mut firmware);
+            (*avr).frequency = F_CPU as u32;
+
+            let twi_input = ffi::avr_io_getirq(avr, IOCTL_TWI_GETIRQ, TWI_IRQ_INPUT);
+            let twi_output = ffi::avr_io_getirq(avr, IOCTL_TWI_GETIRQ, TWI_IRQ_OUTPUT);
+            let uart_input = ffi::avr_io_getirq(avr, IOCTL_UART_GETIRQ, UART_IRQ_INPUT);
+            let uart_output = ffi::avr_io_getirq(avr, IOCTL_UART_GETIRQ, UART_IRQ_OUTPUT);
+            assert!(!twi_input.is_null() && !twi_output.is_null() && !uart_input.is_null() && !uart_output.is_null());
+
+            let mut flags: u32 = 0;
+            ffi::avr_ioctl(avr, IOCTL_UART_GET_FLAGS, &mut flags as *mut u32 as *mut c_void);
+            flags &= !UART_FLAG_STDIO;
+            ffi::avr_ioctl(avr, IOCTL_UART_SET_FLAGS, &mut flags as *mut u32 as *mut c_void);
+
+            let mut bench = Box::new(Bench {
+                sensor,
+                uart_out: Vec::new(),
+                burst_reads: Vec::new(),
+                transactions: 0,
+                twi_input,
+                avr,
+                last_pointer: 0xFF,
+                read_started: false,
+            });
+            let param = &mut *bench as *mut Bench as *mut c_void;
+            ffi::avr_irq_register_notify(twi_output, Some(twi_hook), param);
+            ffi::avr_irq_register_notify(uart_output, Some(uart_hook), param);
+            Ok(Simulation {
+                avr,
+                bench,
+                uart_input,
+                busy_cycles: 0,
+                idle_cycles: 0,
+                profile: None,
+                crashed: false,
+            })
+        }
+    }
+
+    /// The bench: sensor model and recordings.
+    pub fn bench(&mut self) -> &mut Bench {
+        &mut self.bench
+    }
+
+    /// The virtual sensor.
+    pub fn sensor(&mut self) -> &mut SimSensor {
+        &mut self.bench.sensor
+    }
+
+    /// Simulated time, µs.
+    pub fn now_us(&self) -> u64 {
+        self.cycle() * 1_000_000 / F_CPU
+    }
+
+    /// The CPU cycle counter.
+    pub fn cycle(&self) -> u64 {
+        // Safety: `avr` is live for the simulation's lifetime.
+        unsafe { (*self.avr).cycle }
+    }
+
+    /// Whether the CPU stopped (crash or sleep with interrupts off).
+    pub fn crashed(&self) -> bool {
+        self.crashed
+    }
+
+    /// Runs the CPU for `us` microseconds of simulated time.
+    pub fn run_us(&mut self, us: u64) {
+        let end = self.cycle() + us * F_CPU / 1_000_000;
+        while self.cycle() < end && !self.crashed {
+            // Safety: `avr` is live; avr_run executes one instruction or one
+            // sleep step.
+            let (state, before, pc) = unsafe { ((*self.avr).state, (*self.avr).cycle, (*self.avr).pc) };
+            // simavr executes SLEEP and the sleep itself in one avr_run call,
+            // so a call that starts on a SLEEP opcode (0x9588) is idle too.
+            let at_sleep = unsafe {
+                let flash = (*self.avr).flash;
+                *flash.add(pc as usize) == 0x88 && *flash.add(pc as usize + 1) == 0x95
+            };
+            let after_state = unsafe { ffi::avr_run(self.avr) };
+            let spent = self.cycle() - before;
+            if state == ffi::cpu_Sleeping as i32 || (at_sleep && spent > 1) {
+                self.idle_cycles += spent;
+            } else {
+                self.busy_cycles += spent;
+                if let Some(profile) = self.profile.as_mut() {
+                    *profile.entry(pc).or_default() += spent;
+                }
+            }
+            if after_state == ffi::cpu_Done as i32 || after_state == ffi::cpu_Crashed as i32 {
+                self.crashed = true;
+            }
+        }
+    }
+
+    /// Runs for `ms` milliseconds.
+    pub fn run_ms(&mut self, ms: u64) {
+        self.run_us(ms * 1000);
+    }
+
+    /// Puts bytes on the firmware's USART1 receive line.
+    pub fn send(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            // Safety: the UART input IRQ belongs to the live simulation.
+            unsafe { ffi::avr_raise_irq(self.uart_input, u32::from(b)) };
+        }
+    }
+
+    /// Takes the bytes the firmware sent so far.
+    pub fn take_output(&mut self) -> Vec<(u64, u8)> {
+        std::mem::take(&mut self.bench.uart_out)
+    }
+
+    /// Reads a word of the MCU's data memory.
+    pub fn read_ram_u16(&self, address: u16) -> u16 {
+        // Safety: addresses within ramend are inside simavr's data array.
+        unsafe {
+            let ramend = (*self.avr).ramend;
+            if address >= ramend {
+                return 0;
+            }
+            let data = (*self.avr).data;
+            u16::from(*data.add(address as usize)) | (u16::from(*data.add(address as usize + 1)) << 8)
+        }
+    }
+
+    /// The program counter (byte address).
+    pub fn pc(&self) -> u32 {
+        // Safety: as above.
+        unsafe { (*self.avr).pc }
+    }
+}
+
+impl Drop for Simulation {
+    fn drop(&mut self) {
+        // Safety: the simulation is not used after this.
+        unsafe { ffi::avr_terminate(self.avr) };
+    }
+}
