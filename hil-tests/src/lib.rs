@@ -5,6 +5,7 @@
 //! port ([`board`]).
 
 pub mod board;
+pub mod scenarios;
 pub mod simavr;
 pub mod stream;
 

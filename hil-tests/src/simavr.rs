@@ -37,6 +37,10 @@ const TWI_COND_ACK: u8 = 1 << 3;
 const TWI_COND_WRITE: u8 = 1 << 4;
 const TWI_COND_READ: u8 = 1 << 5;
 
+/// Timer/counter 1 control register B (data-space address), written when
+/// the firmware starts its clock.
+const TCCR1B: u16 = 0x81;
+
 /// The CPU clock of the Touch Board.
 pub const F_CPU: u64 = 16_000_000;
 
@@ -55,6 +59,9 @@ pub struct Bench {
     pub transactions: u64,
     twi_input: *mut ffi::avr_irq_t,
     avr: *mut ffi::avr_t,
+    /// simavr restarts its cycle counter on a reset; this keeps our clock
+    /// monotonic across watchdog resets.
+    cycle_base: u64,
     last_pointer: u8,
     read_started: bool,
 }
@@ -62,7 +69,7 @@ pub struct Bench {
 impl Bench {
     fn cycle(&self) -> u64 {
         // Safety: `avr` outlives the bench (both are dropped together).
-        unsafe { (*self.avr).cycle }
+        self.cycle_base + unsafe { (*self.avr).cycle }
     }
 
     fn answer(&self, msg: u8, addr: u8, data: u8) {
@@ -135,6 +142,11 @@ pub struct Simulation {
     pub busy_cycles: u64,
     /// CPU cycles spent asleep in the firmware's idle wait.
     pub idle_cycles: u64,
+    /// The cycle at which the firmware started Timer1 (its microsecond
+    /// clock), found by watching TCCR1B; maps device timestamps to
+    /// simulated time.
+    pub clock_start_cycle: Option<u64>,
+    resets: u32,
     /// When set, busy cycles by program counter (byte address), for
     /// profiling the firmware.
     pub profile: Option<std::collections::HashMap<u32, u64>>,
@@ -202,6 +214,7 @@ impl Simulation {
                 transactions: 0,
                 twi_input,
                 avr,
+                cycle_base: 0,
                 last_pointer: 0xFF,
                 read_started: false,
             });
@@ -214,6 +227,8 @@ impl Simulation {
                 uart_input,
                 busy_cycles: 0,
                 idle_cycles: 0,
+                clock_start_cycle: None,
+                resets: 0,
                 profile: None,
                 crashed: false,
             })
@@ -235,10 +250,14 @@ impl Simulation {
         self.cycle() * 1_000_000 / F_CPU
     }
 
-    /// The CPU cycle counter.
+    /// The CPU cycle counter, monotonic across resets.
     pub fn cycle(&self) -> u64 {
-        // Safety: `avr` is live for the simulation's lifetime.
-        unsafe { (*self.avr).cycle }
+        self.bench.cycle()
+    }
+
+    /// Resets seen (watchdog or other) since the start.
+    pub fn resets(&self) -> u32 {
+        self.resets
     }
 
     /// Whether the CPU stopped (crash or sleep with interrupts off).
@@ -252,7 +271,8 @@ impl Simulation {
         while self.cycle() < end && !self.crashed {
             // Safety: `avr` is live; avr_run executes one instruction or one
             // sleep step.
-            let (state, before, pc) = unsafe { ((*self.avr).state, (*self.avr).cycle, (*self.avr).pc) };
+            let (state, raw_before, pc) = unsafe { ((*self.avr).state, (*self.avr).cycle, (*self.avr).pc) };
+            let before = self.cycle();
             // simavr executes SLEEP and the sleep itself in one avr_run call,
             // so a call that starts on a SLEEP opcode (0x9588) is idle too.
             let at_sleep = unsafe {
@@ -260,7 +280,13 @@ impl Simulation {
                 *flash.add(pc as usize) == 0x88 && *flash.add(pc as usize + 1) == 0x95
             };
             let after_state = unsafe { ffi::avr_run(self.avr) };
-            let spent = self.cycle() - before;
+            if unsafe { (*self.avr).cycle } < raw_before {
+                // A reset: simavr started counting from zero again.
+                self.bench.cycle_base += raw_before;
+                self.resets += 1;
+                self.clock_start_cycle = None;
+            }
+            let spent = self.cycle().saturating_sub(before);
             if state == ffi::cpu_Sleeping as i32 || (at_sleep && spent > 1) {
                 self.idle_cycles += spent;
             } else {
@@ -271,6 +297,9 @@ impl Simulation {
             }
             if after_state == ffi::cpu_Done as i32 || after_state == ffi::cpu_Crashed as i32 {
                 self.crashed = true;
+            }
+            if self.clock_start_cycle.is_none() && self.read_ram_u8(TCCR1B) != 0 {
+                self.clock_start_cycle = Some(self.cycle());
             }
         }
     }
@@ -291,6 +320,27 @@ impl Simulation {
     /// Takes the bytes the firmware sent so far.
     pub fn take_output(&mut self) -> Vec<(u64, u8)> {
         std::mem::take(&mut self.bench.uart_out)
+    }
+
+    /// Reads a byte of the MCU's data memory (registers included).
+    pub fn read_ram_u8(&self, address: u16) -> u8 {
+        // Safety: addresses within ramend are inside simavr's data array.
+        unsafe {
+            if address > (*self.avr).ramend {
+                return 0;
+            }
+            *(*self.avr).data.add(address as usize)
+        }
+    }
+
+    /// Simulated time, in µs, at which the device clock read `device_us`
+    /// most recently before the simulated time `before_us` (the device clock
+    /// wraps every 2³² µs).
+    pub fn device_to_sim_us(&self, device_us: u32, before_us: f64) -> Option<f64> {
+        let start = self.clock_start_cycle? as f64 * 1e6 / F_CPU as f64;
+        let elapsed = before_us - start;
+        let wraps = ((elapsed - f64::from(device_us)) / 4_294_967_296.0).floor().max(0.0);
+        Some(start + f64::from(device_us) + wraps * 4_294_967_296.0)
     }
 
     /// Reads a word of the MCU's data memory.

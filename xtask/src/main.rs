@@ -4,6 +4,8 @@
 //!   tests, fuzz smoke runs).
 //! - `fuzz [SECONDS]`: run every fuzz target for SECONDS (default 30).
 //! - `avr-check`: build the `no_std` crates for the ATmega32U4.
+//! - `hil-report`: build the firmware, run 10 s of it in simavr and print
+//!   rate, CPU and latency figures (last line: one JSON object).
 //! - `firmware`: build the Touch Board firmware (ELF and Intel HEX), report
 //!   flash and RAM use, and print the ELF's path on the last line.
 
@@ -34,6 +36,7 @@ fn main() -> ExitCode {
         }
         Some("avr-check") => avr_check(),
         Some("firmware") => firmware().map(|elf| println!("{}", elf.display())),
+        Some("hil-report") => hil_report(),
         _ => Err(usage()),
     };
     match result {
@@ -46,7 +49,7 @@ fn main() -> ExitCode {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test | firmware | fuzz [SECONDS] | avr-check>".to_string()
+    "usage: cargo xtask <test | firmware | hil-report | fuzz [SECONDS] | avr-check>".to_string()
 }
 
 fn root() -> PathBuf {
@@ -248,4 +251,13 @@ fn section_sizes(elf: &Path) -> Result<Vec<(String, u64)>> {
             name.starts_with('.').then(|| (name.to_string(), size))
         })
         .collect())
+}
+
+fn hil_report() -> Result {
+    let elf = firmware()?;
+    step(
+        "hil-report",
+        cargo(&["run", "--release", "--locked", "-p", "mocas-hil", "--bin", "hil-report"])
+            .env("MOCAS_FIRMWARE_ELF", &elf),
+    )
 }

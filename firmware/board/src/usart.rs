@@ -35,8 +35,9 @@ impl Usart1 {
     /// Configures USART1 at 1 Mbaud with receive interrupts on.
     pub fn new() -> Self {
         let u = regs::usart1();
-        u.ubrr1().write(|w| unsafe { w.bits(1) });
+        // U2X first: simavr derives the baud rate when UBRR is written.
         write_reg!(u.ucsr1a(), U2X1);
+        u.ubrr1().write(|w| unsafe { w.bits(1) });
         write_reg!(u.ucsr1c(), UCSZ_8BIT);
         write_reg!(u.ucsr1b(), RXCIE1 | RXEN1 | TXEN1);
         Usart1 { _private: () }

@@ -37,6 +37,9 @@ fn set(timeout: u8) {
         // Timed sequence: WDCE|WDE, then the new value within four cycles.
         write_reg!(wdt.wdtcsr(), WDCE | WDE);
         write_reg!(wdt.wdtcsr(), WDE | timeout);
+        // Restart the count at the new timeout. (simavr also needs this: it
+        // keeps the old timeout's deadline after a prescaler change.)
+        avr_device::asm::wdr();
     });
 }
 

@@ -1,5 +1,6 @@
 //! An arbitrary structured message encodes, fits the compile-time bound, and
-//! decodes back to the same value.
+//! decodes back to the same value; samples also through the fast-path
+//! encoder, which must agree byte for byte.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -19,7 +20,13 @@ fuzz_target!(|input: Input| {
             let n = encode_frame(&message, &mut out).expect("fits MAX_DEVICE_FRAME_LEN");
             let mut deframer = Deframer::<DeviceMessage, MAX_DEVICE_BODY_LEN>::new();
             let back: Vec<_> = deframer.feed(&out[..n]).collect();
-            assert_eq!(back, vec![Ok(message)]);
+            assert_eq!(back, vec![Ok(message.clone())]);
+            // The firmware's sample encoder must give the same bytes.
+            if let DeviceMessage::Sample(sample) = &message {
+                let mut fast = [0u8; MAX_DEVICE_FRAME_LEN];
+                let m = encode_sample_frame(sample, &mut fast);
+                assert_eq!(&fast[..m], &out[..n]);
+            }
         }
         Input::Host(command) => {
             let mut out = [0u8; MAX_COMMAND_FRAME_LEN];
