@@ -1,0 +1,158 @@
+//! Wiring: link thread → decoding task → tactile state → controller feed.
+
+use crate::config::Config;
+use crate::control::{self, admittance::BaseAdmittance, ControlOutput, Controller, FeedSettings};
+use crate::frames::{FrameDecoder, Notice};
+use crate::geometry::WrenchMap;
+use crate::link::{Link, LinkEvent, LinkSettings, PortSpec};
+use crate::tactile::TactileState;
+use mocas_protocol::Command;
+use std::time::Duration;
+use tokio::sync::{broadcast, mpsc, watch};
+use tokio::task::JoinHandle;
+
+/// A running bridge.
+pub struct Bridge {
+    /// The latest tactile sample and health.
+    pub tactile: watch::Receiver<TactileState>,
+    /// The latest controller output.
+    pub control: watch::Receiver<ControlOutput>,
+    /// Hellos, events and compatibility notices from the device.
+    pub notices: broadcast::Sender<Notice>,
+    link: Link,
+    tasks: Vec<JoinHandle<()>>,
+}
+
+/// Encodes a command frame.
+pub fn command_frame(command: &Command) -> Vec<u8> {
+    let mut out = [0u8; mocas_protocol::MAX_COMMAND_FRAME_LEN];
+    let n = mocas_protocol::encode_frame(command, &mut out).expect("every command fits its frame");
+    out[..n].to_vec()
+}
+
+impl Bridge {
+    /// Starts the link on `port` and the tasks behind it, with the base
+    /// admittance as the controller.
+    pub fn start(config: &Config, port: PortSpec) -> Bridge {
+        let controller = Box::new(BaseAdmittance::new(config.controller.admittance.clone()));
+        Bridge::start_with(config, port, controller)
+    }
+
+    /// Starts the bridge with any controller.
+    pub fn start_with(config: &Config, port: PortSpec, controller: Box<dyn Controller>) -> Bridge {
+        let (events_tx, mut events) = mpsc::channel::<LinkEvent>(1024);
+        let link = Link::spawn(
+            LinkSettings {
+                port,
+                baud: config.link.baud,
+                heartbeat_timeout: Duration::from_millis(config.link.heartbeat_timeout_ms),
+                backoff: Duration::from_millis(config.link.backoff_ms),
+                max_backoff: Duration::from_millis(config.link.max_backoff_ms),
+            },
+            events_tx,
+        );
+        let (state_tx, tactile) = watch::channel(TactileState::default());
+        let (notices, _) = broadcast::channel(64);
+        let mut decoder = FrameDecoder::new(config.calibration.clone(), WrenchMap::new(&config.geometry));
+        let commands = link.sender();
+        let notice_tx = notices.clone();
+        let decode = tokio::spawn(async move {
+            while let Some(event) = events.recv().await {
+                match event {
+                    LinkEvent::Connected { path } => {
+                        tracing::info!("connected to {path}");
+                        decoder.reset_stream();
+                        let h = decoder.health_mut();
+                        h.link_up = true;
+                        h.connects += 1;
+                        // Whatever the board said at boot is long gone.
+                        let _ = commands.send(command_frame(&Command::RequestInfo));
+                    }
+                    LinkEvent::Disconnected { reason } => {
+                        if reason == crate::link::STOPPED {
+                            tracing::debug!("link closed");
+                        } else {
+                            tracing::warn!("link down: {reason}");
+                        }
+                        decoder.health_mut().link_up = false;
+                        decoder.health_mut().frame_rate_hz = 0.0;
+                    }
+                    LinkEvent::Bytes(bytes, at) => {
+                        let mut newest = None;
+                        decoder.feed(
+                            &bytes,
+                            at,
+                            |s| newest = Some(s),
+                            |n| {
+                                log_notice(&n);
+                                let _ = notice_tx.send(n);
+                            },
+                        );
+                        let health = decoder.health().clone();
+                        state_tx.send_modify(|state| {
+                            if newest.is_some() {
+                                state.sample = newest;
+                            }
+                            state.health = health;
+                        });
+                        continue;
+                    }
+                }
+                let health = decoder.health().clone();
+                state_tx.send_modify(|state| state.health = health);
+            }
+        });
+        let (control_tx, control) = watch::channel(ControlOutput::default());
+        let settings = FeedSettings {
+            period: Duration::from_secs_f64(1.0 / config.controller.rate_hz),
+            staleness: Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
+        };
+        let feed = tokio::spawn(control::run_feed(controller, tactile.clone(), control_tx, settings));
+        Bridge {
+            tactile,
+            control,
+            notices,
+            link,
+            tasks: vec![decode, feed],
+        }
+    }
+
+    /// Sends a command to the device.
+    pub fn send(&self, command: &Command) {
+        self.link.send(command_frame(command));
+    }
+
+    /// Stops everything.
+    pub async fn shutdown(self) {
+        let Bridge { link, tasks, .. } = self;
+        drop(link);
+        for t in tasks {
+            t.abort();
+            let _ = t.await;
+        }
+    }
+}
+
+fn log_notice(notice: &Notice) {
+    match notice {
+        Notice::Hello(info) => tracing::info!(
+            "device: protocol {}, firmware {}.{}.{}, {} electrodes, {} µs period",
+            info.protocol_version,
+            info.firmware_version.major,
+            info.firmware_version.minor,
+            info.firmware_version.patch,
+            info.electrode_count,
+            info.sample_period_us
+        ),
+        Notice::Incompatible {
+            protocol_version,
+            schema_hash,
+        } => tracing::error!(
+            "device speaks protocol {protocol_version} (schema {schema_hash:#010x}); this bridge speaks {} ({:#010x}): \
+             ignoring its samples until it is reflashed",
+            mocas_protocol::PROTOCOL_VERSION,
+            mocas_protocol::SCHEMA_HASH
+        ),
+        Notice::Event(e) => tracing::info!("device event: {e:?}"),
+    }
+}

@@ -1,0 +1,191 @@
+//! Counts to newtons, per taxel.
+//!
+//! The default is the paper's linear model for the PU foam LD30 cover
+//! (Table I: 84 raw counts at 100 N, near-linear, so 100/84 ≈ 1.19 N a
+//! count). Polynomial and piecewise-linear models fit covers that are not;
+//! `mocas calibrate` (see docs/calibration.md) produces them from rig data.
+
+use crate::tactile::TAXELS;
+use serde::{Deserialize, Serialize};
+
+/// The paper's Table I: 100 N gave 84 counts on PU foam LD30.
+pub const PAPER_GAIN_N_PER_COUNT: f64 = 100.0 / 84.0;
+
+/// A counts → newtons model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Model {
+    /// `F = gain · counts + offset`.
+    Linear {
+        /// N per count.
+        gain_n_per_count: f64,
+        /// N at zero counts.
+        #[serde(default)]
+        offset_n: f64,
+    },
+    /// `F = Σ cᵢ · countsⁱ`, c₀ first.
+    Polynomial {
+        /// Coefficients, constant term first.
+        coefficients: Vec<f64>,
+    },
+    /// Straight lines between `(counts, newtons)` points, sorted by counts;
+    /// beyond the ends the end segments continue.
+    PiecewiseLinear {
+        /// At least two points with strictly increasing counts.
+        points: Vec<[f64; 2]>,
+    },
+}
+
+impl Default for Model {
+    fn default() -> Self {
+        Model::Linear {
+            gain_n_per_count: PAPER_GAIN_N_PER_COUNT,
+            offset_n: 0.0,
+        }
+    }
+}
+
+impl Model {
+    /// Evaluates the model (no deadband or clamping).
+    pub fn eval(&self, counts: f64) -> f64 {
+        match self {
+            Model::Linear {
+                gain_n_per_count,
+                offset_n,
+            } => gain_n_per_count * counts + offset_n,
+            Model::Polynomial { coefficients } => coefficients.iter().rev().fold(0.0, |acc, c| acc * counts + c),
+            Model::PiecewiseLinear { points } => {
+                let n = points.len();
+                if n < 2 {
+                    return f64::NAN;
+                }
+                let i = points[1..n - 1].iter().take_while(|p| p[0] < counts).count();
+                let (a, b) = (points[i], points[i + 1]);
+                a[1] + (b[1] - a[1]) * (counts - a[0]) / (b[0] - a[0])
+            }
+        }
+    }
+
+    /// Checks the parameters; the message names the problem.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let finite = |name: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err((name.to_string(), format!("{v} is not a finite number")))
+            }
+        };
+        match self {
+            Model::Linear {
+                gain_n_per_count,
+                offset_n,
+            } => {
+                finite("gain_n_per_count", *gain_n_per_count)?;
+                finite("offset_n", *offset_n)
+            }
+            Model::Polynomial { coefficients } => {
+                if coefficients.is_empty() || coefficients.len() > 8 {
+                    return Err(("coefficients".into(), "needs 1 to 8 coefficients".into()));
+                }
+                for (i, c) in coefficients.iter().enumerate() {
+                    finite(&format!("coefficients[{i}]"), *c)?;
+                }
+                Ok(())
+            }
+            Model::PiecewiseLinear { points } => {
+                if points.len() < 2 {
+                    return Err(("points".into(), "needs at least two points".into()));
+                }
+                for (i, p) in points.iter().enumerate() {
+                    finite(&format!("points[{i}]"), p[0])?;
+                    finite(&format!("points[{i}]"), p[1])?;
+                }
+                if points.windows(2).any(|w| w[1][0] <= w[0][0]) {
+                    return Err(("points".into(), "counts must strictly increase".into()));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Calibration of the whole cover.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Calibration {
+    models: Vec<Model>,
+    /// Deltas with magnitude at or below this read as zero force (at-rest
+    /// noise is ±1–2 counts).
+    pub deadband_counts: f64,
+    /// Forces are clamped to `0..=max_force_n`: the cover only pushes, and a
+    /// saturated taxel must not command a huge motion.
+    pub max_force_n: f64,
+    linear: Option<[(f64, f64); TAXELS]>,
+}
+
+impl Default for Calibration {
+    fn default() -> Self {
+        Calibration::new(vec![Model::default(); TAXELS], 2.0, 150.0)
+    }
+}
+
+impl Calibration {
+    /// Per-taxel models (exactly [`TAXELS`], already validated).
+    pub fn new(models: Vec<Model>, deadband_counts: f64, max_force_n: f64) -> Self {
+        // All-linear covers take a fast path with no enum dispatch.
+        let linear = if models.len() == TAXELS && models.iter().all(|m| matches!(m, Model::Linear { .. })) {
+            let mut l = [(0.0, 0.0); TAXELS];
+            for (slot, m) in l.iter_mut().zip(&models) {
+                if let Model::Linear {
+                    gain_n_per_count,
+                    offset_n,
+                } = m
+                {
+                    *slot = (*gain_n_per_count, *offset_n);
+                }
+            }
+            Some(l)
+        } else {
+            None
+        };
+        Calibration {
+            models,
+            deadband_counts,
+            max_force_n,
+            linear,
+        }
+    }
+
+    /// The model of taxel `i` (0-based).
+    pub fn model(&self, i: usize) -> Option<&Model> {
+        self.models.get(i)
+    }
+
+    /// Forces for the deltas of one sample.
+    #[inline]
+    pub fn forces(&self, deltas: &[i16; TAXELS]) -> [f64; TAXELS] {
+        let mut out = [0.0; TAXELS];
+        let finish = |counts: f64, f: f64| {
+            if counts.abs() <= self.deadband_counts {
+                0.0
+            } else {
+                f.clamp(0.0, self.max_force_n)
+            }
+        };
+        match &self.linear {
+            Some(linear) => {
+                for ((o, d), (g, b)) in out.iter_mut().zip(deltas).zip(linear) {
+                    let c = f64::from(*d);
+                    *o = finish(c, g * c + b);
+                }
+            }
+            None => {
+                for ((o, d), m) in out.iter_mut().zip(deltas).zip(&self.models) {
+                    let c = f64::from(*d);
+                    let f = m.eval(c);
+                    *o = if f.is_finite() { finish(c, f) } else { 0.0 };
+                }
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,121 @@
+//! The controller feed: a task at a fixed rate that reads the latest
+//! tactile sample and runs a controller, with the fail-safe around it.
+//!
+//! If the newest sample is older than the staleness limit, flagged invalid,
+//! or the link is down, the output is marked stale and the base velocity
+//! command is zero. The controllers themselves (a plain base admittance
+//! here; the whole-body ones plug in the same way) only ever see fresh data.
+
+pub mod admittance;
+
+use crate::tactile::{TactileState, Wrench, TAXELS};
+use serde::Serialize;
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+
+/// What a controller gets each period.
+#[derive(Clone, Debug)]
+pub struct ControlInput {
+    /// The base wrench from the cover.
+    pub wrench: Wrench,
+    /// Per-taxel forces.
+    pub forces_n: [f64; TAXELS],
+    /// Age of the sample when the step began.
+    pub age: Duration,
+}
+
+/// What a controller commands.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ControlOutput {
+    /// Base velocity (x, y in m/s; yaw in rad/s), base frame.
+    pub base_velocity: [f64; 3],
+    /// Arm joint torques, N·m, when the controller drives the arm.
+    pub arm_torque: Option<[f64; 7]>,
+    /// The tactile input was stale or missing: the base is commanded to
+    /// stop.
+    pub stale: bool,
+    /// Control steps so far.
+    pub step: u64,
+}
+
+/// A controller the feed can run.
+pub trait Controller: Send {
+    /// A short name for logs.
+    fn name(&self) -> &'static str;
+    /// One control period with fresh tactile input.
+    fn step(&mut self, input: &ControlInput, dt: f64) -> ControlOutput;
+    /// The input went stale: stop the base and forget any motion state, so
+    /// that fresh data later starts from rest.
+    fn halt(&mut self);
+}
+
+/// Feed settings.
+#[derive(Clone, Copy, Debug)]
+pub struct FeedSettings {
+    /// Control period.
+    pub period: Duration,
+    /// Samples older than this are stale.
+    pub staleness: Duration,
+}
+
+/// One step of the fail-safe logic, separate from the timer so that it can
+/// be tested directly.
+pub fn feed_step(
+    controller: &mut dyn Controller,
+    state: &TactileState,
+    settings: &FeedSettings,
+    now: Instant,
+    step: u64,
+) -> ControlOutput {
+    let fresh = state.health.link_up
+        && !state.health.incompatible
+        && state
+            .sample
+            .as_ref()
+            .is_some_and(|s| !s.invalid && now.saturating_duration_since(s.received) <= settings.staleness);
+    let mut out = match (&state.sample, fresh) {
+        (Some(sample), true) => {
+            let input = ControlInput {
+                wrench: sample.wrench,
+                forces_n: sample.forces_n,
+                age: now.saturating_duration_since(sample.received),
+            };
+            controller.step(&input, settings.period.as_secs_f64())
+        }
+        _ => {
+            controller.halt();
+            ControlOutput {
+                stale: true,
+                ..ControlOutput::default()
+            }
+        }
+    };
+    out.step = step;
+    out
+}
+
+/// Runs `controller` every `settings.period` until `tactile` closes;
+/// publishes each output on `output`.
+pub async fn run_feed(
+    mut controller: Box<dyn Controller>,
+    tactile: watch::Receiver<TactileState>,
+    output: watch::Sender<ControlOutput>,
+    settings: FeedSettings,
+) {
+    let mut interval = tokio::time::interval(settings.period);
+    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut step = 0u64;
+    loop {
+        interval.tick().await;
+        if tactile.has_changed().is_err() {
+            break;
+        }
+        let state = tactile.borrow().clone();
+        let out = feed_step(controller.as_mut(), &state, &settings, Instant::now(), step);
+        step += 1;
+        if output.send(out).is_err() {
+            break;
+        }
+    }
+    tracing::debug!("controller {} stopped after {step} steps", controller.name());
+}

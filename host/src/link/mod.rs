@@ -1,0 +1,182 @@
+//! The serial link to the Touch Board, on a thread of its own (serialport
+//! is blocking) that feeds the tokio side through a channel.
+//!
+//! The thread opens the port, reads with a short timeout, writes queued
+//! commands, and treats a read error, end of stream or a silent heartbeat
+//! period as a disconnect: it closes the port, waits (doubling back-off),
+//! and opens again, by path (a udev symlink such as /dev/mocas-touchboard
+//! follows a renamed port) or by USB id.
+
+pub mod ports;
+
+use std::io::{ErrorKind, Read, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc;
+
+/// Which port to open.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PortSpec {
+    /// A device path (resolved again at every reconnect).
+    Path(String),
+    /// The first serial port with the Touch Board's USB vendor id.
+    TouchBoard,
+}
+
+/// Link settings.
+#[derive(Clone, Debug)]
+pub struct LinkSettings {
+    /// The port.
+    pub port: PortSpec,
+    /// Baud rate.
+    pub baud: u32,
+    /// Silence that counts as a disconnect.
+    pub heartbeat_timeout: Duration,
+    /// First reconnect delay.
+    pub backoff: Duration,
+    /// Longest reconnect delay.
+    pub max_backoff: Duration,
+}
+
+/// The disconnect reason when the link was shut down on purpose.
+pub const STOPPED: &str = "stopped";
+
+/// What the link thread reports.
+#[derive(Debug)]
+pub enum LinkEvent {
+    /// A port is open.
+    Connected {
+        /// Its path.
+        path: String,
+    },
+    /// Bytes and the time they were read.
+    Bytes(Vec<u8>, Instant),
+    /// The port was closed.
+    Disconnected {
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A running link thread.
+pub struct Link {
+    commands: std::sync::mpsc::Sender<Vec<u8>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Link {
+    /// Starts the link thread; events arrive on `events`.
+    pub fn spawn(settings: LinkSettings, events: mpsc::Sender<LinkEvent>) -> Link {
+        let (commands, command_rx) = std::sync::mpsc::channel();
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("mocas-link".into())
+            .spawn(move || run(settings, events, command_rx, flag))
+            .expect("spawn the link thread");
+        Link {
+            commands,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    /// Queues bytes for the device (sent while a port is open).
+    pub fn send(&self, bytes: Vec<u8>) {
+        let _ = self.commands.send(bytes);
+    }
+
+    /// A handle that queues bytes, for other tasks.
+    pub fn sender(&self) -> std::sync::mpsc::Sender<Vec<u8>> {
+        self.commands.clone()
+    }
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn resolve(spec: &PortSpec) -> Option<String> {
+    match spec {
+        PortSpec::Path(p) => std::path::Path::new(p).exists().then(|| p.clone()),
+        PortSpec::TouchBoard => ports::list().into_iter().find(|p| p.touch_board).map(|p| p.path),
+    }
+}
+
+fn run(
+    settings: LinkSettings,
+    events: mpsc::Sender<LinkEvent>,
+    commands: std::sync::mpsc::Receiver<Vec<u8>>,
+    stop: Arc<AtomicBool>,
+) {
+    let mut backoff = settings.backoff;
+    let mut buf = vec![0u8; 4096];
+    while !stop.load(Ordering::SeqCst) {
+        let Some(path) = resolve(&settings.port) else {
+            std::thread::sleep(backoff);
+            backoff = (backoff * 2).min(settings.max_backoff);
+            continue;
+        };
+        let port = serialport::new(&path, settings.baud)
+            .timeout(Duration::from_millis(5))
+            .open_native();
+        let mut port = match port {
+            Ok(p) => p,
+            Err(e) => {
+                tracing::debug!("open {path}: {e}");
+                std::thread::sleep(backoff);
+                backoff = (backoff * 2).min(settings.max_backoff);
+                continue;
+            }
+        };
+        // Stale commands from before the disconnect are not for this board.
+        while commands.try_recv().is_ok() {}
+        if events
+            .blocking_send(LinkEvent::Connected { path: path.clone() })
+            .is_err()
+        {
+            return;
+        }
+        let mut last_byte = Instant::now();
+        let reason = loop {
+            if stop.load(Ordering::SeqCst) {
+                break STOPPED.to_string();
+            }
+            while let Ok(bytes) = commands.try_recv() {
+                if let Err(e) = port.write_all(&bytes) {
+                    tracing::warn!("write to {path}: {e}");
+                }
+            }
+            match port.read(&mut buf) {
+                Ok(0) => break "end of stream".to_string(),
+                Ok(n) => {
+                    let now = Instant::now();
+                    last_byte = now;
+                    if events.blocking_send(LinkEvent::Bytes(buf[..n].to_vec(), now)).is_err() {
+                        return;
+                    }
+                }
+                Err(e) if e.kind() == ErrorKind::TimedOut || e.kind() == ErrorKind::WouldBlock => {
+                    if last_byte.elapsed() > settings.heartbeat_timeout {
+                        break format!("no data for {} ms", settings.heartbeat_timeout.as_millis());
+                    }
+                }
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) => break format!("read: {e}"),
+            }
+        };
+        drop(port);
+        if events.blocking_send(LinkEvent::Disconnected { reason }).is_err() {
+            return;
+        }
+        backoff = settings.backoff;
+        std::thread::sleep(backoff);
+    }
+}

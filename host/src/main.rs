@@ -1,0 +1,403 @@
+//! `mocas`: the MOCA-S tactile bridge.
+
+use clap::{Parser, Subcommand};
+use mocas_host::bridge::Bridge;
+use mocas_host::config::Config;
+use mocas_host::control::ControlOutput;
+use mocas_host::frames::Notice;
+use mocas_host::link::{ports, PortSpec};
+use mocas_host::sim::{SimOptions, SimulatedBoard};
+use mocas_host::tactile::{TactileState, TAXELS};
+use mocas_protocol::{Command, Event};
+use serde::Serialize;
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(name = "mocas", version, about = "MOCA-S tactile cover bridge")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run the bridge: read the cover, compute forces and the base wrench,
+    /// run the controller. Without --port, on a simulated Touch Board.
+    Run {
+        /// Serial port of the Touch Board ("auto": the first Touch Board).
+        #[arg(long)]
+        port: Option<String>,
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// One JSON object per line instead of the live view.
+        #[arg(long)]
+        json: bool,
+        /// Output lines per second.
+        #[arg(long, default_value_t = 10.0)]
+        rate: f64,
+    },
+    /// List serial ports, marking Touch Boards (USB vendor 0x2A6E).
+    Devices {
+        /// JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Ask the device who it is and how it is configured.
+    Info {
+        /// Serial port (default: a simulated board).
+        #[arg(long)]
+        port: Option<String>,
+    },
+    /// Capture a new baseline (the cover must be at rest).
+    Rebaseline {
+        /// Serial port (default: a simulated board).
+        #[arg(long)]
+        port: Option<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("MOCAS_LOG").unwrap_or_else(|_| "warn,mocas=info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("mocas: cannot start the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let result = runtime.block_on(async {
+        match cli.command {
+            Cmd::Run {
+                port,
+                config,
+                duration,
+                json,
+                rate,
+            } => run(port, config, duration, json, rate).await,
+            Cmd::Devices { json } => devices(json),
+            Cmd::Info { port } => info(port).await,
+            Cmd::Rebaseline { port } => rebaseline(port).await,
+        }
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("mocas: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load_config(path: Option<&PathBuf>) -> Result<Config, String> {
+    match path {
+        Some(p) => Config::load(p).map_err(|e| e.to_string()),
+        None => Ok(Config::default()),
+    }
+}
+
+/// The port to use, or a simulated board when none is given.
+fn open_target(port: Option<String>) -> Result<(PortSpec, Option<SimulatedBoard>), String> {
+    match port.as_deref() {
+        Some("auto") => Ok((PortSpec::TouchBoard, None)),
+        Some(p) => Ok((PortSpec::Path(p.to_string()), None)),
+        None => {
+            let board = SimulatedBoard::start(SimOptions::default())
+                .map_err(|e| format!("cannot start the simulated Touch Board: {e}"))?;
+            tracing::info!("simulated Touch Board on {}", board.path());
+            Ok((PortSpec::Path(board.path().to_string()), Some(board)))
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct JsonLine<'a> {
+    t_s: f64,
+    link_up: bool,
+    sequence: Option<u32>,
+    device_time_us: Option<u32>,
+    forces_n: Vec<f64>,
+    wrench: [f64; 3],
+    invalid: bool,
+    stale: bool,
+    base_velocity: [f64; 3],
+    health: &'a mocas_host::tactile::Health,
+}
+
+fn round(v: f64, places: i32) -> f64 {
+    let k = 10f64.powi(places);
+    (v * k).round() / k
+}
+
+async fn run(
+    port: Option<String>,
+    config: Option<PathBuf>,
+    duration: Option<f64>,
+    json: bool,
+    rate: f64,
+) -> Result<(), String> {
+    let mut config = load_config(config.as_ref())?;
+    let port = port.or_else(|| config.link.port.take());
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(format!("--duration {d}: must be a positive number of seconds"));
+        }
+    }
+    if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
+        return Err(format!("--rate {rate}: must be between 0 and 1000 lines a second"));
+    }
+    let (spec, _board) = open_target(port)?;
+    let bridge = Bridge::start(&config, spec);
+    let started = Instant::now();
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate));
+    let tty = !json && std::io::stdout().is_terminal();
+    let mut stdout = std::io::stdout().lock();
+    let mut drawn = 0;
+    loop {
+        tokio::select! {
+            _ = ticker.tick() => {}
+            _ = tokio::signal::ctrl_c() => break,
+        }
+        let t = started.elapsed().as_secs_f64();
+        if duration.is_some_and(|d| t >= d) {
+            break;
+        }
+        let state = bridge.tactile.borrow().clone();
+        let control = bridge.control.borrow().clone();
+        let ok = if json {
+            let line = json_line(t, &state, &control);
+            writeln!(stdout, "{line}")
+        } else {
+            let view = human_view(t, &state, &control);
+            if tty && drawn > 0 {
+                // Redraw in place.
+                let _ = write!(stdout, "\x1b[{drawn}A\x1b[J");
+            }
+            drawn = view.lines().count();
+            write!(stdout, "{view}")
+        };
+        if ok.and_then(|_| stdout.flush()).is_err() {
+            // The reader went away (a closed pipe): stop quietly.
+            break;
+        }
+    }
+    bridge.shutdown().await;
+    Ok(())
+}
+
+fn json_line(t: f64, state: &TactileState, control: &ControlOutput) -> String {
+    let sample = state.sample.as_ref();
+    let line = JsonLine {
+        t_s: round(t, 3),
+        link_up: state.health.link_up,
+        sequence: sample.map(|s| s.sequence),
+        device_time_us: sample.map(|s| s.device_time_us),
+        forces_n: sample
+            .map(|s| s.forces_n.iter().map(|f| round(*f, 2)).collect())
+            .unwrap_or_else(|| vec![0.0; TAXELS]),
+        wrench: sample
+            .map(|s| s.wrench.to_array().map(|v| round(v, 3)))
+            .unwrap_or_default(),
+        invalid: sample.is_none_or(|s| s.invalid),
+        stale: control.stale,
+        base_velocity: control.base_velocity.map(|v| round(v, 4)),
+        health: &state.health,
+    };
+    serde_json::to_string(&line).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
+}
+
+fn human_view(t: f64, state: &TactileState, control: &ControlOutput) -> String {
+    let h = &state.health;
+    let mut s = format!(
+        "t {t:7.2} s  link {}  {:6.1} frames/s  frames {}  lost {}  device-dropped {}  errors {}{}\n",
+        if h.link_up { "up  " } else { "DOWN" },
+        h.frame_rate_hz,
+        h.frames,
+        h.lost,
+        h.device_dropped,
+        h.errors.total(),
+        if h.incompatible { "  INCOMPATIBLE DEVICE" } else { "" }
+    );
+    match &state.sample {
+        None => s.push_str("no sample yet\n"),
+        Some(sample) => {
+            s.push_str("forces N ");
+            for (i, f) in sample.forces_n.iter().enumerate() {
+                s.push_str(&format!(" T{}:{:5.1}", i + 1, f));
+            }
+            s.push('\n');
+            s.push_str(&format!(
+                "wrench    Fx {:7.2} N  Fy {:7.2} N  Mz {:7.2} N·m{}\n",
+                sample.wrench.fx,
+                sample.wrench.fy,
+                sample.wrench.mz,
+                if sample.invalid { "  (invalid)" } else { "" }
+            ));
+        }
+    }
+    s.push_str(&format!(
+        "base cmd  vx {:6.3} m/s  vy {:6.3} m/s  wz {:6.3} rad/s{}\n",
+        control.base_velocity[0],
+        control.base_velocity[1],
+        control.base_velocity[2],
+        if control.stale { "  STALE: stopped" } else { "" }
+    ));
+    s
+}
+
+fn devices(json: bool) -> Result<(), String> {
+    let list = ports::list();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&list).map_err(|e| e.to_string())?);
+        return Ok(());
+    }
+    if list.is_empty() {
+        println!("no serial ports found");
+        return Ok(());
+    }
+    for p in list {
+        let ids = match (p.vid, p.pid) {
+            (Some(v), Some(d)) => format!("{v:04x}:{d:04x}"),
+            _ => "-".into(),
+        };
+        let mark = if p.bootloader {
+            "Touch Board (bootloader)"
+        } else if p.touch_board {
+            "Touch Board"
+        } else {
+            ""
+        };
+        println!(
+            "{:<24} {:<10} {:<28} {}",
+            p.path,
+            ids,
+            p.product.unwrap_or_default(),
+            mark
+        );
+    }
+    Ok(())
+}
+
+/// Waits for a notice matching `pick`, up to `timeout`.
+async fn wait_for<T>(
+    notices: &mut tokio::sync::broadcast::Receiver<Notice>,
+    timeout: Duration,
+    mut pick: impl FnMut(&Notice) -> Option<T>,
+) -> Option<T> {
+    tokio::time::timeout(timeout, async {
+        loop {
+            match notices.recv().await {
+                Ok(n) => {
+                    if let Some(v) = pick(&n) {
+                        return Some(v);
+                    }
+                }
+                Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
+                Err(_) => return None,
+            }
+        }
+    })
+    .await
+    .ok()
+    .flatten()
+}
+
+async fn info(port: Option<String>) -> Result<(), String> {
+    let config = Config::default();
+    let (spec, _board) = open_target(port)?;
+    let bridge = Bridge::start(&config, spec);
+    let mut notices = bridge.notices.subscribe();
+    bridge.send(&Command::RequestInfo);
+    let hello = wait_for(&mut notices, Duration::from_secs(3), |n| match n {
+        Notice::Hello(i) => Some(i.clone()),
+        _ => None,
+    })
+    .await;
+    bridge.shutdown().await;
+    let info = hello.ok_or("no answer from the device within 3 s")?;
+    let compatible =
+        info.protocol_version == mocas_protocol::PROTOCOL_VERSION && info.schema_hash == mocas_protocol::SCHEMA_HASH;
+    println!(
+        "protocol {} (schema {:#010x}){}",
+        info.protocol_version,
+        info.schema_hash,
+        if compatible {
+            ""
+        } else {
+            "  INCOMPATIBLE with this bridge"
+        }
+    );
+    println!(
+        "firmware {}.{}.{}",
+        info.firmware_version.major, info.firmware_version.minor, info.firmware_version.patch
+    );
+    println!(
+        "electrodes {}  sample period {} µs  filter shift {}",
+        info.electrode_count, info.sample_period_us, info.filter_shift
+    );
+    let s = info.sensor;
+    println!(
+        "MPR121: AFE1 {:#04x} AFE2 {:#04x} ECR {:#04x} (baseline tracking {}) ACCR0 {:#04x} USL {} LSL {} TL {}",
+        s.afe1,
+        s.afe2,
+        s.ecr,
+        if s.ecr & 0xC0 == 0x40 { "off" } else { "ON" },
+        s.auto_config,
+        s.usl,
+        s.lsl,
+        s.target_level
+    );
+    println!("charge current µA {:?}", s.cdc);
+    Ok(())
+}
+
+async fn rebaseline(port: Option<String>) -> Result<(), String> {
+    let config = Config::default();
+    let (spec, _board) = open_target(port)?;
+    let bridge = Bridge::start(&config, spec);
+    let mut notices = bridge.notices.subscribe();
+    // Wait for the link (the hello it asks for) before sending.
+    wait_for(&mut notices, Duration::from_secs(3), |n| {
+        matches!(n, Notice::Hello(_)).then_some(())
+    })
+    .await;
+    bridge.send(&Command::RecaptureBaseline);
+    let outcome = wait_for(&mut notices, Duration::from_secs(3), |n| match n {
+        Notice::Event(Event::BaselineCaptured { baseline, spread }) => Some(Ok((*baseline, *spread))),
+        Notice::Event(Event::BaselineNotAtRest { spread, electrode }) => {
+            eprintln!(
+                "cover moving (T{} spread {spread} counts); keep it still…",
+                electrode + 1
+            );
+            None
+        }
+        Notice::Event(Event::CommandRejected { command: 1, reason }) => Some(Err(format!("refused: {reason:?}"))),
+        _ => None,
+    })
+    .await;
+    bridge.shutdown().await;
+    match outcome {
+        Some(Ok((baseline, spread))) => {
+            println!("baseline locked (spread {spread} counts): {:?}", &baseline[..TAXELS]);
+            Ok(())
+        }
+        Some(Err(e)) => Err(e),
+        None => Err("no baseline within 3 s".into()),
+    }
+}

@@ -1,0 +1,240 @@
+//! The simulated Touch Board: the firmware's `App` with the virtual MPR121
+//! and foam taxels, ticking at its sample period in real time, writing real
+//! protocol frames into a pseudo-terminal. The bridge opens the terminal's
+//! device path like any serial port, so the code path is the one used with
+//! hardware.
+
+use super::script::TouchScript;
+use mocas_firmware::mpr121::Config;
+use mocas_firmware::sim::{SimSensor, DEFAULT_NOISE_COUNTS};
+use mocas_firmware::{Action, App, Transport};
+use mocas_protocol::ResetCause;
+use serialport::{SerialPort, TTYPort};
+use std::io::{self, Read, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// How to run the simulated board.
+#[derive(Clone, Debug)]
+pub struct SimOptions {
+    /// The touch script.
+    pub script: TouchScript,
+    /// Noise of the virtual chip, counts (standard deviation).
+    pub noise_counts: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            script: TouchScript::Demo,
+            noise_counts: DEFAULT_NOISE_COUNTS,
+            seed: 1,
+        }
+    }
+}
+
+/// Outgoing bytes the terminal did not take yet, like the firmware's
+/// transmit ring: a frame goes in whole or not at all.
+struct Outbox {
+    pending: Vec<u8>,
+}
+
+const OUTBOX_BYTES: usize = 4096;
+
+impl Transport for Outbox {
+    fn send(&mut self, frame: &[u8]) -> bool {
+        if self.pending.len() + frame.len() > OUTBOX_BYTES {
+            return false;
+        }
+        self.pending.extend_from_slice(frame);
+        true
+    }
+}
+
+/// Shared with the board thread.
+struct Control {
+    script: TouchScript,
+    /// Bytes to put on the wire as they are (garbage injection in tests).
+    inject: Vec<u8>,
+    /// The board is frozen (sends nothing) but the port stays open.
+    paused: bool,
+}
+
+/// A running simulated board.
+pub struct SimulatedBoard {
+    path: String,
+    control: Arc<Mutex<Control>>,
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+    /// Keeps the slave end open so the terminal exists while nobody reads.
+    _slave: TTYPort,
+}
+
+impl SimulatedBoard {
+    /// Creates the terminal and starts the board.
+    pub fn start(options: SimOptions) -> io::Result<SimulatedBoard> {
+        let (mut master, slave) = TTYPort::pair().map_err(io::Error::other)?;
+        let path = slave
+            .name()
+            .ok_or_else(|| io::Error::other("pseudo-terminal has no name"))?;
+        master.set_timeout(Duration::from_millis(0)).map_err(io::Error::other)?;
+        let mut reader = master.try_clone_native().map_err(io::Error::other)?;
+        reader
+            .set_timeout(Duration::from_millis(20))
+            .map_err(io::Error::other)?;
+
+        let control = Arc::new(Mutex::new(Control {
+            script: options.script.clone(),
+            inject: Vec::new(),
+            paused: false,
+        }));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (commands_tx, commands_rx) = std::sync::mpsc::channel::<Vec<u8>>();
+
+        let reader_stop = stop.clone();
+        let reader_thread = std::thread::Builder::new().name("sim-board-rx".into()).spawn(move || {
+            let mut buf = [0u8; 256];
+            while !reader_stop.load(Ordering::SeqCst) {
+                match reader.read(&mut buf) {
+                    Ok(n) if n > 0 => {
+                        let _ = commands_tx.send(buf[..n].to_vec());
+                    }
+                    Ok(_) => {}
+                    Err(e) if e.kind() == io::ErrorKind::TimedOut || e.kind() == io::ErrorKind::WouldBlock => {}
+                    // EIO while no one has the slave open: wait for a reader.
+                    Err(_) => std::thread::sleep(Duration::from_millis(20)),
+                }
+            }
+        })?;
+
+        let board_control = control.clone();
+        let board_stop = stop.clone();
+        let board_thread = std::thread::Builder::new()
+            .name("sim-board".into())
+            .spawn(move || run_board(options, master, commands_rx, board_control, board_stop))?;
+        Ok(SimulatedBoard {
+            path,
+            control,
+            stop,
+            threads: vec![board_thread, reader_thread],
+            _slave: slave,
+        })
+    }
+
+    /// The terminal's device path, for the bridge to open.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// Changes who pushes where.
+    pub fn set_script(&self, script: TouchScript) {
+        self.control.lock().expect("board control").script = script;
+    }
+
+    /// Puts raw bytes on the wire between frames.
+    pub fn inject(&self, bytes: &[u8]) {
+        self.control
+            .lock()
+            .expect("board control")
+            .inject
+            .extend_from_slice(bytes);
+    }
+
+    /// Freezes the board (a hung firmware: the port stays, data stops) or
+    /// lets it go on.
+    pub fn set_paused(&self, paused: bool) {
+        self.control.lock().expect("board control").paused = paused;
+    }
+
+    /// Stops the board and closes the terminal, as pulling the USB cable
+    /// does: readers of the device path get an error.
+    pub fn unplug(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for SimulatedBoard {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+fn run_board(
+    options: SimOptions,
+    mut master: TTYPort,
+    commands: std::sync::mpsc::Receiver<Vec<u8>>,
+    control: Arc<Mutex<Control>>,
+    stop: Arc<AtomicBool>,
+) {
+    let sensor = SimSensor::new(options.noise_counts, options.seed);
+    let mut app = App::new(sensor, Config::default(), 0);
+    let mut out = Outbox {
+        pending: Vec::with_capacity(OUTBOX_BYTES),
+    };
+    let started = Instant::now();
+    app.start(ResetCause::PowerOn, &mut out);
+    let mut next_tick_us: u64 = u64::from(app.sample_period_us());
+    while !stop.load(Ordering::SeqCst) {
+        let now_us = started.elapsed().as_micros() as u64;
+        if now_us < next_tick_us {
+            let wait = Duration::from_micros((next_tick_us - now_us).min(2000));
+            std::thread::sleep(wait);
+            continue;
+        }
+        let script_forces = {
+            let mut c = control.lock().expect("board control");
+            if c.paused {
+                drop(c);
+                next_tick_us = now_us + u64::from(app.sample_period_us());
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            }
+            let injected = std::mem::take(&mut c.inject);
+            out.pending.extend_from_slice(&injected);
+            c.script.forces(next_tick_us as f64 / 1e6)
+        };
+        {
+            let sensor = app.sensor_mut().bus_mut();
+            for (e, f) in script_forces.iter().enumerate() {
+                sensor.set_force(e, *f);
+            }
+            sensor.advance_to(next_tick_us);
+        }
+        app.tick(next_tick_us as u32, &mut out);
+        while let Ok(bytes) = commands.try_recv() {
+            match app.on_bytes(&bytes, &mut out) {
+                Action::None | Action::EnterBootloader => {}
+                Action::SetSamplePeriod(_) => {}
+            }
+        }
+        // Non-blocking write: what the terminal cannot take waits, and a
+        // full outbox makes the firmware count dropped frames.
+        if !out.pending.is_empty() {
+            match master.write(&out.pending) {
+                Ok(n) => {
+                    out.pending.drain(..n);
+                }
+                Err(e) if e.kind() == io::ErrorKind::TimedOut || e.kind() == io::ErrorKind::WouldBlock => {}
+                Err(_) => {}
+            }
+        }
+        let period = u64::from(app.sample_period_us());
+        next_tick_us += period;
+        // Starved for a long time (a loaded machine): skip ahead instead of
+        // bursting.
+        if now_us > next_tick_us + 20 * period {
+            next_tick_us = now_us + period;
+        }
+    }
+    let _ = master.flush();
+}

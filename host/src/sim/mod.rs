@@ -1,0 +1,8 @@
+//! Simulation: a Touch Board on a pseudo-terminal, driven by the real
+//! firmware logic and the virtual MPR121.
+
+pub mod board;
+pub mod script;
+
+pub use board::{SimOptions, SimulatedBoard};
+pub use script::TouchScript;

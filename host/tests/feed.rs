@@ -1,0 +1,106 @@
+//! The controller feed's fail-safe and the base admittance, with exact times.
+use mocas_host::config::AdmittanceConfig;
+use mocas_host::control::admittance::BaseAdmittance;
+use mocas_host::control::{feed_step, Controller, FeedSettings};
+use mocas_host::tactile::{Health, TactileSample, TactileState, Wrench};
+use std::time::{Duration, Instant};
+
+fn state(received: Instant, fx: f64, link_up: bool, invalid: bool) -> TactileState {
+    TactileState {
+        sample: Some(TactileSample {
+            sequence: 1,
+            device_time_us: 0,
+            received,
+            deltas: [0; 11],
+            forces_n: [0.0; 11],
+            wrench: Wrench { fx, fy: 0.0, mz: 0.0 },
+            invalid,
+            status: 0,
+        }),
+        health: Health {
+            link_up,
+            ..Health::default()
+        },
+    }
+}
+
+const SETTINGS: FeedSettings = FeedSettings {
+    period: Duration::from_millis(1),
+    staleness: Duration::from_millis(20),
+};
+
+#[test]
+fn stale_within_the_limit_plus_one_period() {
+    let mut c = BaseAdmittance::new(AdmittanceConfig::default());
+    let t0 = Instant::now();
+    let s = state(t0, -30.0, true, false);
+    // Fresh samples keep the base moving.
+    let mut out = Default::default();
+    for k in 0..20u64 {
+        out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
+    }
+    assert!(!out.stale && out.base_velocity[0] < 0.0);
+    // At exactly the limit the sample still counts…
+    let out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(20), 20);
+    assert!(!out.stale);
+    // …one period later it does not: stale, zero command, motion forgotten.
+    let out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(21), 21);
+    assert!(out.stale);
+    assert_eq!(out.base_velocity, [0.0; 3]);
+    assert_eq!(c.velocity(), [0.0; 3]);
+}
+
+#[test]
+fn link_down_invalid_or_missing_data_stops_the_base() {
+    let mut c = BaseAdmittance::new(AdmittanceConfig::default());
+    let now = Instant::now();
+    assert!(feed_step(&mut c, &state(now, -30.0, false, false), &SETTINGS, now, 0).stale);
+    assert!(feed_step(&mut c, &state(now, -30.0, true, true), &SETTINGS, now, 0).stale);
+    assert!(feed_step(&mut c, &TactileState::default(), &SETTINGS, now, 0).stale);
+    let mut incompatible = state(now, -30.0, true, false);
+    incompatible.health.incompatible = true;
+    assert!(feed_step(&mut c, &incompatible, &SETTINGS, now, 0).stale);
+}
+
+#[test]
+fn admittance_settles_at_force_over_damping() {
+    let config = AdmittanceConfig::default();
+    let mut c = BaseAdmittance::new(config.clone());
+    let input = mocas_host::control::ControlInput {
+        wrench: Wrench {
+            fx: -30.0,
+            fy: 0.0,
+            mz: 5.0,
+        },
+        forces_n: [0.0; 11],
+        age: Duration::ZERO,
+    };
+    let mut v = [0.0; 3];
+    for _ in 0..10_000 {
+        v = c.step(&input, 0.001).base_velocity;
+    }
+    assert!((v[0] - (-30.0 / config.damping[0])).abs() < 1e-6, "{v:?}");
+    assert!((v[2] - 5.0 / config.damping[2]).abs() < 1e-6, "{v:?}");
+    assert_eq!(v[1], 0.0);
+}
+
+#[test]
+fn admittance_respects_velocity_and_acceleration_limits() {
+    let config = AdmittanceConfig::default();
+    let mut c = BaseAdmittance::new(config.clone());
+    let v1 = c.integrate([10_000.0, -10_000.0, 10_000.0], 0.001);
+    for i in 0..3 {
+        assert!(
+            (v1[i].abs() - config.max_acceleration[i] * 0.001).abs() < 1e-12,
+            "{v1:?}"
+        );
+    }
+    let mut v = v1;
+    for _ in 0..5_000 {
+        v = c.integrate([10_000.0, -10_000.0, 10_000.0], 0.001);
+    }
+    assert_eq!(
+        v,
+        [config.max_velocity[0], -config.max_velocity[1], config.max_velocity[2]]
+    );
+}

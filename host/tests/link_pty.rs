@@ -1,0 +1,163 @@
+//! Real serial I/O on pseudo-terminals: the simulated board on one end, the
+//! bridge on the other.
+use mocas_host::bridge::Bridge;
+use mocas_host::config::Config;
+use mocas_host::link::PortSpec;
+use mocas_host::sim::{SimOptions, SimulatedBoard, TouchScript};
+use mocas_host::tactile::TactileState;
+use std::time::{Duration, Instant};
+
+fn board(script: TouchScript, seed: u64) -> SimulatedBoard {
+    SimulatedBoard::start(SimOptions {
+        script,
+        seed,
+        ..SimOptions::default()
+    })
+    .expect("pseudo-terminal")
+}
+
+async fn wait_until(bridge: &Bridge, limit: Duration, what: &str, mut ok: impl FnMut(&TactileState) -> bool) {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if ok(&bridge.tactile.borrow()) {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    panic!("{what} within {limit:?}; health {:?}", bridge.tactile.borrow().health);
+}
+
+fn t6_push() -> TouchScript {
+    let mut f = [0.0; 12];
+    f[5] = 40.0;
+    TouchScript::Step { at_s: 0.3, forces: f }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn steady_stream_arrives_whole() {
+    let b = board(TouchScript::Idle, 1);
+    let bridge = Bridge::start(&Config::default(), PortSpec::Path(b.path().into()));
+    wait_until(&bridge, Duration::from_secs(5), "500 frames", |s| s.health.frames > 500).await;
+    let before = bridge.tactile.borrow().health.frames;
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let h = bridge.tactile.borrow().health.clone();
+    let got = h.frames - before;
+    println!("{got} frames in 2 s, {h:?}");
+    assert!(got > 1000, "only {got} frames in 2 s");
+    assert_eq!(h.lost, 0, "frames lost on the link");
+    assert_eq!(h.errors.total(), 0, "{:?}", h.errors);
+    assert!(h.link_up);
+    assert!(!h.incompatible);
+    bridge.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn garbage_and_corrupt_frames_cost_only_themselves() {
+    let b = board(TouchScript::Idle, 2);
+    let bridge = Bridge::start(&Config::default(), PortSpec::Path(b.path().into()));
+    wait_until(&bridge, Duration::from_secs(5), "frames", |s| s.health.frames > 200).await;
+    let frames_before = bridge.tactile.borrow().health.frames;
+    for i in 0..50u8 {
+        // Noise, a delimiter-less run, and a frame with a flipped bit.
+        b.inject(&[0x00, 0x55, i, 0xAA, 0x00]);
+        b.inject(&[0x13; 90]);
+        b.inject(&[
+            0x00,
+            0x08,
+            0x01,
+            0xAC ^ 0x04,
+            0x02,
+            0xC0,
+            0x84,
+            0x3D,
+            0x20,
+            0x03,
+            0xA8,
+            0x01,
+            0x00,
+        ]);
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let h = bridge.tactile.borrow().health.clone();
+    println!("{h:?}");
+    assert!(h.errors.total() >= 100, "{:?}", h.errors);
+    assert!(h.errors.overlong >= 50, "{:?}", h.errors);
+    assert_eq!(h.lost, 0, "valid frames around the garbage were lost");
+    assert!(h.frames - frames_before > 400);
+    bridge.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn unplug_and_replug_on_a_renamed_port() {
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("mocas-touchboard");
+    let first = board(t6_push(), 3);
+    std::os::unix::fs::symlink(first.path(), &link).unwrap();
+    let config = Config::default();
+    let bridge = Bridge::start(&config, PortSpec::Path(link.to_string_lossy().into()));
+    wait_until(&bridge, Duration::from_secs(5), "a pushed T6", |s| {
+        s.sample.as_ref().is_some_and(|x| x.forces_n[5] > 20.0)
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let moving = bridge.control.borrow().clone();
+    assert!(!moving.stale);
+    assert!(
+        moving.base_velocity[0] < -0.01,
+        "a push on T6 moves the base back: {moving:?}"
+    );
+
+    // Pull the cable.
+    let unplugged = Instant::now();
+    first.unplug();
+    let mut control = bridge.control.clone();
+    let stopped_after = loop {
+        control.changed().await.unwrap();
+        let out = control.borrow().clone();
+        if out.stale {
+            assert_eq!(out.base_velocity, [0.0; 3]);
+            break unplugged.elapsed();
+        }
+        assert!(unplugged.elapsed() < Duration::from_secs(2), "never went stale");
+    };
+    println!("stale and stopped {stopped_after:?} after the unplug");
+    wait_until(&bridge, Duration::from_secs(2), "link down", |s| !s.health.link_up).await;
+
+    // Plug back in: the board comes back under another name, and the
+    // symlink (what a udev rule maintains) follows it.
+    let second = board(t6_push(), 4);
+    let tmp = dir.path().join("next");
+    std::os::unix::fs::symlink(second.path(), &tmp).unwrap();
+    std::fs::rename(&tmp, &link).unwrap();
+    wait_until(&bridge, Duration::from_secs(5), "reconnect", |s| {
+        s.health.link_up && s.health.connects >= 2
+    })
+    .await;
+    wait_until(&bridge, Duration::from_secs(5), "fresh samples", |s| {
+        s.sample
+            .as_ref()
+            .is_some_and(|x| x.forces_n[5] > 20.0 && x.received.elapsed() < Duration::from_millis(50))
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert!(!bridge.control.borrow().stale, "still stale after the replug");
+    bridge.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn silent_board_is_a_disconnect() {
+    let b = board(TouchScript::Idle, 5);
+    let bridge = Bridge::start(&Config::default(), PortSpec::Path(b.path().into()));
+    wait_until(&bridge, Duration::from_secs(5), "frames", |s| s.health.frames > 100).await;
+    b.set_paused(true);
+    // No byte for the heartbeat timeout (250 ms): down, and the base stops.
+    wait_until(&bridge, Duration::from_secs(2), "link down", |s| !s.health.link_up).await;
+    assert!(bridge.control.borrow().stale);
+    b.set_paused(false);
+    wait_until(&bridge, Duration::from_secs(5), "link back", |s| {
+        s.health.link_up && s.health.connects >= 2
+    })
+    .await;
+    bridge.shutdown().await;
+}
