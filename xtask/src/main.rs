@@ -1,5 +1,7 @@
 //! Multi-step jobs for the mocas workspace: `cargo xtask <job>`.
 //!
+//! - `setup`: install what a fresh machine lacks (Debian packages as root,
+//!   the nightly's rust-src, cargo-fuzz); `test` runs it first.
 //! - `test`: everything CI checks (format, clippy, docs, the AVR builds, all
 //!   tests, fuzz smoke runs).
 //! - `fuzz [SECONDS]`: run every fuzz target for SECONDS (default 30).
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
             seconds.and_then(fuzz)
         }
         Some("avr-check") => avr_check(),
+        Some("setup") => setup(),
         Some("firmware") => firmware().map(|elf| println!("{}", elf.display())),
         Some("hil-report") => hil_report(),
         _ => Err(usage()),
@@ -49,7 +52,7 @@ fn main() -> ExitCode {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test | firmware | hil-report | fuzz [SECONDS] | avr-check>".to_string()
+    "usage: cargo xtask <test | setup | firmware | hil-report | fuzz [SECONDS] | avr-check>".to_string()
 }
 
 fn root() -> PathBuf {
@@ -90,7 +93,100 @@ fn cargo(args: &[&str]) -> Command {
     command
 }
 
+/// Debian packages the checks need (see .ci/run for what each is for).
+const DEBIAN_PACKAGES: [&str; 11] = [
+    "gcc-avr",
+    "binutils-avr",
+    "avr-libc",
+    "libelf-dev",
+    "libclang-dev",
+    "libzstd-dev",
+    "zlib1g-dev",
+    "pkg-config",
+    "make",
+    "avrdude",
+    "tmux",
+];
+
+fn have(program: &str, arg: &str) -> bool {
+    Command::new(program)
+        .arg(arg)
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+fn on_path(program: &str) -> bool {
+    env::var_os("PATH").is_some_and(|paths| env::split_paths(&paths).any(|d| d.join(program).is_file()))
+}
+
+fn rust_src_installed() -> bool {
+    Command::new("rustup")
+        .args(["component", "list", "--installed", "--toolchain", "nightly"])
+        .output()
+        .map(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .any(|l| l.trim() == "rust-src")
+        })
+        .unwrap_or(false)
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
+}
+
+/// Installs what a fresh machine lacks: Debian packages, the nightly's
+/// rust-src, cargo-fuzz. Needs root for the packages.
+fn setup() -> Result {
+    let tools = [
+        "avr-gcc",
+        "avr-objcopy",
+        "avr-size",
+        "pkg-config",
+        "make",
+        "avrdude",
+        "tmux",
+    ];
+    let headers = ["/usr/include/libelf.h", "/usr/include/zlib.h", "/usr/include/zstd.h"];
+    let missing_debian = tools.iter().any(|t| !on_path(t)) || headers.iter().any(|h| !Path::new(h).exists());
+    if missing_debian {
+        if !is_root() {
+            return Err(format!(
+                "missing Debian packages; run as root: apt-get update && apt-get install -y {}",
+                DEBIAN_PACKAGES.join(" ")
+            ));
+        }
+        step("apt-get update", Command::new("apt-get").args(["update", "-qq"]))?;
+        step(
+            "Debian packages",
+            Command::new("apt-get")
+                .args(["install", "-y", "-qq", "--no-install-recommends"])
+                .args(DEBIAN_PACKAGES)
+                .env("DEBIAN_FRONTEND", "noninteractive"),
+        )?;
+    }
+    if !rust_src_installed() {
+        step(
+            "rust-src for the nightly",
+            Command::new("rustup").args(["component", "add", "rust-src", "--toolchain", "nightly"]),
+        )?;
+    }
+    if !have("cargo-fuzz", "--version") {
+        step(
+            "cargo-fuzz",
+            &mut cargo(&["install", "cargo-fuzz", "--locked", "--version", "0.13.2"]),
+        )?;
+    }
+    Ok(())
+}
+
 fn test_all() -> Result {
+    setup()?;
     step("fmt", &mut cargo(&["fmt", "--all", "--check"]))?;
     step(
         "fmt (fuzz workspace)",
