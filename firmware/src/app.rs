@@ -56,7 +56,7 @@ const REINIT_EVERY_TICKS: u16 = 100;
 const LINK_REPORT_INTERVAL_US: u32 = 1_000_000;
 /// Samples between reads of the status registers (over-current, touch,
 /// out-of-range); the others read only the filtered data.
-const STATUS_EVERY_TICKS: u8 = 64;
+pub const STATUS_EVERY_TICKS: u8 = 64;
 /// Events waiting for room on the transport.
 const EVENT_QUEUE: usize = 4;
 

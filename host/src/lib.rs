@@ -20,5 +20,6 @@ pub mod control;
 pub mod frames;
 pub mod geometry;
 pub mod link;
+pub mod model;
 pub mod sim;
 pub mod tactile;
