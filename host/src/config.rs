@@ -140,6 +140,7 @@ struct ConfigFile {
     controller: ControllerConfig,
     calibration: CalibrationFile,
     geometry: Option<Layout>,
+    whole_body: crate::control::whole_body::Gains,
 }
 
 /// The validated configuration.
@@ -153,6 +154,8 @@ pub struct Config {
     pub calibration: Calibration,
     /// `[geometry]`.
     pub geometry: Layout,
+    /// `[whole_body]`: gains of the whole-body controllers.
+    pub whole_body: crate::control::whole_body::Gains,
 }
 
 impl Default for Config {
@@ -282,7 +285,35 @@ impl Config {
                 }
             }
         }
+        let g = &raw.whole_body;
+        for (i, v) in g.stiffness.iter().chain(g.damping.iter().flatten()).enumerate() {
+            if !(v.is_finite() && *v >= 0.0) {
+                return Err(err(
+                    format!("whole_body.stiffness/damping[{i}]"),
+                    format!("{v} must be a finite number ≥ 0"),
+                ));
+            }
+        }
+        finite_positive("whole_body.eta_base", g.eta_base)?;
+        finite_positive("whole_body.eta_arm", g.eta_arm)?;
+        if !(g.nullspace_stiffness.is_finite() && g.nullspace_stiffness >= 0.0) {
+            return Err(err(
+                "whole_body.nullspace_stiffness".into(),
+                format!("{} must be ≥ 0", g.nullspace_stiffness),
+            ));
+        }
+        for (name, values) in [
+            ("mass", g.base.mass),
+            ("damping", g.base.damping),
+            ("max_velocity", g.base.max_velocity),
+            ("max_acceleration", g.base.max_acceleration),
+        ] {
+            for (i, v) in values.iter().enumerate() {
+                finite_positive(&format!("whole_body.base.{name}[{i}]"), *v)?;
+            }
+        }
         Ok(Config {
+            whole_body: raw.whole_body,
             link: raw.link,
             controller: raw.controller,
             calibration: Calibration::new(models, c.deadband_counts, c.max_force_n),

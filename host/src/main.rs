@@ -55,6 +55,22 @@ enum Cmd {
         #[arg(long)]
         port: Option<String>,
     },
+    /// Reproduce one of the paper's experiments in simulation: writes a CSV
+    /// and a PNG plot, prints figures per case.
+    Sim {
+        /// impedance-demo, follow-me-demo or collision.
+        #[arg(value_parser = ["impedance-demo", "follow-me-demo", "collision"])]
+        experiment: String,
+        /// Directory for the CSV and the PNG.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Configuration file (TOML); `[whole_body]` sets the gains.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Print the figures as one JSON object on the last line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Capture a new baseline (the cover must be at rest).
     Rebaseline {
         /// Serial port (default: a simulated board).
@@ -94,6 +110,12 @@ fn main() -> ExitCode {
             Cmd::Devices { json } => devices(json),
             Cmd::Info { port } => info(port).await,
             Cmd::Rebaseline { port } => rebaseline(port).await,
+            Cmd::Sim {
+                experiment,
+                config,
+                out,
+                json,
+            } => sim(&experiment, config.as_ref(), &out, json),
         }
     });
     match result {
@@ -400,4 +422,53 @@ async fn rebaseline(port: Option<String>) -> Result<(), String> {
         Some(Err(e)) => Err(e),
         None => Err("no baseline within 3 s".into()),
     }
+}
+
+fn sim(name: &str, config: Option<&PathBuf>, out: &std::path::Path, json: bool) -> Result<(), String> {
+    use mocas_host::sim::{experiments, plot};
+    let config = load_config(config)?;
+    let gains = &config.whole_body;
+    let started = Instant::now();
+    let (run, title) = match name {
+        "impedance-demo" => (
+            experiments::impedance_demo(gains),
+            "Expanded whole-body Cartesian impedance controller",
+        ),
+        "follow-me-demo" => (experiments::follow_me_demo(gains), "Expanded follow-me controller"),
+        "collision" => (experiments::collision(gains), "Unexpected collision at T1"),
+        other => return Err(format!("unknown experiment {other}")),
+    };
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let csv = out.join(format!("{name}.csv"));
+    let png = out.join(format!("{name}.png"));
+    experiments::write_csv(&csv, &run.records).map_err(|e| format!("{}: {e}", csv.display()))?;
+    plot::plot(&png, title, &run.records, name == "collision")?;
+    eprintln!(
+        "{name}: {:.1} s simulated in {:.2} s; wrote {} and {}",
+        run.records.last().map(|r| r.t).unwrap_or(0.0),
+        started.elapsed().as_secs_f64(),
+        csv.display(),
+        png.display()
+    );
+    for c in &run.cases {
+        eprintln!(
+            "  {:<44} ee max dev {:.4} m, ee shift ({:+.4}, {:+.4}) m, base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad, peak wrench ({:+.1} N, {:+.1} N, {:+.2} N·m)",
+            c.case, c.ee_max_deviation_m, c.ee_shift_m[0], c.ee_shift_m[1], c.base_shift_m[0], c.base_shift_m[1], c.base_yaw_rad, c.peak_wrench[0], c.peak_wrench[1], c.peak_wrench[2]
+        );
+    }
+    for (k, v) in &run.extra {
+        eprintln!("  {k}: {v}");
+    }
+    let mut summary = run.extra.clone();
+    summary.insert("experiment".into(), name.into());
+    summary.insert(
+        "cases".into(),
+        serde_json::to_value(&run.cases).map_err(|e| e.to_string())?,
+    );
+    summary.insert("csv".into(), csv.display().to_string().into());
+    summary.insert("png".into(), png.display().to_string().into());
+    if json {
+        println!("{}", serde_json::Value::Object(summary));
+    }
+    Ok(())
 }

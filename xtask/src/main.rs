@@ -220,8 +220,16 @@ fn test_all() -> Result {
     )?;
     avr_check()?;
     step(
+        "clippy (firmware board, avr-none)",
+        cargo(&[NIGHTLY, "clippy", "--release", "--locked", "--target-dir"])
+            .arg(target_dir().join("avr"))
+            .args(["--", "-D", "warnings"])
+            .current_dir(root().join("firmware/board")),
+    )?;
+    let elf = firmware()?;
+    step(
         "tests",
-        &mut cargo(&["test", "--workspace", "--all-targets", "--locked"]),
+        cargo(&["test", "--workspace", "--all-targets", "--locked"]).env("MOCAS_FIRMWARE_ELF", &elf),
     )?;
     step("doc tests", &mut cargo(&["test", "--workspace", "--doc", "--locked"]))?;
     fuzz(30)?;

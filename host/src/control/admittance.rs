@@ -43,6 +43,13 @@ impl BaseAdmittance {
     }
 }
 
+impl BaseAdmittance {
+    /// Forgets the motion: the base is commanded to stand still.
+    pub fn halt_motion(&mut self) {
+        self.velocity = [0.0; 3];
+    }
+}
+
 impl Controller for BaseAdmittance {
     fn name(&self) -> &'static str {
         "base-admittance"

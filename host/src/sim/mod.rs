@@ -2,7 +2,10 @@
 //! firmware logic and the virtual MPR121.
 
 pub mod board;
+pub mod experiments;
+pub mod plot;
 pub mod script;
+pub mod world;
 
 pub use board::{SimOptions, SimulatedBoard};
 pub use script::TouchScript;

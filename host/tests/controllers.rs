@@ -1,0 +1,82 @@
+//! The weighted dynamically consistent solution's identities on random
+//! states, and the controllers' basic behaviour.
+use mocas_host::control::whole_body::{ee_wrench_from_joint_torques, ee_wrench_on_base, weighted_solution};
+use mocas_host::model::panda::{Q_MAX, Q_MIN};
+use mocas_host::model::whole_body::{BodyState, BodyVector, Mount, WholeBody};
+use mocas_host::model::{ArmVector, DOF};
+use nalgebra::{Vector3, Vector6};
+use proptest::prelude::*;
+
+fn state() -> impl Strategy<Value = BodyState> {
+    (
+        prop::array::uniform7(0.05..0.95f64),
+        prop::array::uniform3(-2.0..2.0f64),
+        prop::array::uniform7(-1.0..1.0f64),
+    )
+        .prop_map(|(u, b, v)| BodyState {
+            base: Vector3::new(b[0], b[1], b[2]),
+            base_velocity: Vector3::zeros(),
+            arm: ArmVector::from_fn(|i, _| Q_MIN[i] + u[i] * (Q_MAX[i] - Q_MIN[i])),
+            arm_velocity: ArmVector::from_column_slice(&v),
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn task_force_is_realised_and_null_space_is_invisible(
+        s in state(),
+        f in prop::array::uniform6(-50.0..50.0f64),
+        t0 in prop::array::uniform10(-20.0..20.0f64),
+        eta_b in 0.2..5.0f64,
+        eta_a in 0.2..5.0f64,
+    ) {
+        let model = WholeBody::new(Mount::default(), Vector3::new(20.0, 20.0, 5.0));
+        let terms = model.terms(&s);
+        let force = Vector6::from_column_slice(&f);
+        let tau0 = BodyVector::from_column_slice(&t0);
+        let sol = weighted_solution(&terms.mass_inv, &terms.jacobian, eta_b, eta_a, &force, &tau0).unwrap();
+        // J̄ᵀ τ_c = F.
+        let realised = sol.jbar_t * sol.tau_c;
+        prop_assert!((realised - force).abs().max() < 1e-6 * (1.0 + force.abs().max()), "{realised} vs {force}");
+        // J̄ᵀ N τ₀ = 0 for any τ₀.
+        let leak = sol.jbar_t * sol.nullspace * tau0;
+        prop_assert!(leak.abs().max() < 1e-6 * (1.0 + tau0.abs().max()), "{leak}");
+        prop_assert_eq!(sol.tau_c.len(), DOF);
+    }
+
+    #[test]
+    fn ee_wrench_estimate_inverts_the_jacobian_transpose(s in state(), f in prop::array::uniform6(-30.0..30.0f64)) {
+        let model = WholeBody::new(Mount::default(), Vector3::new(20.0, 20.0, 5.0));
+        let terms = model.terms(&s);
+        // Away from singular arm poses, where no estimate can be exact.
+        let sigma = terms.arm_jacobian.svd(false, false).singular_values;
+        prop_assume!(sigma.min() > 0.05);
+        let w = Vector6::from_column_slice(&f);
+        let tau_ext = terms.arm_jacobian.transpose() * w;
+        let est = ee_wrench_from_joint_torques(&terms.arm_jacobian, &tau_ext);
+        prop_assert!((est - w).abs().max() < 1e-3 * (1.0 + w.abs().max()), "{est} vs {w}");
+    }
+}
+
+#[test]
+fn ee_wrench_maps_to_the_base_by_the_mount() {
+    // A 10 N pull along x at a TCP 0.5 m ahead of the arm base, arm base
+    // 0.2 m ahead of the base centre: pure Fx, no moment.
+    let w = ee_wrench_on_base(
+        &Vector6::new(10.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        &Vector3::new(0.5, 0.0, 0.4),
+        0.0,
+        (0.2, 0.0),
+    );
+    assert!((w - Vector3::new(10.0, 0.0, 0.0)).abs().max() < 1e-12, "{w}");
+    // Sideways 10 N at the same point: Fy and Mz = 0.7 m × 10 N.
+    let w = ee_wrench_on_base(
+        &Vector6::new(0.0, 10.0, 0.0, 0.0, 0.0, 0.0),
+        &Vector3::new(0.5, 0.0, 0.4),
+        0.0,
+        (0.2, 0.0),
+    );
+    assert!((w - Vector3::new(0.0, 10.0, 7.0)).abs().max() < 1e-12, "{w}");
+}
