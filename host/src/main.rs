@@ -42,6 +42,10 @@ enum Cmd {
         /// Output lines per second.
         #[arg(long, default_value_t = 10.0)]
         rate: f64,
+        /// The controller the cover feeds: the expanded whole-body Cartesian
+        /// impedance, the expanded follow-me, or the base admittance alone.
+        #[arg(long, default_value = "impedance", value_parser = ["impedance", "follow-me", "admittance"])]
+        controller: String,
     },
     /// List serial ports, marking Touch Boards (USB vendor 0x2A6E).
     Devices {
@@ -100,13 +104,9 @@ fn main() -> ExitCode {
     };
     let result = runtime.block_on(async {
         match cli.command {
-            Cmd::Run {
-                port,
-                config,
-                duration,
-                json,
-                rate,
-            } => run(port, config, duration, json, rate).await,
+            Cmd::Run { port, config, duration, json, rate, controller } => {
+                run(port, config, duration, json, rate, &controller).await
+            }
             Cmd::Devices { json } => devices(json),
             Cmd::Info { port } => info(port).await,
             Cmd::Rebaseline { port } => rebaseline(port).await,
@@ -159,6 +159,7 @@ struct JsonLine<'a> {
     invalid: bool,
     stale: bool,
     base_velocity: [f64; 3],
+    arm_torque: Option<[f64; 7]>,
     health: &'a mocas_host::tactile::Health,
 }
 
@@ -173,6 +174,7 @@ async fn run(
     duration: Option<f64>,
     json: bool,
     rate: f64,
+    controller: &str,
 ) -> Result<(), String> {
     let mut config = load_config(config.as_ref())?;
     let port = port.or_else(|| config.link.port.take());
@@ -185,7 +187,12 @@ async fn run(
         return Err(format!("--rate {rate}: must be between 0 and 1000 lines a second"));
     }
     let (spec, _board) = open_target(port)?;
-    let bridge = Bridge::start(&config, spec);
+    let law: Box<dyn mocas_host::control::Controller> = match controller {
+        "admittance" => Box::new(mocas_host::control::admittance::BaseAdmittance::new(config.controller.admittance.clone())),
+        "follow-me" => Box::new(mocas_host::control::robot::RobotController::new(config.whole_body.clone(), true)),
+        _ => Box::new(mocas_host::control::robot::RobotController::new(config.whole_body.clone(), false)),
+    };
+    let bridge = Bridge::start_with(&config, spec, law);
     let started = Instant::now();
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate));
     let tty = !json && std::io::stdout().is_terminal();
@@ -239,6 +246,7 @@ fn json_line(t: f64, state: &TactileState, control: &ControlOutput) -> String {
         invalid: sample.is_none_or(|s| s.invalid),
         stale: control.stale,
         base_velocity: control.base_velocity.map(|v| round(v, 4)),
+        arm_torque: control.arm_torque.map(|t| t.map(|v| round(v, 3))),
         health: &state.health,
     };
     serde_json::to_string(&line).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))

@@ -104,3 +104,25 @@ fn admittance_respects_velocity_and_acceleration_limits() {
         [config.max_velocity[0], -config.max_velocity[1], config.max_velocity[2]]
     );
 }
+
+#[test]
+fn whole_body_controller_stops_the_base_on_stale_data() {
+    use mocas_host::control::robot::RobotController;
+    use mocas_host::control::whole_body::Gains;
+    let mut c = RobotController::new(Gains::default(), false);
+    let t0 = Instant::now();
+    let s = state(t0, -40.0, true, false);
+    let mut out = Default::default();
+    for k in 0..20u64 {
+        out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
+    }
+    assert!(!out.stale && out.base_velocity[0] < 0.0, "{out:?}");
+    assert!(out.arm_torque.is_some());
+    let out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(21), 21);
+    assert!(out.stale);
+    assert_eq!(out.base_velocity, [0.0; 3]);
+    // Fresh data again starts the base from rest, not from the old speed.
+    let fresh = state(t0 + Duration::from_millis(30), -40.0, true, false);
+    let out = feed_step(&mut c, &fresh, &SETTINGS, t0 + Duration::from_millis(30), 22);
+    assert!(!out.stale && out.base_velocity[0].abs() < 0.01, "{out:?}");
+}

@@ -133,6 +133,27 @@ impl Person {
     }
 }
 
+/// Advances the robot by `dt` under `command`: the arm's forward dynamics
+/// with an external TCP wrench (`wrench_arm`, arm base frame) in four
+/// sub-steps, the robot adding its own gravity compensation to the commanded
+/// torques as the Panda does; the base tracking its velocity command
+/// exactly.
+pub fn integrate_robot(model: &WholeBody, state: &mut BodyState, command: &Command, wrench_arm: &Vector6<f64>, dt: f64) {
+    let h = dt / SUBSTEPS as f64;
+    for _ in 0..SUBSTEPS {
+        let m = model.arm.mass_matrix(&state.arm);
+        let jt_f = crate::model::kinematics::Kinematics::new(&state.arm).jacobian().transpose() * wrench_arm;
+        let bias = model.arm.coriolis(&state.arm, &state.arm_velocity);
+        let qdd = m.cholesky().map(|c| c.solve(&(command.arm_torque + jt_f - bias))).unwrap_or_else(ArmVector::zeros);
+        state.arm_velocity += qdd * h;
+        state.arm += state.arm_velocity * h;
+    }
+    let (s, c) = state.base.z.sin_cos();
+    let v = command.base_velocity;
+    state.base_velocity = Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
+    state.base += state.base_velocity * dt;
+}
+
 /// Which controller runs.
 pub enum WorldController {
     /// Expanded whole-body Cartesian impedance.
@@ -279,27 +300,7 @@ impl World {
             }
         };
 
-        // Arm: the robot adds its own gravity compensation to the command.
-        let h = DT / SUBSTEPS as f64;
-        for _ in 0..SUBSTEPS {
-            let m = self.model.arm.mass_matrix(&self.state.arm);
-            let jt_f = {
-                let kin = crate::model::kinematics::Kinematics::new(&self.state.arm);
-                kin.jacobian().transpose() * wrench_arm
-            };
-            let bias = self.model.arm.coriolis(&self.state.arm, &self.state.arm_velocity);
-            let qdd = m
-                .cholesky()
-                .map(|c| c.solve(&(command.arm_torque + jt_f - bias)))
-                .unwrap_or_else(ArmVector::zeros);
-            self.state.arm_velocity += qdd * h;
-            self.state.arm += self.state.arm_velocity * h;
-        }
-        // Base: ideal velocity tracking of the base-frame command.
-        let (s, c) = self.state.base.z.sin_cos();
-        let v = command.base_velocity;
-        self.state.base_velocity = Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
-        self.state.base += self.state.base_velocity * DT;
+        integrate_robot(&self.model, &mut self.state, &command, &wrench_arm, DT);
         self.t += DT;
         self.last = command;
 
