@@ -27,8 +27,12 @@ fn model(c: &mut Criterion) {
     let s = state();
     let qdd = ArmVector::from_element(0.2);
     c.bench_function("panda_crba", |b| b.iter(|| d.mass_matrix(black_box(&s.arm))));
-    c.bench_function("panda_rnea", |b| b.iter(|| d.rnea(black_box(&s.arm), &s.arm_velocity, &qdd)));
-    c.bench_function("panda_jacobian", |b| b.iter(|| Kinematics::new(black_box(&s.arm)).jacobian()));
+    c.bench_function("panda_rnea", |b| {
+        b.iter(|| d.rnea(black_box(&s.arm), &s.arm_velocity, &qdd))
+    });
+    c.bench_function("panda_jacobian", |b| {
+        b.iter(|| Kinematics::new(black_box(&s.arm)).jacobian())
+    });
     let wb = WholeBody::new(Mount::default(), Vector3::new(20.0, 20.0, 5.0));
     c.bench_function("whole_body_terms_10dof", |b| b.iter(|| wb.terms(black_box(&s))));
 

@@ -14,6 +14,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bridge;
+pub mod calibrate;
 pub mod calibration;
 pub mod config;
 pub mod control;

@@ -75,11 +75,68 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Fit a calibration from force-rig data (CSV `trial,taxel,force_n,counts`)
+    /// and write the TOML `mocas run --config` reads.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+    Calibrate {
+        /// Rig data.
+        #[arg(required = true)]
+        csv: Option<PathBuf>,
+        /// The model to write: linear (the paper's), polynomial or piecewise-linear.
+        #[arg(long, default_value = "linear", value_parser = ["linear", "polynomial", "piecewise-linear"])]
+        model: String,
+        /// Polynomial degree.
+        #[arg(long, default_value_t = 2)]
+        degree: usize,
+        /// Where to write the calibration TOML.
+        #[arg(long, default_value = "calibration.toml")]
+        out: PathBuf,
+        /// Where to draw the plot (like the paper's Fig. 4).
+        #[arg(long, default_value = "calibration.png")]
+        plot: PathBuf,
+        /// Print the fits as JSON on the last line.
+        #[arg(long)]
+        json: bool,
+        #[command(subcommand)]
+        action: Option<CalibrateCmd>,
+    },
     /// Capture a new baseline (the cover must be at rest).
     Rebaseline {
         /// Serial port (default: a simulated board).
         #[arg(long)]
         port: Option<String>,
+    },
+}
+
+#[derive(Subcommand)]
+enum CalibrateCmd {
+    /// Record rig data from a connected board: at each step, apply the
+    /// reference force the prompt names and press Enter.
+    Capture {
+        /// Serial port (default: a simulated board).
+        #[arg(long)]
+        port: Option<String>,
+        /// CSV to write.
+        #[arg(long, default_value = "rig.csv")]
+        out: PathBuf,
+        /// Taxel being calibrated (1..=11).
+        #[arg(long)]
+        taxel: usize,
+        /// Reference forces, N.
+        #[arg(long, value_delimiter = ',', default_value = "0,10,20,30,40,50,60,70,80,90,100")]
+        forces: Vec<f64>,
+        /// Repetitions of the force sweep.
+        #[arg(long, default_value_t = 3)]
+        trials: u32,
+    },
+    /// Write rig data made by the foam model (for trying the tool).
+    Example {
+        /// CSV to write.
+        #[arg(long, default_value = "rig.csv")]
+        out: PathBuf,
+        /// Repetitions.
+        #[arg(long, default_value_t = 3)]
+        trials: u32,
     },
 }
 
@@ -104,9 +161,14 @@ fn main() -> ExitCode {
     };
     let result = runtime.block_on(async {
         match cli.command {
-            Cmd::Run { port, config, duration, json, rate, controller } => {
-                run(port, config, duration, json, rate, &controller).await
-            }
+            Cmd::Run {
+                port,
+                config,
+                duration,
+                json,
+                rate,
+                controller,
+            } => run(port, config, duration, json, rate, &controller).await,
             Cmd::Devices { json } => devices(json),
             Cmd::Info { port } => info(port).await,
             Cmd::Rebaseline { port } => rebaseline(port).await,
@@ -116,6 +178,30 @@ fn main() -> ExitCode {
                 out,
                 json,
             } => sim(&experiment, config.as_ref(), &out, json),
+            Cmd::Calibrate {
+                csv,
+                model,
+                degree,
+                out,
+                plot,
+                json,
+                action,
+            } => match action {
+                Some(CalibrateCmd::Example { out, trials }) => {
+                    let readings = mocas_host::calibrate::foam_model_readings(trials, 5);
+                    mocas_host::calibrate::write_csv(&out, &readings).map_err(|e| format!("{}: {e}", out.display()))?;
+                    eprintln!("wrote {} readings to {}", readings.len(), out.display());
+                    Ok(())
+                }
+                Some(CalibrateCmd::Capture {
+                    port,
+                    out,
+                    taxel,
+                    forces,
+                    trials,
+                }) => capture(port, &out, taxel, &forces, trials).await,
+                None => calibrate(csv.as_deref(), &model, degree, &out, &plot, json),
+            },
         }
     });
     match result {
@@ -188,9 +274,17 @@ async fn run(
     }
     let (spec, _board) = open_target(port)?;
     let law: Box<dyn mocas_host::control::Controller> = match controller {
-        "admittance" => Box::new(mocas_host::control::admittance::BaseAdmittance::new(config.controller.admittance.clone())),
-        "follow-me" => Box::new(mocas_host::control::robot::RobotController::new(config.whole_body.clone(), true)),
-        _ => Box::new(mocas_host::control::robot::RobotController::new(config.whole_body.clone(), false)),
+        "admittance" => Box::new(mocas_host::control::admittance::BaseAdmittance::new(
+            config.controller.admittance.clone(),
+        )),
+        "follow-me" => Box::new(mocas_host::control::robot::RobotController::new(
+            config.whole_body.clone(),
+            true,
+        )),
+        _ => Box::new(mocas_host::control::robot::RobotController::new(
+            config.whole_body.clone(),
+            false,
+        )),
     };
     let bridge = Bridge::start_with(&config, spec, law);
     let started = Instant::now();
@@ -478,5 +572,107 @@ fn sim(name: &str, config: Option<&PathBuf>, out: &std::path::Path, json: bool) 
     if json {
         println!("{}", serde_json::Value::Object(summary));
     }
+    Ok(())
+}
+
+fn calibrate(
+    csv: Option<&std::path::Path>,
+    model: &str,
+    degree: usize,
+    out: &std::path::Path,
+    plot: &std::path::Path,
+    json: bool,
+) -> Result<(), String> {
+    use mocas_host::calibrate;
+    let csv = csv.ok_or("give the rig CSV (trial,taxel,force_n,counts)")?;
+    if !(1..=6).contains(&degree) {
+        return Err(format!("--degree {degree}: must be 1 to 6"));
+    }
+    let readings = calibrate::read_csv(csv).map_err(|e| e.to_string())?;
+    let fits = calibrate::fit(&readings, degree)?;
+    println!("taxel  readings  max Δs  counts/N  RMSE_Δs   N/count  RMSE lin  RMSE poly  RMSE pw   (RMSE_Δs in counts, others in N)");
+    for f in &fits {
+        println!(
+            "T{:<4} {:>9} {:>7.1} {:>9.4} {:>8.2} {:>9.4} {:>9.2} {:>10.2} {:>8.2}",
+            f.taxel,
+            f.readings,
+            f.max_counts,
+            f.counts_per_n,
+            f.rmse_counts,
+            f.gain_n_per_count,
+            f.rmse_linear_n,
+            f.rmse_polynomial_n,
+            f.rmse_piecewise_n
+        );
+    }
+    let toml = calibrate::to_toml(&fits, model, &csv.display().to_string());
+    // The file must load: check it like `mocas run` will.
+    Config::from_toml_str(&toml, out).map_err(|e| format!("the written calibration does not load: {e}"))?;
+    std::fs::write(out, toml).map_err(|e| format!("{}: {e}", out.display()))?;
+    mocas_host::sim::plot::plot_calibration(plot, &fits)?;
+    eprintln!("wrote {} ({model}) and {}", out.display(), plot.display());
+    if json {
+        println!("{}", serde_json::to_string(&fits).map_err(|e| e.to_string())?);
+    }
+    Ok(())
+}
+
+async fn capture(
+    port: Option<String>,
+    out: &std::path::Path,
+    taxel: usize,
+    forces: &[f64],
+    trials: u32,
+) -> Result<(), String> {
+    use std::io::BufRead;
+    if !(1..=TAXELS).contains(&taxel) {
+        return Err(format!("--taxel {taxel}: must be 1..={TAXELS}"));
+    }
+    if forces.iter().any(|f| !f.is_finite() || *f < 0.0) {
+        return Err("--forces: every force must be a finite number ≥ 0".into());
+    }
+    let config = Config::default();
+    let (spec, _board) = open_target(port)?;
+    let bridge = Bridge::start(&config, spec);
+    let mut notices = bridge.notices.subscribe();
+    wait_for(&mut notices, Duration::from_secs(3), |n| {
+        matches!(n, Notice::Hello(_)).then_some(())
+    })
+    .await
+    .ok_or("no answer from the device within 3 s")?;
+    let mut csv = String::from("trial,taxel,force_n,counts\n");
+    let stdin = std::io::stdin();
+    let mut lines = stdin.lock().lines();
+    for trial in 1..=trials {
+        for &force in forces {
+            eprintln!("trial {trial}: apply {force} N on T{taxel}, hold it, then press Enter");
+            match lines.next() {
+                Some(Ok(_)) => {}
+                _ => return Err("input ended before the capture did".into()),
+            }
+            // Average half a second of samples.
+            let mut sum = 0.0;
+            let mut n = 0;
+            let mut last = None;
+            let until = Instant::now() + Duration::from_millis(500);
+            while Instant::now() < until {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+                if let Some(s) = bridge.tactile.borrow().sample.as_ref() {
+                    if last != Some(s.sequence) && !s.invalid {
+                        sum += f64::from(s.deltas[taxel - 1]);
+                        n += 1;
+                        last = Some(s.sequence);
+                    }
+                }
+            }
+            if n == 0 {
+                return Err("no valid samples from the device".into());
+            }
+            csv.push_str(&format!("{trial},{taxel},{force},{:.2}\n", sum / n as f64));
+        }
+    }
+    bridge.shutdown().await;
+    std::fs::write(out, csv).map_err(|e| format!("{}: {e}", out.display()))?;
+    eprintln!("wrote {}", out.display());
     Ok(())
 }

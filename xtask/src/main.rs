@@ -94,7 +94,7 @@ fn cargo(args: &[&str]) -> Command {
 }
 
 /// Debian packages the checks need (see .ci/run for what each is for).
-const DEBIAN_PACKAGES: [&str; 11] = [
+const DEBIAN_PACKAGES: [&str; 12] = [
     "gcc-avr",
     "binutils-avr",
     "avr-libc",
@@ -106,6 +106,7 @@ const DEBIAN_PACKAGES: [&str; 11] = [
     "make",
     "avrdude",
     "tmux",
+    "fonts-dejavu-core",
 ];
 
 fn have(program: &str, arg: &str) -> bool {
@@ -152,7 +153,12 @@ fn setup() -> Result {
         "avrdude",
         "tmux",
     ];
-    let headers = ["/usr/include/libelf.h", "/usr/include/zlib.h", "/usr/include/zstd.h"];
+    let headers = [
+        "/usr/include/libelf.h",
+        "/usr/include/zlib.h",
+        "/usr/include/zstd.h",
+        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    ];
     let missing_debian = tools.iter().any(|t| !on_path(t)) || headers.iter().any(|h| !Path::new(h).exists());
     if missing_debian {
         if !is_root() {

@@ -37,9 +37,17 @@ impl RobotController {
             arm_velocity: ArmVector::zeros(),
         };
         let law = if follow_me {
-            Law::FollowMe(FollowMe::new(gains, Target::at(&Kinematics::new(&state.arm).tcp), state.arm))
+            Law::FollowMe(FollowMe::new(
+                gains,
+                Target::at(&Kinematics::new(&state.arm).tcp),
+                state.arm,
+            ))
         } else {
-            Law::Impedance(CartesianImpedance::new(gains, Target::at(&model.tcp(&state)), state.arm))
+            Law::Impedance(CartesianImpedance::new(
+                gains,
+                Target::at(&model.tcp(&state)),
+                state.arm,
+            ))
         };
         RobotController { model, state, law }
     }
@@ -55,7 +63,14 @@ impl RobotController {
             Law::Impedance(c) => c.step(&self.state, &terms, wrench, dt),
             Law::FollowMe(c) => {
                 let m = self.model.mount;
-                c.step(&self.state, &terms, wrench, &ArmVector::zeros(), (m.x_m, m.y_m, m.yaw_rad), dt)
+                c.step(
+                    &self.state,
+                    &terms,
+                    wrench,
+                    &ArmVector::zeros(),
+                    (m.x_m, m.y_m, m.yaw_rad),
+                    dt,
+                )
             }
         };
         integrate_robot(&self.model, &mut self.state, &command, &Vector6::zeros(), dt);

@@ -162,3 +162,67 @@ pub fn plot(path: &Path, title: &str, records: &[Record], with_person: bool) -> 
     panel(&areas[4], records, "taxel forces", "N", taxels)?;
     root.present().map_err(|e| e.to_string())
 }
+
+/// A plot like the paper's Fig. 4: raw counts against the reference force
+/// per taxel, the band of repeated trials, and the linear fit.
+pub fn plot_calibration(path: &Path, fits: &[crate::calibrate::TaxelFit]) -> Result<(), String> {
+    register_font()?;
+    let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let max_f = fits.iter().map(|f| f.max_force_n).fold(1.0, f64::max);
+    let max_c = fits
+        .iter()
+        .flat_map(|f| f.levels.iter().map(|l| l[3]))
+        .fold(1.0, f64::max);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Taxel calibration: raw counts against reference force",
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..max_f * 1.05, -2.0..max_c * 1.1)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("force [N]")
+        .y_desc("Δs [counts]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (k, f) in fits.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()];
+        // The band: min..max over trials at each force level.
+        let mut band: Vec<(f64, f64)> = f.levels.iter().map(|l| (l[0], l[3])).collect();
+        band.extend(f.levels.iter().rev().map(|l| (l[0], l[2])));
+        chart
+            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.2))))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(f.levels.iter().map(|l| Circle::new((l[0], l[1]), 3, color.filled())))
+            .map_err(|e| e.to_string())?;
+        let fit = [(0.0, f.offset_n), (max_f, max_f)].map(|(x, _)| x);
+        chart
+            .draw_series(LineSeries::new(
+                fit.iter()
+                    .map(|&force| (force, (force - f.offset_n) / f.gain_n_per_count)),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!(
+                "T{}: {:.3} N/count, RMSE {:.2} counts",
+                f.taxel, f.gain_n_per_count, f.rmse_counts
+            ))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}

@@ -138,13 +138,25 @@ impl Person {
 /// sub-steps, the robot adding its own gravity compensation to the commanded
 /// torques as the Panda does; the base tracking its velocity command
 /// exactly.
-pub fn integrate_robot(model: &WholeBody, state: &mut BodyState, command: &Command, wrench_arm: &Vector6<f64>, dt: f64) {
+pub fn integrate_robot(
+    model: &WholeBody,
+    state: &mut BodyState,
+    command: &Command,
+    wrench_arm: &Vector6<f64>,
+    dt: f64,
+) {
     let h = dt / SUBSTEPS as f64;
     for _ in 0..SUBSTEPS {
         let m = model.arm.mass_matrix(&state.arm);
-        let jt_f = crate::model::kinematics::Kinematics::new(&state.arm).jacobian().transpose() * wrench_arm;
+        let jt_f = crate::model::kinematics::Kinematics::new(&state.arm)
+            .jacobian()
+            .transpose()
+            * wrench_arm;
         let bias = model.arm.coriolis(&state.arm, &state.arm_velocity);
-        let qdd = m.cholesky().map(|c| c.solve(&(command.arm_torque + jt_f - bias))).unwrap_or_else(ArmVector::zeros);
+        let qdd = m
+            .cholesky()
+            .map(|c| c.solve(&(command.arm_torque + jt_f - bias)))
+            .unwrap_or_else(ArmVector::zeros);
         state.arm_velocity += qdd * h;
         state.arm += state.arm_velocity * h;
     }

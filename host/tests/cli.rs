@@ -1,0 +1,132 @@
+//! The `mocas` command as a user runs it.
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn mocas() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_mocas"))
+}
+
+#[test]
+fn run_prints_json_lines_that_follow_the_touch_script() {
+    let out = mocas()
+        .args(["run", "--duration", "3.5", "--json", "--rate", "20"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.len() >= 60, "{} lines", lines.len());
+    // The demo script pushes T1 around 1.25 s and T6 around 3.25 s.
+    let t1 = lines
+        .iter()
+        .map(|l| l["forces_n"][0].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    let t6 = lines
+        .iter()
+        .map(|l| l["forces_n"][5].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    assert!(t1 > 25.0 && t6 > 25.0, "T1 peak {t1} N, T6 peak {t6} N");
+    let last = lines.last().unwrap();
+    assert_eq!(last["link_up"], true);
+    assert!(last["health"]["frame_rate_hz"].as_f64().unwrap() > 500.0);
+    assert!(
+        last["arm_torque"].is_array(),
+        "the whole-body controller runs by default"
+    );
+}
+
+#[test]
+fn bad_config_stops_with_file_key_and_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, "[controller]\nstaleness_ms = nan\n").unwrap();
+    let out = mocas()
+        .args(["run", "--duration", "1", "--config"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.toml: controller.staleness_ms: NaN"), "{err}");
+}
+
+#[test]
+fn sim_collision_json_reports_a_soft_contact() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = mocas()
+        .args(["sim", "collision", "--json", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let last = String::from_utf8_lossy(&out.stdout).lines().last().unwrap().to_string();
+    let v: serde_json::Value = serde_json::from_str(&last).unwrap();
+    assert!(v["peak_force_n"].as_f64().unwrap() < 25.0, "{v}");
+    assert!(v["max_tracking_error_m"].as_f64().unwrap() < 0.03, "{v}");
+    assert!(dir.path().join("collision.png").metadata().unwrap().len() > 10_000);
+    assert!(
+        std::fs::read_to_string(dir.path().join("collision.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            > 800
+    );
+}
+
+#[test]
+fn calibrate_example_fit_and_capture() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = dir.path().join("rig.csv");
+    let cal = dir.path().join("cal.toml");
+    let png = dir.path().join("cal.png");
+    assert!(mocas()
+        .args(["calibrate", "example", "--out"])
+        .arg(&rig)
+        .status()
+        .unwrap()
+        .success());
+    let out = mocas()
+        .arg("calibrate")
+        .arg(&rig)
+        .arg("--out")
+        .arg(&cal)
+        .arg("--plot")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(table.lines().filter(|l| l.starts_with('T')).count(), 11, "{table}");
+    // The written file is a configuration `mocas run` accepts.
+    mocas_host::config::Config::load(&cal).unwrap();
+    assert!(png.metadata().unwrap().len() > 10_000);
+
+    // Capture from the simulated board, answering the prompts.
+    let captured = dir.path().join("captured.csv");
+    let mut child = mocas()
+        .args([
+            "calibrate",
+            "capture",
+            "--taxel",
+            "6",
+            "--forces",
+            "0,20,40",
+            "--trials",
+            "2",
+            "--out",
+        ])
+        .arg(&captured)
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(b"\n\n\n\n\n\n").unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&captured).unwrap();
+    let rows = mocas_host::calibrate::parse_csv(&text, "captured.csv").unwrap();
+    assert_eq!(rows.len(), 6);
+    assert!(rows.iter().all(|r| r.taxel == 6));
+}
