@@ -5,8 +5,10 @@ use crate::control::{self, admittance::BaseAdmittance, ControlOutput, Controller
 use crate::frames::{FrameDecoder, Notice};
 use crate::geometry::WrenchMap;
 use crate::link::{Link, LinkEvent, LinkSettings, PortSpec};
+use crate::output::record::{now_ns, Recorder};
 use crate::tactile::TactileState;
 use mocas_protocol::Command;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{broadcast, mpsc, watch};
 use tokio::task::JoinHandle;
@@ -21,6 +23,7 @@ pub struct Bridge {
     pub notices: broadcast::Sender<Notice>,
     link: Link,
     tasks: Vec<JoinHandle<()>>,
+    recorder: Arc<Mutex<Option<Recorder>>>,
 }
 
 /// Encodes a command frame.
@@ -40,6 +43,18 @@ impl Bridge {
 
     /// Starts the bridge with any controller.
     pub fn start_with(config: &Config, port: PortSpec, controller: Box<dyn Controller>) -> Bridge {
+        Bridge::start_recording(config, port, controller, None)
+    }
+
+    /// Starts the bridge with any controller, recording to `recorder`.
+    pub fn start_recording(
+        config: &Config,
+        port: PortSpec,
+        controller: Box<dyn Controller>,
+        recorder: Option<Recorder>,
+    ) -> Bridge {
+        let recorder = Arc::new(Mutex::new(recorder));
+        let record = recorder.clone();
         let (events_tx, mut events) = mpsc::channel::<LinkEvent>(1024);
         let link = Link::spawn(
             LinkSettings {
@@ -57,6 +72,7 @@ impl Bridge {
         let commands = link.sender();
         let notice_tx = notices.clone();
         let decode = tokio::spawn(async move {
+            let mut last_health_s = 0;
             while let Some(event) = events.recv().await {
                 match event {
                     LinkEvent::Connected { path } => {
@@ -78,17 +94,35 @@ impl Bridge {
                         decoder.health_mut().frame_rate_hz = 0.0;
                     }
                     LinkEvent::Bytes(bytes, at) => {
-                        let mut newest = None;
+                        let mut samples = Vec::new();
                         decoder.feed(
                             &bytes,
                             at,
-                            |s| newest = Some(s),
+                            |s| samples.push(s),
                             |n| {
                                 log_notice(&n);
                                 let _ = notice_tx.send(n);
                             },
                         );
                         let health = decoder.health().clone();
+                        if let Ok(mut guard) = record.lock() {
+                            if let Some(r) = guard.as_mut() {
+                                let t = now_ns();
+                                let mut ok = r.raw(t, &bytes).is_ok();
+                                for s in &samples {
+                                    ok &= r.sample(t, s).is_ok();
+                                }
+                                if t / 1_000_000_000 != last_health_s {
+                                    last_health_s = t / 1_000_000_000;
+                                    ok &= r.health(t, &health).is_ok();
+                                }
+                                if !ok {
+                                    tracing::error!("recording failed; stopping it");
+                                    *guard = None;
+                                }
+                            }
+                        }
+                        let newest = samples.pop();
                         state_tx.send_modify(|state| {
                             if newest.is_some() {
                                 state.sample = newest;
@@ -108,12 +142,35 @@ impl Bridge {
             staleness: Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
         };
         let feed = tokio::spawn(control::run_feed(controller, tactile.clone(), control_tx, settings));
+        let mut tasks = vec![decode, feed];
+        if recorder.lock().map(|g| g.is_some()).unwrap_or(false) {
+            let mut rx = control.clone();
+            let record = recorder.clone();
+            tasks.push(tokio::spawn(async move {
+                let mut tick = tokio::time::interval(Duration::from_millis(10));
+                loop {
+                    tick.tick().await;
+                    if rx.has_changed().is_err() {
+                        break;
+                    }
+                    let out = rx.borrow_and_update().clone();
+                    if let Ok(mut guard) = record.lock() {
+                        if let Some(r) = guard.as_mut() {
+                            if r.control(now_ns(), &out).is_err() {
+                                *guard = None;
+                            }
+                        }
+                    }
+                }
+            }));
+        }
         Bridge {
             tactile,
             control,
             notices,
             link,
-            tasks: vec![decode, feed],
+            tasks,
+            recorder,
         }
     }
 
@@ -124,11 +181,19 @@ impl Bridge {
 
     /// Stops everything.
     pub async fn shutdown(self) {
-        let Bridge { link, tasks, .. } = self;
+        let Bridge {
+            link, tasks, recorder, ..
+        } = self;
         drop(link);
         for t in tasks {
             t.abort();
             let _ = t.await;
+        }
+        let taken = recorder.lock().ok().and_then(|mut g| g.take());
+        if let Some(r) = taken {
+            if let Err(e) = r.finish() {
+                tracing::error!("recording: {e}");
+            }
         }
     }
 }

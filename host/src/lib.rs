@@ -22,5 +22,6 @@ pub mod frames;
 pub mod geometry;
 pub mod link;
 pub mod model;
+pub mod output;
 pub mod sim;
 pub mod tactile;

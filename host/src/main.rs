@@ -46,6 +46,37 @@ enum Cmd {
         /// impedance, the expanded follow-me, or the base admittance alone.
         #[arg(long, default_value = "impedance", value_parser = ["impedance", "follow-me", "admittance"])]
         controller: String,
+        /// Record to this MCAP file.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
+    /// Record the cover to an MCAP file (the bridge without the live view).
+    Record {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Serial port (default: a simulated board).
+        #[arg(long)]
+        port: Option<String>,
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Stop after this many seconds (default: Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Feed a recording back through calibration, wrench and controller.
+    Replay {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Configuration file (TOML) — use the recording's to reproduce it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The controller to run.
+        #[arg(long, default_value = "impedance", value_parser = ["impedance", "follow-me", "admittance"])]
+        controller: String,
+        /// Print one JSON object per replayed sample, and the report last.
+        #[arg(long)]
+        json: bool,
     },
     /// List serial ports, marking Touch Boards (USB vendor 0x2A6E).
     Devices {
@@ -168,7 +199,20 @@ fn main() -> ExitCode {
                 json,
                 rate,
                 controller,
-            } => run(port, config, duration, json, rate, &controller).await,
+                record,
+            } => run(port, config, duration, json, rate, &controller, record).await,
+            Cmd::Record {
+                file,
+                port,
+                config,
+                duration,
+            } => record(port, config, duration, file).await,
+            Cmd::Replay {
+                file,
+                config,
+                controller,
+                json,
+            } => replay(&file, config.as_ref(), &controller, json),
             Cmd::Devices { json } => devices(json),
             Cmd::Info { port } => info(port).await,
             Cmd::Rebaseline { port } => rebaseline(port).await,
@@ -261,6 +305,7 @@ async fn run(
     json: bool,
     rate: f64,
     controller: &str,
+    record: Option<PathBuf>,
 ) -> Result<(), String> {
     let mut config = load_config(config.as_ref())?;
     let port = port.or_else(|| config.link.port.take());
@@ -272,21 +317,13 @@ async fn run(
     if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
         return Err(format!("--rate {rate}: must be between 0 and 1000 lines a second"));
     }
-    let (spec, _board) = open_target(port)?;
-    let law: Box<dyn mocas_host::control::Controller> = match controller {
-        "admittance" => Box::new(mocas_host::control::admittance::BaseAdmittance::new(
-            config.controller.admittance.clone(),
-        )),
-        "follow-me" => Box::new(mocas_host::control::robot::RobotController::new(
-            config.whole_body.clone(),
-            true,
-        )),
-        _ => Box::new(mocas_host::control::robot::RobotController::new(
-            config.whole_body.clone(),
-            false,
-        )),
+    let recorder = match &record {
+        Some(path) => Some(mocas_host::output::record::Recorder::create(path)?),
+        None => None,
     };
-    let bridge = Bridge::start_with(&config, spec, law);
+    let (spec, _board) = open_target(port)?;
+    let law = make_controller(controller, &config);
+    let bridge = Bridge::start_recording(&config, spec, law, recorder);
     let started = Instant::now();
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate));
     let tty = !json && std::io::stdout().is_terminal();
@@ -674,5 +711,99 @@ async fn capture(
     bridge.shutdown().await;
     std::fs::write(out, csv).map_err(|e| format!("{}: {e}", out.display()))?;
     eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+fn make_controller(name: &str, config: &Config) -> Box<dyn mocas_host::control::Controller> {
+    match name {
+        "admittance" => Box::new(mocas_host::control::admittance::BaseAdmittance::new(
+            config.controller.admittance.clone(),
+        )),
+        "follow-me" => Box::new(mocas_host::control::robot::RobotController::new(
+            config.whole_body.clone(),
+            true,
+        )),
+        _ => Box::new(mocas_host::control::robot::RobotController::new(
+            config.whole_body.clone(),
+            false,
+        )),
+    }
+}
+
+fn replay(file: &std::path::Path, config: Option<&PathBuf>, controller: &str, json: bool) -> Result<(), String> {
+    use mocas_host::output::record;
+    let config = load_config(config)?;
+    let recording = record::read(file)?;
+    let mut law = make_controller(controller, &config);
+    let (samples, report) = record::replay(&recording, &config, law.as_mut());
+    if json {
+        let mut out = std::io::stdout().lock();
+        for s in &samples {
+            let line = serde_json::json!({
+                "sequence": s.sequence,
+                "device_time_us": s.device_time_us,
+                "forces_n": s.forces_n,
+                "wrench": s.wrench.to_array(),
+                "invalid": s.invalid,
+            });
+            if writeln!(out, "{line}").is_err() {
+                return Ok(());
+            }
+        }
+        let _ = writeln!(out, "{}", serde_json::to_string(&report).map_err(|e| e.to_string())?);
+    }
+    eprintln!(
+        "{}: {} samples replayed; {} recorded wrenches compared, {} differ (largest difference {:.3e}); \
+         {} controller steps, largest base speed {:.3} m/s; topics {:?}",
+        file.display(),
+        report.samples,
+        report.compared,
+        report.mismatches,
+        report.max_difference,
+        report.control_steps,
+        report.max_base_speed,
+        recording.counts
+    );
+    if report.mismatches > 0 {
+        return Err(format!(
+            "{} replayed wrenches differ from the recording (was it made with another configuration?)",
+            report.mismatches
+        ));
+    }
+    Ok(())
+}
+
+/// `mocas record`: the bridge with the default controller, no view.
+async fn record(
+    port: Option<String>,
+    config: Option<PathBuf>,
+    duration: Option<f64>,
+    file: PathBuf,
+) -> Result<(), String> {
+    let mut config = load_config(config.as_ref())?;
+    let port = port.or_else(|| config.link.port.take());
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(format!("--duration {d}: must be a positive number of seconds"));
+        }
+    }
+    let recorder = mocas_host::output::record::Recorder::create(&file)?;
+    let (spec, _board) = open_target(port)?;
+    let law = make_controller("impedance", &config);
+    let bridge = Bridge::start_recording(&config, spec, law, Some(recorder));
+    eprintln!("recording to {} (Ctrl-C stops)", file.display());
+    let stop = async {
+        match duration {
+            Some(d) => tokio::time::sleep(Duration::from_secs_f64(d)).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::select! {
+        _ = stop => {}
+        _ = tokio::signal::ctrl_c() => {}
+    }
+    let frames = bridge.tactile.borrow().health.frames;
+    bridge.shutdown().await;
+    eprintln!("{}: {frames} frames", file.display());
     Ok(())
 }
