@@ -78,6 +78,19 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// A live view of the cover in the terminal (works over SSH). Without
+    /// --port, on a simulated Touch Board.
+    Monitor {
+        /// Serial port of the Touch Board ("auto": the first Touch Board).
+        #[arg(long)]
+        port: Option<String>,
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Stop after this many seconds (default: q or Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
     /// List serial ports, marking Touch Boards (USB vendor 0x2A6E).
     Devices {
         /// JSON instead of a table.
@@ -214,6 +227,7 @@ fn main() -> ExitCode {
                 json,
             } => replay(&file, config.as_ref(), &controller, json),
             Cmd::Devices { json } => devices(json),
+            Cmd::Monitor { port, config, duration } => monitor(port, config, duration).await,
             Cmd::Info { port } => info(port).await,
             Cmd::Rebaseline { port } => rebaseline(port).await,
             Cmd::Sim {
@@ -806,4 +820,51 @@ async fn record(
     bridge.shutdown().await;
     eprintln!("{}: {frames} frames", file.display());
     Ok(())
+}
+
+async fn monitor(port: Option<String>, config: Option<PathBuf>, duration: Option<f64>) -> Result<(), String> {
+    use mocas_host::output::monitor;
+    use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
+    let mut config = load_config(config.as_ref())?;
+    let port = port.or_else(|| config.link.port.take());
+    let (spec, _board) = open_target(port)?;
+    let law = make_controller("impedance", &config);
+    let bridge = Bridge::start_recording(&config, spec, law, None);
+    let tactile = bridge.tactile.clone();
+    let control = bridge.control.clone();
+    let layout = config.geometry.clone();
+    let ui = tokio::task::spawn_blocking(move || -> Result<(), String> {
+        let mut terminal = ratatui::try_init().map_err(|e| format!("cannot open the terminal: {e}"))?;
+        let started = Instant::now();
+        let result = loop {
+            let state = tactile.borrow().clone();
+            let out = control.borrow().clone();
+            if let Err(e) = terminal.draw(|f| monitor::draw(f, &layout, &state, &out)) {
+                break Err(e.to_string());
+            }
+            if duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+                break Ok(());
+            }
+            match event::poll(Duration::from_millis(50)) {
+                Ok(true) => match event::read() {
+                    Ok(Event::Key(k))
+                        if k.code == KeyCode::Char('q')
+                            || k.code == KeyCode::Esc
+                            || (k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL)) =>
+                    {
+                        break Ok(())
+                    }
+                    Ok(_) => {}
+                    Err(e) => break Err(e.to_string()),
+                },
+                Ok(false) => {}
+                Err(e) => break Err(e.to_string()),
+            }
+        };
+        ratatui::restore();
+        result
+    });
+    let result = ui.await.map_err(|e| e.to_string())?;
+    bridge.shutdown().await;
+    result
 }

@@ -1,3 +1,4 @@
 //! Where the bridge's data goes besides the controller: recordings.
 
+pub mod monitor;
 pub mod record;

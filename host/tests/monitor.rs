@@ -1,0 +1,119 @@
+//! The live view: rendered through ratatui's test backend, and once in a
+//! real terminal under tmux.
+use mocas_host::control::ControlOutput;
+use mocas_host::geometry::Layout;
+use mocas_host::output::monitor::{draw, force_colour};
+use mocas_host::tactile::{Health, TactileSample, TactileState, Wrench};
+use ratatui::backend::TestBackend;
+use ratatui::Terminal;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn screen(state: &TactileState, control: &ControlOutput) -> String {
+    let mut terminal = Terminal::new(TestBackend::new(120, 36)).unwrap();
+    terminal.draw(|f| draw(f, &Layout::default(), state, control)).unwrap();
+    let buffer = terminal.backend().buffer().clone();
+    let mut text = String::new();
+    for y in 0..buffer.area.height {
+        for x in 0..buffer.area.width {
+            text.push_str(buffer[(x, y)].symbol());
+        }
+        text.push('\n');
+    }
+    text
+}
+
+fn pushed_t6() -> TactileState {
+    let mut forces = [0.0; 11];
+    forces[5] = 40.0;
+    TactileState {
+        sample: Some(TactileSample {
+            sequence: 1234,
+            device_time_us: 1_234_000,
+            received: Instant::now(),
+            deltas: [0; 11],
+            forces_n: forces,
+            wrench: Wrench {
+                fx: -40.0,
+                fy: 0.0,
+                mz: 0.0,
+            },
+            invalid: false,
+            status: 0,
+        }),
+        health: Health {
+            link_up: true,
+            frames: 1234,
+            frame_rate_hz: 999.8,
+            ..Health::default()
+        },
+    }
+}
+
+#[test]
+fn shows_every_taxel_the_wrench_and_the_health() {
+    let text = screen(&pushed_t6(), &ControlOutput::default());
+    for name in [
+        "T1 ", "T2 ", "T3 ", "T4 ", "T5 ", "T6 ", "T7 ", "T8 ", "T9 ", "T10", "T11",
+    ] {
+        assert!(text.contains(name), "{name} missing:\n{text}");
+    }
+    assert!(text.contains("T6 40.0N"), "{text}");
+    assert!(text.contains("Fx  -40.00 N"), "{text}");
+    assert!(text.contains("frames/s    1000"), "{text}");
+    assert!(text.contains("link        up"), "{text}");
+    assert!(!text.contains("STALE"));
+}
+
+#[test]
+fn shows_a_stale_feed_and_a_dead_link() {
+    let mut state = pushed_t6();
+    state.health.link_up = false;
+    let text = screen(
+        &state,
+        &ControlOutput {
+            stale: true,
+            ..ControlOutput::default()
+        },
+    );
+    assert!(text.contains("DOWN"), "{text}");
+    assert!(text.contains("STALE: base stopped"), "{text}");
+}
+
+#[test]
+fn colours_follow_the_force() {
+    assert_eq!(force_colour(0.0), ratatui::style::Color::DarkGray);
+    assert_eq!(force_colour(60.0), ratatui::style::Color::Rgb(255, 0, 0));
+    assert_eq!(force_colour(30.0), ratatui::style::Color::Rgb(255, 255, 0));
+}
+
+#[test]
+fn runs_in_a_real_terminal_under_tmux() {
+    let tmux = |args: &[&str]| {
+        Command::new("tmux")
+            .args(args)
+            .output()
+            .expect("tmux must be installed (Debian: tmux)")
+    };
+    let session = format!("mocas-monitor-{}", std::process::id());
+    let command = format!("{} monitor --duration 6 2>/dev/null", env!("CARGO_BIN_EXE_mocas"));
+    let out = tmux(&["new-session", "-d", "-s", &session, "-x", "120", "-y", "36", &command]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut screen = String::new();
+    while Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(500));
+        screen = String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", &session]).stdout).into_owned();
+        if screen.contains("frames/s    1000") || screen.contains("frames/s    999") {
+            break;
+        }
+    }
+    let _ = tmux(&["kill-session", "-t", &session]);
+    assert!(screen.contains("MOCA-S cover"), "{screen}");
+    assert!(screen.contains("T6 ") && screen.contains("T11"), "{screen}");
+    assert!(screen.contains("link        up"), "{screen}");
+    assert!(
+        screen.contains("frames/s    1000") || screen.contains("frames/s    999"),
+        "{screen}"
+    );
+}
