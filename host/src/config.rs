@@ -141,6 +141,8 @@ struct ConfigFile {
     calibration: CalibrationFile,
     geometry: Option<Layout>,
     whole_body: crate::control::whole_body::Gains,
+    #[cfg(feature = "ros2")]
+    ros2: crate::output::ros2::Ros2Config,
 }
 
 /// The validated configuration.
@@ -156,6 +158,9 @@ pub struct Config {
     pub geometry: Layout,
     /// `[whole_body]`: gains of the whole-body controllers.
     pub whole_body: crate::control::whole_body::Gains,
+    /// `[ros2]`: topics, domain and networks for `--ros2`.
+    #[cfg(feature = "ros2")]
+    pub ros2: crate::output::ros2::Ros2Config,
 }
 
 impl Default for Config {
@@ -312,7 +317,16 @@ impl Config {
                 finite_positive(&format!("whole_body.base.{name}[{i}]"), *v)?;
             }
         }
+        #[cfg(feature = "ros2")]
+        if raw.ros2.networks.is_empty() {
+            return Err(err(
+                "ros2.networks".into(),
+                "needs at least one address (127.0.0.1 for this machine only)".into(),
+            ));
+        }
         Ok(Config {
+            #[cfg(feature = "ros2")]
+            ros2: raw.ros2,
             whole_body: raw.whole_body,
             link: raw.link,
             controller: raw.controller,

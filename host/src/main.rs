@@ -49,6 +49,21 @@ enum Cmd {
         /// Record to this MCAP file.
         #[arg(long)]
         record: Option<PathBuf>,
+        /// Publish to ROS 2 topics (`[ros2]` in the configuration; loopback
+        /// only unless it names an interface).
+        #[arg(long)]
+        ros2: bool,
+    },
+    /// Subscribe to the bridge's ROS 2 topics and report what arrives (one
+    /// JSON object at the end): a check that needs no ROS installation.
+    #[command(name = "ros2-listen")]
+    Ros2Listen {
+        /// Configuration file (TOML), for `[ros2]`.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// How long to listen, s.
+        #[arg(long, default_value_t = 5.0)]
+        duration: f64,
     },
     /// Record the cover to an MCAP file (the bridge without the live view).
     Record {
@@ -213,7 +228,21 @@ fn main() -> ExitCode {
                 rate,
                 controller,
                 record,
-            } => run(port, config, duration, json, rate, &controller, record).await,
+                ros2,
+            } => {
+                run(RunOptions {
+                    port,
+                    config,
+                    duration,
+                    json,
+                    rate,
+                    controller,
+                    record,
+                    ros2,
+                })
+                .await
+            }
+            Cmd::Ros2Listen { config, duration } => ros2_listen(config.as_ref(), duration).await,
             Cmd::Record {
                 file,
                 port,
@@ -312,15 +341,30 @@ fn round(v: f64, places: i32) -> f64 {
     (v * k).round() / k
 }
 
-async fn run(
+/// `mocas run`'s options.
+struct RunOptions {
     port: Option<String>,
     config: Option<PathBuf>,
     duration: Option<f64>,
     json: bool,
     rate: f64,
-    controller: &str,
+    controller: String,
     record: Option<PathBuf>,
-) -> Result<(), String> {
+    ros2: bool,
+}
+
+async fn run(options: RunOptions) -> Result<(), String> {
+    let RunOptions {
+        port,
+        config,
+        duration,
+        json,
+        rate,
+        controller,
+        record,
+        ros2,
+    } = options;
+    let controller = controller.as_str();
     let mut config = load_config(config.as_ref())?;
     let port = port.or_else(|| config.link.port.take());
     if let Some(d) = duration {
@@ -338,6 +382,7 @@ async fn run(
     let (spec, _board) = open_target(port)?;
     let law = make_controller(controller, &config);
     let bridge = Bridge::start_recording(&config, spec, law, recorder);
+    let _ros2 = start_ros2(ros2, &config, &bridge)?;
     let started = Instant::now();
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate));
     let tty = !json && std::io::stdout().is_terminal();
@@ -867,4 +912,139 @@ async fn monitor(port: Option<String>, config: Option<PathBuf>, duration: Option
     let result = ui.await.map_err(|e| e.to_string())?;
     bridge.shutdown().await;
     result
+}
+
+#[cfg(feature = "ros2")]
+fn start_ros2(on: bool, config: &Config, bridge: &Bridge) -> Result<Option<tokio::task::JoinHandle<()>>, String> {
+    if !on {
+        return Ok(None);
+    }
+    let c = config.ros2.clone();
+    eprintln!(
+        "ROS 2: domain {}, namespace {}, networks {:?}",
+        c.domain_id, c.namespace, c.networks
+    );
+    let tactile = bridge.tactile.clone();
+    Ok(Some(tokio::spawn(async move {
+        if let Err(e) = mocas_host::output::ros2::publish(c, tactile).await {
+            tracing::error!("ROS 2: {e}");
+        }
+    })))
+}
+
+#[cfg(not(feature = "ros2"))]
+fn start_ros2(on: bool, _: &Config, _: &Bridge) -> Result<Option<tokio::task::JoinHandle<()>>, String> {
+    if on {
+        return Err("this build has no ROS 2 support (cargo feature `ros2`)".into());
+    }
+    Ok(None)
+}
+
+#[cfg(feature = "ros2")]
+async fn ros2_listen(config: Option<&PathBuf>, duration: f64) -> Result<(), String> {
+    use mocas_host::output::ros2::{self, DiagnosticArray, Float32MultiArray, WrenchStamped};
+    use ros2_client::{MessageTypeName, Name, QosProfile};
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(format!("--duration {duration}: must be positive"));
+    }
+    let config = load_config(config)?.ros2;
+    let (_context, mut node) = ros2::node(&config, "_listener")?;
+    let spinner = node.spinner().map_err(|e| e.to_string())?;
+    tokio::spawn(spinner.spin());
+    let name = |n: &str| {
+        let full = if n.starts_with('/') {
+            n.to_string()
+        } else {
+            format!("{}/{n}", config.namespace)
+        };
+        let (ns, base) = full.rsplit_once('/').unwrap_or(("", &full));
+        Name::new(if ns.is_empty() { "/" } else { ns }, base).map_err(|e| e.to_string())
+    };
+    let wt = node
+        .create_topic(
+            &name(&config.wrench_topic)?,
+            MessageTypeName::new("geometry_msgs", "WrenchStamped"),
+            &ros2::stream_qos(),
+        )
+        .map_err(|e| e.to_string())?;
+    let ft = node
+        .create_topic(
+            &name(&config.forces_topic)?,
+            MessageTypeName::new("std_msgs", "Float32MultiArray"),
+            &ros2::stream_qos(),
+        )
+        .map_err(|e| e.to_string())?;
+    let dt = node
+        .create_topic(
+            &name(&config.diagnostics_topic)?,
+            MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"),
+            &QosProfile::publisher_default(),
+        )
+        .map_err(|e| e.to_string())?;
+    let ws = node
+        .create_subscription::<WrenchStamped>(&wt, None)
+        .map_err(|e| e.to_string())?;
+    let fs = node
+        .create_subscription::<Float32MultiArray>(&ft, None)
+        .map_err(|e| e.to_string())?;
+    let ds = node
+        .create_subscription::<DiagnosticArray>(&dt, None)
+        .map_err(|e| e.to_string())?;
+    let started = Instant::now();
+    let (mut nw, mut nf, mut nd) = (0u64, 0u64, 0u64);
+    let (mut first_w, mut last_w_at) = (None, None);
+    let mut min_fy: f64 = 0.0;
+    let mut max_f: f32 = 0.0;
+    let mut last_w = None;
+    let mut layout = None;
+    let mut last_diag = None;
+    while started.elapsed().as_secs_f64() < duration {
+        let mut idle = true;
+        while let Ok(Some((w, _))) = ws.take() {
+            idle = false;
+            nw += 1;
+            let t = started.elapsed().as_secs_f64();
+            first_w.get_or_insert(t);
+            last_w_at = Some(t);
+            min_fy = min_fy.min(w.wrench.force.y);
+            last_w = Some(w);
+        }
+        while let Ok(Some((f, _))) = fs.take() {
+            idle = false;
+            nf += 1;
+            max_f = f.data.iter().copied().fold(max_f, f32::max);
+            layout = Some(f.layout);
+        }
+        while let Ok(Some((d, _))) = ds.take() {
+            idle = false;
+            nd += 1;
+            last_diag = Some(d);
+        }
+        if idle {
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+    }
+    let wrench_rate = match (first_w, last_w_at) {
+        (Some(a), Some(b)) if b > a => (nw.saturating_sub(1)) as f64 / (b - a),
+        _ => 0.0,
+    };
+    let report = serde_json::json!({
+        "wrench_messages": nw,
+        "wrench_rate_hz": wrench_rate,
+        "forces_messages": nf,
+        "diagnostics_messages": nd,
+        "min_wrench_fy": min_fy,
+        "max_taxel_force": max_f,
+        "frame_id": last_w.as_ref().map(|w| w.header.frame_id.clone()),
+        "layout_label": layout.as_ref().and_then(|l| l.dim.first().map(|d| d.label.clone())),
+        "diagnostic_message": last_diag.as_ref().and_then(|d| d.status.first().map(|s| s.message.clone())),
+        "diagnostic_values": last_diag.as_ref().and_then(|d| d.status.first().map(|s| s.values.iter().map(|kv| (kv.key.clone(), kv.value.clone())).collect::<std::collections::BTreeMap<_, _>>())),
+    });
+    println!("{report}");
+    Ok(())
+}
+
+#[cfg(not(feature = "ros2"))]
+async fn ros2_listen(_: Option<&PathBuf>, _: f64) -> Result<(), String> {
+    Err("this build has no ROS 2 support (cargo feature `ros2`)".into())
 }

@@ -2,3 +2,5 @@
 
 pub mod monitor;
 pub mod record;
+#[cfg(feature = "ros2")]
+pub mod ros2;

@@ -1,0 +1,335 @@
+//! ROS 2 topics from the bridge, without a ROS installation: `ros2-client`
+//! on RustDDS, standard message types so that `ros2 topic echo` on a stock
+//! ROS 2 machine shows them.
+//!
+//! | topic (default, under the namespace) | type | rate |
+//! |---|---|---|
+//! | `wrench` | `geometry_msgs/WrenchStamped` (base wrench; frame from config) | every sample, best effort |
+//! | `taxel_forces` | `std_msgs/Float32MultiArray` (layout labelled T1..T11) | every sample, best effort |
+//! | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` (link and sensor health) | 1 Hz, reliable |
+//!
+//! The participant binds to the configured networks only: loopback by
+//! default, so nothing leaves the machine until an interface is named.
+
+use crate::tactile::{Health, TactileState, TAXELS};
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
+use serde::{Deserialize, Serialize};
+use std::net::IpAddr;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use tokio::sync::watch;
+
+/// `[ros2]` in the configuration.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ros2Config {
+    /// DDS domain (ROS_DOMAIN_ID).
+    pub domain_id: u16,
+    /// Node namespace, e.g. "/mocas".
+    pub namespace: String,
+    /// Node name.
+    pub node: String,
+    /// `frame_id` of the wrench.
+    pub frame_id: String,
+    /// Wrench topic (relative names are under the namespace).
+    pub wrench_topic: String,
+    /// Per-taxel forces topic.
+    pub forces_topic: String,
+    /// Diagnostics topic.
+    pub diagnostics_topic: String,
+    /// Addresses of the interfaces DDS may use.
+    pub networks: Vec<IpAddr>,
+}
+
+impl Default for Ros2Config {
+    fn default() -> Self {
+        Ros2Config {
+            domain_id: 0,
+            namespace: "/mocas".into(),
+            node: "tactile_bridge".into(),
+            frame_id: "base_link".into(),
+            wrench_topic: "wrench".into(),
+            forces_topic: "taxel_forces".into(),
+            diagnostics_topic: "/diagnostics".into(),
+            networks: vec![IpAddr::from([127, 0, 0, 1])],
+        }
+    }
+}
+
+/// builtin_interfaces/Time.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Time {
+    /// Seconds.
+    pub sec: i32,
+    /// Nanoseconds.
+    pub nanosec: u32,
+}
+
+/// std_msgs/Header.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Stamp.
+    pub stamp: Time,
+    /// Frame.
+    pub frame_id: String,
+}
+
+/// geometry_msgs/Vector3.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// geometry_msgs/Wrench.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Wrench {
+    /// Force, N.
+    pub force: Vector3,
+    /// Torque, N·m.
+    pub torque: Vector3,
+}
+
+/// geometry_msgs/WrenchStamped.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WrenchStamped {
+    /// Header.
+    pub header: Header,
+    /// Wrench.
+    pub wrench: Wrench,
+}
+
+/// std_msgs/MultiArrayDimension.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MultiArrayDimension {
+    /// Label.
+    pub label: String,
+    /// Size.
+    pub size: u32,
+    /// Stride.
+    pub stride: u32,
+}
+
+/// std_msgs/MultiArrayLayout.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MultiArrayLayout {
+    /// Dimensions.
+    pub dim: Vec<MultiArrayDimension>,
+    /// Offset.
+    pub data_offset: u32,
+}
+
+/// std_msgs/Float32MultiArray.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Float32MultiArray {
+    /// Layout.
+    pub layout: MultiArrayLayout,
+    /// Data.
+    pub data: Vec<f32>,
+}
+
+/// diagnostic_msgs/KeyValue.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct KeyValue {
+    /// Key.
+    pub key: String,
+    /// Value.
+    pub value: String,
+}
+
+/// diagnostic_msgs/DiagnosticStatus.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    /// 0 OK, 1 WARN, 2 ERROR, 3 STALE.
+    pub level: u8,
+    /// Name.
+    pub name: String,
+    /// Message.
+    pub message: String,
+    /// Hardware id.
+    pub hardware_id: String,
+    /// Values.
+    pub values: Vec<KeyValue>,
+}
+
+/// diagnostic_msgs/DiagnosticArray.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    /// Header.
+    pub header: Header,
+    /// Statuses.
+    pub status: Vec<DiagnosticStatus>,
+}
+
+fn now() -> Time {
+    let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap_or_default();
+    Time {
+        sec: d.as_secs() as i32,
+        nanosec: d.subsec_nanos(),
+    }
+}
+
+/// The taxel array's layout: one dimension labelled with the taxel names.
+pub fn forces_layout() -> MultiArrayLayout {
+    let names: Vec<String> = (1..=TAXELS).map(|i| format!("T{i}")).collect();
+    MultiArrayLayout {
+        dim: vec![MultiArrayDimension {
+            label: format!("taxels:{}", names.join(",")),
+            size: TAXELS as u32,
+            stride: TAXELS as u32,
+        }],
+        data_offset: 0,
+    }
+}
+
+fn diagnostics(h: &Health) -> DiagnosticArray {
+    let level = if !h.link_up || h.incompatible {
+        2
+    } else if h.lost > 0 || h.errors.total() > 0 {
+        1
+    } else {
+        0
+    };
+    let message = if !h.link_up {
+        "link down"
+    } else if h.incompatible {
+        "incompatible device"
+    } else if level == 1 {
+        "frames lost or damaged"
+    } else {
+        "ok"
+    };
+    let kv = |k: &str, v: String| KeyValue {
+        key: k.into(),
+        value: v,
+    };
+    DiagnosticArray {
+        header: Header {
+            stamp: now(),
+            frame_id: String::new(),
+        },
+        status: vec![DiagnosticStatus {
+            level,
+            name: "mocas: tactile cover".into(),
+            message: message.into(),
+            hardware_id: "touch-board".into(),
+            values: vec![
+                kv("frame_rate_hz", format!("{:.1}", h.frame_rate_hz)),
+                kv("frames", h.frames.to_string()),
+                kv("lost", h.lost.to_string()),
+                kv("device_dropped", h.device_dropped.to_string()),
+                kv("frame_errors", h.errors.total().to_string()),
+                kv("bus_faults", h.bus_faults.to_string()),
+                kv("connects", h.connects.to_string()),
+            ],
+        }],
+    }
+}
+
+fn split_name(name: &str, namespace: &str) -> Result<Name, String> {
+    let (ns, base) = if let Some(rest) = name.strip_prefix('/') {
+        match rest.rsplit_once('/') {
+            Some((ns, base)) => (format!("/{ns}"), base.to_string()),
+            None => ("/".to_string(), rest.to_string()),
+        }
+    } else {
+        (namespace.to_string(), name.to_string())
+    };
+    Name::new(&ns, &base).map_err(|e| format!("ROS 2 name {name}: {e}"))
+}
+
+/// A ROS 2 node and its context, loopback unless configured otherwise.
+pub fn node(config: &Ros2Config, name_suffix: &str) -> Result<(Context, ros2_client::Node), String> {
+    let participant = DomainParticipantBuilder::new(config.domain_id)
+        .with_only_networks(config.networks.clone())
+        .build()
+        .map_err(|e| format!("DDS participant: {e}"))?;
+    let context = Context::from_domain_participant(participant).map_err(|e| format!("ROS 2 context: {e}"))?;
+    let node = context
+        .new_node(
+            NodeName::new(&config.namespace, &format!("{}{name_suffix}", config.node))
+                .map_err(|e| format!("node name: {e}"))?,
+            NodeOptions::new().enable_rosout(false),
+        )
+        .map_err(|e| format!("ROS 2 node: {e}"))?;
+    Ok((context, node))
+}
+
+/// The QoS of the 1 kHz streams.
+pub fn stream_qos() -> QosProfile {
+    QosProfile::publisher_default().reliability_best_effort()
+}
+
+/// Publishes the bridge's state until `tactile` closes.
+pub async fn publish(config: Ros2Config, mut tactile: watch::Receiver<TactileState>) -> Result<(), String> {
+    let (_context, mut node) = node(&config, "")?;
+    let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
+    tokio::spawn(spinner.spin());
+    let wrench_topic = node
+        .create_topic(
+            &split_name(&config.wrench_topic, &config.namespace)?,
+            MessageTypeName::new("geometry_msgs", "WrenchStamped"),
+            &stream_qos(),
+        )
+        .map_err(|e| e.to_string())?;
+    let forces_topic = node
+        .create_topic(
+            &split_name(&config.forces_topic, &config.namespace)?,
+            MessageTypeName::new("std_msgs", "Float32MultiArray"),
+            &stream_qos(),
+        )
+        .map_err(|e| e.to_string())?;
+    let diag_topic = node
+        .create_topic(
+            &split_name(&config.diagnostics_topic, &config.namespace)?,
+            MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"),
+            &QosProfile::publisher_default(),
+        )
+        .map_err(|e| e.to_string())?;
+    let wrench = node
+        .create_publisher::<WrenchStamped>(&wrench_topic, None)
+        .map_err(|e| e.to_string())?;
+    let forces = node
+        .create_publisher::<Float32MultiArray>(&forces_topic, None)
+        .map_err(|e| e.to_string())?;
+    let diag = node
+        .create_publisher::<DiagnosticArray>(&diag_topic, None)
+        .map_err(|e| e.to_string())?;
+    let layout = forces_layout();
+    let mut last_sequence = None;
+    let mut diag_tick = tokio::time::interval(Duration::from_secs(1));
+    loop {
+        tokio::select! {
+            changed = tactile.changed() => {
+                if changed.is_err() {
+                    return Ok(());
+                }
+                let state = tactile.borrow_and_update().clone();
+                let Some(s) = state.sample else { continue };
+                if last_sequence == Some(s.sequence) || s.invalid {
+                    continue;
+                }
+                last_sequence = Some(s.sequence);
+                let stamp = now();
+                let w = WrenchStamped {
+                    header: Header { stamp: stamp.clone(), frame_id: config.frame_id.clone() },
+                    wrench: Wrench {
+                        force: Vector3 { x: s.wrench.fx, y: s.wrench.fy, z: 0.0 },
+                        torque: Vector3 { x: 0.0, y: 0.0, z: s.wrench.mz },
+                    },
+                };
+                let _ = wrench.publish(w);
+                let f = Float32MultiArray { layout: layout.clone(), data: s.forces_n.iter().map(|v| *v as f32).collect() };
+                let _ = forces.publish(f);
+            }
+            _ = diag_tick.tick() => {
+                let h = tactile.borrow().health.clone();
+                let _ = diag.publish(diagnostics(&h));
+            }
+        }
+    }
+}
