@@ -943,7 +943,6 @@ fn start_ros2(on: bool, _: &Config, _: &Bridge) -> Result<Option<tokio::task::Jo
 #[cfg(feature = "ros2")]
 async fn ros2_listen(config: Option<&PathBuf>, duration: f64) -> Result<(), String> {
     use mocas_host::output::ros2::{self, DiagnosticArray, Float32MultiArray, WrenchStamped};
-    use ros2_client::{MessageTypeName, Name, QosProfile};
     if !(duration.is_finite() && duration > 0.0) {
         return Err(format!("--duration {duration}: must be positive"));
     }
@@ -951,44 +950,15 @@ async fn ros2_listen(config: Option<&PathBuf>, duration: f64) -> Result<(), Stri
     let (_context, mut node) = ros2::node(&config, "_listener")?;
     let spinner = node.spinner().map_err(|e| e.to_string())?;
     tokio::spawn(spinner.spin());
-    let name = |n: &str| {
-        let full = if n.starts_with('/') {
-            n.to_string()
-        } else {
-            format!("{}/{n}", config.namespace)
-        };
-        let (ns, base) = full.rsplit_once('/').unwrap_or(("", &full));
-        Name::new(if ns.is_empty() { "/" } else { ns }, base).map_err(|e| e.to_string())
-    };
-    let wt = node
-        .create_topic(
-            &name(&config.wrench_topic)?,
-            MessageTypeName::new("geometry_msgs", "WrenchStamped"),
-            &ros2::stream_qos(),
-        )
-        .map_err(|e| e.to_string())?;
-    let ft = node
-        .create_topic(
-            &name(&config.forces_topic)?,
-            MessageTypeName::new("std_msgs", "Float32MultiArray"),
-            &ros2::stream_qos(),
-        )
-        .map_err(|e| e.to_string())?;
-    let dt = node
-        .create_topic(
-            &name(&config.diagnostics_topic)?,
-            MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"),
-            &QosProfile::publisher_default(),
-        )
-        .map_err(|e| e.to_string())?;
+    let topics = ros2::Topics::create(&node, &config)?;
     let ws = node
-        .create_subscription::<WrenchStamped>(&wt, None)
+        .create_subscription::<WrenchStamped>(&topics.wrench, None)
         .map_err(|e| e.to_string())?;
     let fs = node
-        .create_subscription::<Float32MultiArray>(&ft, None)
+        .create_subscription::<Float32MultiArray>(&topics.forces, None)
         .map_err(|e| e.to_string())?;
     let ds = node
-        .create_subscription::<DiagnosticArray>(&dt, None)
+        .create_subscription::<DiagnosticArray>(&topics.diagnostics, None)
         .map_err(|e| e.to_string())?;
     let started = Instant::now();
     let (mut nw, mut nf, mut nd) = (0u64, 0u64, 0u64);

@@ -83,31 +83,9 @@ impl SimSensor {
     /// for the firmware's output.
     pub fn predicted_delta(&self, electrode: usize, force_n: f64) -> f64 {
         let taxel = &self.taxels[electrode.min(11)];
-        let counts = |c: f64| {
-            let (i, t) = self.chip_charge(electrode);
-            (1024.0 * i * t / (c * mpr121::VDD_VOLTS)).clamp(0.0, 1023.0)
-        };
+        let (i, t) = self.chip.charge(electrode.min(11));
+        let counts = |c: f64| VirtualMpr121::ideal_counts(i, t, c).clamp(0.0, 1023.0);
         counts(taxel.capacitance_pf(0.0)) - counts(taxel.capacitance_pf(force_n))
-    }
-
-    fn chip_charge(&self, e: usize) -> (f64, f64) {
-        use crate::mpr121::registers as reg;
-        let global_cdc = self.chip.register(reg::AFE1) & 0x3F;
-        let global_cdt = self.chip.register(reg::AFE2) >> 5;
-        let cdc = match self.chip.register(reg::CDC0 + e as u8) & 0x3F {
-            0 => global_cdc,
-            c => c,
-        };
-        let cdt = match (self.chip.register(reg::CDT0 + (e / 2) as u8) >> (4 * (e % 2))) & 0x07 {
-            0 => global_cdt,
-            t => t,
-        };
-        let t_us = if cdt == 0 {
-            0.0
-        } else {
-            0.5 * f64::from(1u32 << (cdt - 1))
-        };
-        (f64::from(cdc), t_us)
     }
 }
 

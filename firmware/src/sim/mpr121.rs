@@ -174,7 +174,7 @@ impl VirtualMpr121 {
     }
 
     /// Charge current (µA) and time (µs) in force for electrode `e`.
-    fn charge(&self, e: usize) -> (f64, f64) {
+    pub fn charge(&self, e: usize) -> (f64, f64) {
         let global_cdc = self.regs[reg::AFE1 as usize] & afe::CDC_MASK;
         let global_cdt = self.regs[reg::AFE2 as usize] >> afe::CDT_SHIFT;
         let cdc = match self.regs[reg::CDC0 as usize + e] & 0x3F {
@@ -194,7 +194,8 @@ impl VirtualMpr121 {
         (f64::from(cdc), t_us)
     }
 
-    fn ideal_counts(current_ua: f64, time_us: f64, capacitance_pf: f64) -> f64 {
+    /// The noise-free 10-bit reading for a charge and a capacitance.
+    pub fn ideal_counts(current_ua: f64, time_us: f64, capacitance_pf: f64) -> f64 {
         // V = I·T/C with µA·µs/pF = V.
         1024.0 * current_ua * time_us / (capacitance_pf * VDD_VOLTS)
     }

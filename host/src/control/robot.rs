@@ -7,7 +7,6 @@
 use super::whole_body::{CartesianImpedance, Command, FollowMe, Gains, Target};
 use super::{ControlInput, ControlOutput, Controller};
 use crate::model::kinematics::Kinematics;
-use crate::model::panda::Q_READY;
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
 use crate::sim::world::integrate_robot;
@@ -30,12 +29,7 @@ impl RobotController {
     /// follow-me) controller on MOCA in Franka's ready pose.
     pub fn new(gains: Gains, follow_me: bool) -> Self {
         let model = WholeBody::new(Mount::default(), Vector3::from(gains.base.mass));
-        let state = BodyState {
-            base: Vector3::zeros(),
-            base_velocity: Vector3::zeros(),
-            arm: ArmVector::from_column_slice(&Q_READY),
-            arm_velocity: ArmVector::zeros(),
-        };
+        let state = BodyState::ready();
         let law = if follow_me {
             Law::FollowMe(FollowMe::new(
                 gains,

@@ -58,6 +58,16 @@ pub struct BodyState {
 }
 
 impl BodyState {
+    /// At rest at the world origin, the arm in Franka's ready pose.
+    pub fn ready() -> Self {
+        BodyState {
+            base: Vector3::zeros(),
+            base_velocity: Vector3::zeros(),
+            arm: ArmVector::from_column_slice(&super::panda::Q_READY),
+            arm_velocity: ArmVector::zeros(),
+        }
+    }
+
     /// All positions as one vector.
     pub fn q(&self) -> BodyVector {
         let mut q = BodyVector::zeros();

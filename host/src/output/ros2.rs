@@ -259,6 +259,41 @@ pub fn node(config: &Ros2Config, name_suffix: &str) -> Result<(Context, ros2_cli
     Ok((context, node))
 }
 
+/// The bridge's three topics, as both the publisher and a listener need
+/// them.
+pub struct Topics {
+    /// `geometry_msgs/WrenchStamped`.
+    pub wrench: ros2_client::dds::rustdds::Topic,
+    /// `std_msgs/Float32MultiArray`.
+    pub forces: ros2_client::dds::rustdds::Topic,
+    /// `diagnostic_msgs/DiagnosticArray`.
+    pub diagnostics: ros2_client::dds::rustdds::Topic,
+}
+
+impl Topics {
+    /// Creates (or finds) the topics on `node`.
+    pub fn create(node: &ros2_client::Node, config: &Ros2Config) -> Result<Topics, String> {
+        let topic = |name: &str, package: &str, ty: &str, qos: &QosProfile| {
+            node.create_topic(
+                &split_name(name, &config.namespace)?,
+                MessageTypeName::new(package, ty),
+                qos,
+            )
+            .map_err(|e| format!("ROS 2 topic {name}: {e}"))
+        };
+        Ok(Topics {
+            wrench: topic(&config.wrench_topic, "geometry_msgs", "WrenchStamped", &stream_qos())?,
+            forces: topic(&config.forces_topic, "std_msgs", "Float32MultiArray", &stream_qos())?,
+            diagnostics: topic(
+                &config.diagnostics_topic,
+                "diagnostic_msgs",
+                "DiagnosticArray",
+                &QosProfile::publisher_default(),
+            )?,
+        })
+    }
+}
+
 /// The QoS of the 1 kHz streams.
 pub fn stream_qos() -> QosProfile {
     QosProfile::publisher_default().reliability_best_effort()
@@ -269,35 +304,15 @@ pub async fn publish(config: Ros2Config, mut tactile: watch::Receiver<TactileSta
     let (_context, mut node) = node(&config, "")?;
     let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
     tokio::spawn(spinner.spin());
-    let wrench_topic = node
-        .create_topic(
-            &split_name(&config.wrench_topic, &config.namespace)?,
-            MessageTypeName::new("geometry_msgs", "WrenchStamped"),
-            &stream_qos(),
-        )
-        .map_err(|e| e.to_string())?;
-    let forces_topic = node
-        .create_topic(
-            &split_name(&config.forces_topic, &config.namespace)?,
-            MessageTypeName::new("std_msgs", "Float32MultiArray"),
-            &stream_qos(),
-        )
-        .map_err(|e| e.to_string())?;
-    let diag_topic = node
-        .create_topic(
-            &split_name(&config.diagnostics_topic, &config.namespace)?,
-            MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"),
-            &QosProfile::publisher_default(),
-        )
-        .map_err(|e| e.to_string())?;
+    let topics = Topics::create(&node, &config)?;
     let wrench = node
-        .create_publisher::<WrenchStamped>(&wrench_topic, None)
+        .create_publisher::<WrenchStamped>(&topics.wrench, None)
         .map_err(|e| e.to_string())?;
     let forces = node
-        .create_publisher::<Float32MultiArray>(&forces_topic, None)
+        .create_publisher::<Float32MultiArray>(&topics.forces, None)
         .map_err(|e| e.to_string())?;
     let diag = node
-        .create_publisher::<DiagnosticArray>(&diag_topic, None)
+        .create_publisher::<DiagnosticArray>(&topics.diagnostics, None)
         .map_err(|e| e.to_string())?;
     let layout = forces_layout();
     let mut last_sequence = None;

@@ -9,7 +9,6 @@ use crate::calibration::Calibration;
 use crate::control::whole_body::{CartesianImpedance, Command, FollowMe, Gains, Target};
 use crate::frames::FrameDecoder;
 use crate::geometry::{Layout, WrenchMap};
-use crate::model::panda::Q_READY;
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
 use crate::tactile::{TactileSample, TAXELS};
@@ -223,12 +222,7 @@ impl World {
     /// from the initial state (targets are the initial TCP pose).
     pub fn new(follow_me: bool, gains: Gains, seed: u64) -> Self {
         let model = WholeBody::new(Mount::default(), Vector3::from(gains.base.mass));
-        let state = BodyState {
-            base: Vector3::zeros(),
-            base_velocity: Vector3::zeros(),
-            arm: ArmVector::from_column_slice(&Q_READY),
-            arm_velocity: ArmVector::zeros(),
-        };
+        let state = BodyState::ready();
         let posture = state.arm;
         let controller = if follow_me {
             let tcp = crate::model::kinematics::Kinematics::new(&state.arm).tcp;
