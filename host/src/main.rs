@@ -106,6 +106,15 @@ enum Cmd {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// Flash the firmware: reset the board into its bootloader and run
+    /// avrdude.
+    Flash {
+        /// Serial port of the board (default: the only Touch Board).
+        #[arg(long)]
+        port: Option<String>,
+        /// Intel HEX file (default: the one `cargo xtask firmware` builds).
+        file: Option<PathBuf>,
+    },
     /// List serial ports, marking Touch Boards (USB vendor 0x2A6E).
     Devices {
         /// JSON instead of a table.
@@ -256,6 +265,10 @@ fn main() -> ExitCode {
                 json,
             } => replay(&file, config.as_ref(), &controller, json),
             Cmd::Devices { json } => devices(json),
+            Cmd::Flash { port, file } => {
+                let hex = file.unwrap_or_else(|| PathBuf::from("target/avr/avr-none/release/mocas-touchboard.hex"));
+                mocas_host::link::flash::flash(port.as_deref(), &hex).map(|()| eprintln!("flashed {}", hex.display()))
+            }
             Cmd::Monitor { port, config, duration } => monitor(port, config, duration).await,
             Cmd::Info { port } => info(port).await,
             Cmd::Rebaseline { port } => rebaseline(port).await,

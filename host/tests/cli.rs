@@ -130,3 +130,35 @@ fn calibrate_example_fit_and_capture() {
     assert_eq!(rows.len(), 6);
     assert!(rows.iter().all(|r| r.taxel == 6));
 }
+
+#[test]
+fn flash_without_a_board_fails_fast_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let hex = dir.path().join("fw.hex");
+    std::fs::write(&hex, ":00000001FF\n").unwrap();
+    let started = std::time::Instant::now();
+    let out = mocas()
+        .arg("flash")
+        .arg(&hex)
+        .arg("--port")
+        .arg(dir.path().join("no-such-tty"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no such serial port") || err.contains("avrdude is not installed"),
+        "{err}"
+    );
+    let out = mocas()
+        .arg("flash")
+        .arg(dir.path().join("missing.hex"))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no such firmware file"));
+    assert!(
+        started.elapsed() < std::time::Duration::from_secs(5),
+        "slow to fail: {:?}",
+        started.elapsed()
+    );
+}

@@ -8,6 +8,7 @@
 //! - `avr-check`: build the `no_std` crates for the ATmega32U4.
 //! - `hil-report`: build the firmware, run 10 s of it in simavr and print
 //!   rate, CPU and latency figures (last line: one JSON object).
+//! - `flash [--port P]`: build the firmware and flash it with `mocas flash`.
 //! - `firmware`: build the Touch Board firmware (ELF and Intel HEX), report
 //!   flash and RAM use, and print the ELF's path on the last line.
 
@@ -40,6 +41,7 @@ fn main() -> ExitCode {
         Some("setup") => setup(),
         Some("firmware") => firmware().map(|elf| println!("{}", elf.display())),
         Some("hil-report") => hil_report(),
+        Some("flash") => flash(&args[1..]),
         _ => Err(usage()),
     };
     match result {
@@ -52,7 +54,8 @@ fn main() -> ExitCode {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test | setup | firmware | hil-report | fuzz [SECONDS] | avr-check>".to_string()
+    "usage: cargo xtask <test | setup | firmware | hil-report | flash [--port P] | fuzz [SECONDS] | avr-check>"
+        .to_string()
 }
 
 fn root() -> PathBuf {
@@ -369,5 +372,16 @@ fn hil_report() -> Result {
         "hil-report",
         cargo(&["run", "--release", "--locked", "-p", "mocas-hil", "--bin", "hil-report"])
             .env("MOCAS_FIRMWARE_ELF", &elf),
+    )
+}
+
+fn flash(args: &[String]) -> Result {
+    let elf = firmware()?;
+    let hex = elf.with_extension("hex");
+    step(
+        "mocas flash",
+        cargo(&["run", "--release", "--locked", "-p", "mocas-host", "--", "flash"])
+            .args(args)
+            .arg(&hex),
     )
 }

@@ -7,6 +7,7 @@
 //! and opens again, by path (a udev symlink such as /dev/mocas-touchboard
 //! follows a renamed port) or by USB id.
 
+pub mod flash;
 pub mod ports;
 
 use std::io::{ErrorKind, Read, Write};

@@ -1,0 +1,136 @@
+//! Flashing a Touch Board: ask the running firmware for its bootloader (the
+//! protocol's `EnterBootloader`, and the Arduino-style 1200-baud touch),
+//! wait for Caterina's serial port (USB 0x2A6E:0x0003), then run avrdude
+//! (`-p atmega32u4 -c avr109 -b 57600 -D -U flash:w:FILE:i`).
+
+use super::ports::{self, PortInfo};
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// How long Caterina waits for a programmer after a reset.
+pub const BOOTLOADER_WAIT: Duration = Duration::from_secs(8);
+
+/// The avrdude command line for a port and a HEX file.
+pub fn avrdude_args(port: &str, hex: &Path) -> Vec<String> {
+    vec![
+        "-p".into(),
+        "atmega32u4".into(),
+        "-c".into(),
+        "avr109".into(),
+        "-P".into(),
+        port.into(),
+        "-b".into(),
+        "57600".into(),
+        "-D".into(),
+        "-U".into(),
+        format!("flash:w:{}:i", hex.display()),
+    ]
+}
+
+/// Whether avrdude can be run.
+pub fn avrdude_available() -> bool {
+    Command::new("avrdude").arg("-?").output().is_ok()
+}
+
+/// The Touch Board ports now.
+pub fn touch_boards() -> Vec<PortInfo> {
+    ports::list().into_iter().filter(|p| p.touch_board).collect()
+}
+
+/// Asks the firmware on `port` to enter its bootloader: the protocol
+/// command, then the 1200-baud touch (open at 1200 baud, drop DTR, close).
+pub fn request_bootloader(port: &str) -> Result<(), String> {
+    let frame = crate::bridge::command_frame(&mocas_protocol::Command::EnterBootloader);
+    if let Ok(mut p) = serialport::new(port, 1_000_000)
+        .timeout(Duration::from_millis(50))
+        .open()
+    {
+        let _ = p.write_all(&frame);
+        let _ = p.flush();
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    match serialport::new(port, 1200).timeout(Duration::from_millis(50)).open() {
+        Ok(mut p) => {
+            let _ = p.write_data_terminal_ready(false);
+            Ok(())
+        }
+        // The board may already be resetting after the command.
+        Err(e) if e.kind() == serialport::ErrorKind::NoDevice => Ok(()),
+        Err(e) => Err(format!("{port}: {e}")),
+    }
+}
+
+/// Waits for a port in the bootloader to appear.
+pub fn wait_for_bootloader(timeout: Duration) -> Option<String> {
+    let until = Instant::now() + timeout;
+    while Instant::now() < until {
+        if let Some(p) = ports::list().into_iter().find(|p| p.bootloader) {
+            return Some(p.path);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    None
+}
+
+use std::io::Write as _;
+
+/// Flashes `hex` to the board on `port` (or the only Touch Board found).
+pub fn flash(port: Option<&str>, hex: &Path) -> Result<(), String> {
+    if !hex.is_file() {
+        return Err(format!(
+            "{}: no such firmware file (build it with `cargo xtask firmware`)",
+            hex.display()
+        ));
+    }
+    if !avrdude_available() {
+        return Err("avrdude is not installed (Debian: apt-get install avrdude)".into());
+    }
+    // A board already in its bootloader (reset double-tapped) is used as is.
+    let target = match ports::list().into_iter().find(|p| p.bootloader) {
+        Some(p) => p.path,
+        None => {
+            let port = match port {
+                Some(p) => p.to_string(),
+                None => {
+                    let boards = touch_boards();
+                    match boards.as_slice() {
+                        [] => {
+                            return Err("no Touch Board found (USB vendor 0x2A6E); plug it in, give --port, \
+                                 or double-tap its reset button to start the bootloader"
+                                .into())
+                        }
+                        [one] => one.path.clone(),
+                        many => {
+                            let list: Vec<_> = many.iter().map(|p| p.path.as_str()).collect();
+                            return Err(format!(
+                                "several Touch Boards ({}): choose one with --port",
+                                list.join(", ")
+                            ));
+                        }
+                    }
+                }
+            };
+            if !Path::new(&port).exists() {
+                return Err(format!("{port}: no such serial port"));
+            }
+            request_bootloader(&port)?;
+            wait_for_bootloader(BOOTLOADER_WAIT).ok_or_else(|| {
+                format!(
+                    "no bootloader port (0x2A6E:0x0003) appeared within {} s after resetting {port}; \
+                     double-tap the reset button and run again",
+                    BOOTLOADER_WAIT.as_secs()
+                )
+            })?
+        }
+    };
+    let status = Command::new("avrdude")
+        .args(avrdude_args(&target, hex))
+        .status()
+        .map_err(|e| format!("avrdude: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("avrdude failed ({status})"))
+    }
+}
