@@ -97,7 +97,7 @@ fn cargo(args: &[&str]) -> Command {
 }
 
 /// Debian packages the checks need (see .ci/run for what each is for).
-const DEBIAN_PACKAGES: [&str; 12] = [
+const DEBIAN_PACKAGES: [&str; 13] = [
     "gcc-avr",
     "binutils-avr",
     "avr-libc",
@@ -110,6 +110,7 @@ const DEBIAN_PACKAGES: [&str; 12] = [
     "avrdude",
     "tmux",
     "fonts-dejavu-core",
+    "iproute2",
 ];
 
 fn have(program: &str, arg: &str) -> bool {
