@@ -156,6 +156,7 @@ fn setup() -> Result {
         "make",
         "avrdude",
         "tmux",
+        "ip",
     ];
     let headers = [
         "/usr/include/libelf.h",
