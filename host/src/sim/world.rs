@@ -9,6 +9,7 @@ use crate::calibration::Calibration;
 use crate::control::whole_body::{CartesianImpedance, Command, FollowMe, Gains, Target};
 use crate::frames::FrameDecoder;
 use crate::geometry::{Layout, WrenchMap};
+use crate::model::panda::{QD_MAX, Q_MAX, Q_MIN};
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
 use crate::tactile::{TactileSample, TAXELS};
@@ -157,7 +158,18 @@ pub fn integrate_robot(
             .map(|c| c.solve(&(command.arm_torque + jt_f - bias)))
             .unwrap_or_else(ArmVector::zeros);
         state.arm_velocity += qdd * h;
+        // The Panda's velocity limits, and its position limits as hard
+        // stops.
+        for i in 0..crate::model::ARM_DOF {
+            state.arm_velocity[i] = state.arm_velocity[i].clamp(-QD_MAX[i], QD_MAX[i]);
+        }
         state.arm += state.arm_velocity * h;
+        for i in 0..crate::model::ARM_DOF {
+            if state.arm[i] < Q_MIN[i] || state.arm[i] > Q_MAX[i] {
+                state.arm[i] = state.arm[i].clamp(Q_MIN[i], Q_MAX[i]);
+                state.arm_velocity[i] = 0.0;
+            }
+        }
     }
     let (s, c) = state.base.z.sin_cos();
     let v = command.base_velocity;
