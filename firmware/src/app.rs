@@ -10,8 +10,7 @@ use heapless::Deque;
 use mocas_protocol::frame::MAX_COMMAND_BODY_LEN;
 use mocas_protocol::{
     encode_frame, encode_sample_frame, BusFault, Command, CommandError, Deframer, DeviceInfo, DeviceMessage, Event,
-    FirmwareVersion, ResetCause, Sample, StatusFlags, MAX_DEVICE_FRAME_LEN, MAX_ELECTRODES, PROTOCOL_VERSION,
-    SCHEMA_HASH,
+    FirmwareVersion, ResetCause, Sample, MAX_DEVICE_FRAME_LEN, PROTOCOL_VERSION, SCHEMA_HASH,
 };
 
 /// This firmware's version, from Cargo.
@@ -126,13 +125,7 @@ impl<I2C: I2c> App<I2C> {
             events: Deque::new(),
             reading: RawReading::default(),
             frame: [0; MAX_DEVICE_FRAME_LEN],
-            sample: Sample {
-                sequence: 0,
-                timestamp_us: 0,
-                status: StatusFlags::empty(),
-                dropped_frames: 0,
-                deltas: [0; MAX_ELECTRODES],
-            },
+            sample: Sample::default(),
             status_countdown: 0,
         }
     }
@@ -223,17 +216,7 @@ impl<I2C: I2c> App<I2C> {
             Ok(sensor) => sensor,
             Err(e) => {
                 self.note_fault(&e);
-                mocas_protocol::SensorConfig {
-                    afe1: 0,
-                    afe2: 0,
-                    ecr: 0,
-                    auto_config: 0,
-                    usl: 0,
-                    lsl: 0,
-                    target_level: 0,
-                    cdc: [0; 12],
-                    cdt: [0; 6],
-                }
+                mocas_protocol::SensorConfig::default()
             }
         };
         let info = DeviceInfo {

@@ -320,6 +320,23 @@ fn load_config(path: Option<&PathBuf>) -> Result<Config, String> {
     }
 }
 
+/// What `run`, `record` and `monitor` share: the configuration, the port
+/// (from `--port` or `[link] port`) and a checked `--duration`.
+fn setup(
+    config: Option<&PathBuf>,
+    port: Option<String>,
+    duration: Option<f64>,
+) -> Result<(Config, Option<String>), String> {
+    let mut config = load_config(config)?;
+    let port = port.or_else(|| config.link.port.take());
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(format!("--duration {d}: must be a positive number of seconds"));
+        }
+    }
+    Ok((config, port))
+}
+
 /// The port to use, or a simulated board when none is given.
 fn open_target(port: Option<String>) -> Result<(PortSpec, Option<SimulatedBoard>), String> {
     match port.as_deref() {
@@ -378,13 +395,7 @@ async fn run(options: RunOptions) -> Result<(), String> {
         ros2,
     } = options;
     let controller = controller.as_str();
-    let mut config = load_config(config.as_ref())?;
-    let port = port.or_else(|| config.link.port.take());
-    if let Some(d) = duration {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(format!("--duration {d}: must be a positive number of seconds"));
-        }
-    }
+    let (config, port) = setup(config.as_ref(), port, duration)?;
     if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
         return Err(format!("--rate {rate}: must be between 0 and 1000 lines a second"));
     }
@@ -852,13 +863,7 @@ async fn record(
     duration: Option<f64>,
     file: PathBuf,
 ) -> Result<(), String> {
-    let mut config = load_config(config.as_ref())?;
-    let port = port.or_else(|| config.link.port.take());
-    if let Some(d) = duration {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(format!("--duration {d}: must be a positive number of seconds"));
-        }
-    }
+    let (config, port) = setup(config.as_ref(), port, duration)?;
     let recorder = mocas_host::output::record::Recorder::create(&file)?;
     let (spec, _board) = open_target(port)?;
     let law = make_controller("impedance", &config);
@@ -883,8 +888,7 @@ async fn record(
 async fn monitor(port: Option<String>, config: Option<PathBuf>, duration: Option<f64>) -> Result<(), String> {
     use mocas_host::output::monitor;
     use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
-    let mut config = load_config(config.as_ref())?;
-    let port = port.or_else(|| config.link.port.take());
+    let (config, port) = setup(config.as_ref(), port, duration)?;
     let (spec, _board) = open_target(port)?;
     let law = make_controller("impedance", &config);
     let bridge = Bridge::start_recording(&config, spec, law, None);

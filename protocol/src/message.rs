@@ -63,7 +63,8 @@ pub struct DeviceInfo {
 ///
 /// Raw values are sent instead of decoded ones so that nothing is lost; the
 /// register meanings are in the MPR121 datasheet (register map, section 5).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+/// `Default` is all zeros: what a hello reports when the chip cannot be read.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub struct SensorConfig {
     /// AFE configuration 1 (0x5C): FFI and global CDC.
@@ -134,8 +135,8 @@ impl StatusFlags {
     }
 }
 
-/// One sample of all electrodes.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+/// One sample of all electrodes (`Default`: all zeros).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub struct Sample {
     /// Increments by one for every sample taken, sent or dropped; wraps at

@@ -114,13 +114,7 @@ impl Sampler {
     /// `timestamp_us` into a sample, and an event when a capture ended or
     /// was refused.
     pub fn process(&mut self, reading: Option<&RawReading>, timestamp_us: u32) -> (Sample, Option<Event>) {
-        let mut sample = Sample {
-            sequence: 0,
-            timestamp_us: 0,
-            status: StatusFlags::empty(),
-            dropped_frames: 0,
-            deltas: [0; MAX_ELECTRODES],
-        };
+        let mut sample = Sample::default();
         let event = self.process_into(reading, timestamp_us, &mut sample);
         (sample, event)
     }
