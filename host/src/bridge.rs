@@ -73,6 +73,7 @@ impl Bridge {
         let notice_tx = notices.clone();
         let decode = tokio::spawn(async move {
             let mut last_health_s = 0;
+            let mut event_log = crate::output::log::RateLimit::default();
             while let Some(event) = events.recv().await {
                 match event {
                     LinkEvent::Connected { path } => {
@@ -100,7 +101,7 @@ impl Bridge {
                             at,
                             |s| samples.push(s),
                             |n| {
-                                log_notice(&n);
+                                log_notice(&n, &mut event_log);
                                 let _ = notice_tx.send(n);
                             },
                         );
@@ -174,6 +175,11 @@ impl Bridge {
         }
     }
 
+    /// Why the port could not be opened, if it is not open.
+    pub fn link_error(&self) -> Option<String> {
+        self.link.last_error()
+    }
+
     /// Sends a command to the device.
     pub fn send(&self, command: &Command) {
         self.link.send(command_frame(command));
@@ -198,7 +204,7 @@ impl Bridge {
     }
 }
 
-fn log_notice(notice: &Notice) {
+fn log_notice(notice: &Notice, events: &mut crate::output::log::RateLimit) {
     match notice {
         Notice::Hello(info) => tracing::info!(
             "device: protocol {}, firmware {}.{}.{}, {} electrodes, {} µs period",
@@ -218,6 +224,16 @@ fn log_notice(notice: &Notice) {
             mocas_protocol::PROTOCOL_VERSION,
             mocas_protocol::SCHEMA_HASH
         ),
-        Notice::Event(e) => tracing::info!("device event: {e:?}"),
+        Notice::Event(e) => {
+            let text = format!("{e:?}");
+            let kind = text.split([' ', '{', '(']).next().unwrap_or_default();
+            match events.admit(kind, std::time::Instant::now()) {
+                crate::output::log::Verdict::Log { suppressed: 0 } => tracing::info!("device event: {text}"),
+                crate::output::log::Verdict::Log { suppressed } => {
+                    tracing::info!("device event: {text} ({suppressed} more {kind} events not logged)")
+                }
+                crate::output::log::Verdict::Suppress => {}
+            }
+        }
     }
 }

@@ -106,11 +106,27 @@ pub fn parse_csv(text: &str, file: &str) -> Result<Vec<Reading>, CsvError> {
         if force_n < 0.0 {
             return Err(err(n, format!("force_n: {force_n} is negative")));
         }
+        if force_n > MAX_RIG_FORCE_N {
+            return Err(err(
+                n,
+                format!("force_n: {force_n} is out of range: a rig force is 0 to {MAX_RIG_FORCE_N} N"),
+            ));
+        }
+        if trial > f64::from(u32::MAX) {
+            return Err(err(n, format!("trial: `{}` is not a trial number", cells[ct])));
+        }
+        let counts = number(cc, "counts")?;
+        if counts.abs() > MAX_COUNTS {
+            return Err(err(
+                n,
+                format!("counts: {counts} is out of range: the MPR121's deltas are within ±{MAX_COUNTS}"),
+            ));
+        }
         out.push(Reading {
             trial: trial as u32,
             taxel: taxel as usize,
             force_n,
-            counts: number(cc, "counts")?,
+            counts,
         });
     }
     if out.is_empty() {
@@ -118,6 +134,15 @@ pub fn parse_csv(text: &str, file: &str) -> Result<Vec<Reading>, CsvError> {
     }
     Ok(out)
 }
+
+/// The largest delta magnitude a reading may have: the MPR121's filtered
+/// data and baseline are 10-bit (data sheet, section 5.3), so a delta is
+/// within ±1023 counts; averaged captures stay inside it too.
+pub const MAX_COUNTS: f64 = 1023.0;
+
+/// The largest reference force a rig reading may have, N (the paper's rig
+/// goes to 100 N; ten times that is no cover's range).
+pub const MAX_RIG_FORCE_N: f64 = 1000.0;
 
 /// Reads and parses a rig CSV file.
 pub fn read_csv(path: &Path) -> Result<Vec<Reading>, CsvError> {
@@ -130,17 +155,23 @@ pub fn read_csv(path: &Path) -> Result<Vec<Reading>, CsvError> {
     parse_csv(&text, &name)
 }
 
-/// Least squares polynomial `y = Σ cᵢ xⁱ` of `degree`.
+/// Least squares polynomial `y = Σ cᵢ xⁱ` of `degree`. The abscissa is
+/// scaled to ±1 for the solve (powers of raw counts up to 1023⁶ would
+/// leave the SVD ill-conditioned) and the coefficients scaled back; `None`
+/// when the fit is not finite.
 fn polyfit(x: &[f64], y: &[f64], degree: usize) -> Option<Vec<f64>> {
     let n = x.len();
     if n <= degree {
         return None;
     }
-    let a = DMatrix::from_fn(n, degree + 1, |r, c| x[r].powi(c as i32));
+    let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let scale = if scale > 0.0 { scale } else { 1.0 };
+    let a = DMatrix::from_fn(n, degree + 1, |r, c| (x[r] / scale).powi(c as i32));
     let b = DVector::from_column_slice(y);
     let svd = a.svd(true, true);
     let c = svd.solve(&b, 1e-12).ok()?;
-    Some(c.iter().copied().collect())
+    let coefficients: Vec<f64> = c.iter().enumerate().map(|(i, v)| v / scale.powi(i as i32)).collect();
+    coefficients.iter().all(|v| v.is_finite()).then_some(coefficients)
 }
 
 fn rmse(pred: impl Iterator<Item = f64>, actual: &[f64]) -> f64 {
@@ -221,6 +252,13 @@ pub fn fit(readings: &[Reading], degree: usize) -> Result<Vec<TaxelFit>, String>
             return Err(format!("T{taxel}: needs readings at two or more forces"));
         }
         let lin_s = polyfit(&force, &counts, 1).ok_or(format!("T{taxel}: linear fit failed"))?;
+        if lin_s[1] <= 0.0 {
+            return Err(format!(
+                "T{taxel}: the counts do not grow with the force (slope {:.4} counts/N): a taxel whose delta \
+                 falls under load is wired or baselined wrongly; check it before calibrating",
+                lin_s[1]
+            ));
+        }
         let rmse_counts = rmse(force.iter().map(|f| lin_s[0] + lin_s[1] * f), &counts);
         let lin = polyfit(&counts, &force, 1).ok_or(format!("T{taxel}: linear fit failed"))?;
         let rmse_linear_n = rmse(counts.iter().map(|c| lin[0] + lin[1] * c), &force);
@@ -230,17 +268,25 @@ pub fn fit(readings: &[Reading], degree: usize) -> Result<Vec<TaxelFit>, String>
             coefficients: poly.clone(),
         };
         let rmse_polynomial_n = rmse(counts.iter().map(|c| poly_model.eval(*c)), &force);
-        let mut levels = Vec::new();
-        for f in &distinct {
-            let at: Vec<f64> = rows
-                .iter()
-                .filter(|r| (r.force_n - f).abs() < 1e-9)
-                .map(|r| r.counts)
-                .collect();
-            let mean = at.iter().sum::<f64>() / at.len() as f64;
-            let lo = at.iter().copied().fold(f64::INFINITY, f64::min);
-            let hi = at.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            levels.push([*f, mean, lo, hi]);
+        // One pass over the readings sorted by force: each level's mean,
+        // minimum and maximum.
+        let mut sorted: Vec<(f64, f64)> = force.iter().copied().zip(counts.iter().copied()).collect();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut levels: Vec<[f64; 4]> = Vec::with_capacity(distinct.len());
+        let mut level_n = 0usize;
+        for (f, c) in sorted {
+            match levels.last_mut() {
+                Some(l) if (f - l[0]).abs() < 1e-9 => {
+                    level_n += 1;
+                    l[1] += (c - l[1]) / level_n as f64;
+                    l[2] = l[2].min(c);
+                    l[3] = l[3].max(c);
+                }
+                _ => {
+                    level_n = 1;
+                    levels.push([f, c, c, c]);
+                }
+            }
         }
         // Piecewise through the mean counts per level, kept monotonic.
         let mut piecewise: Vec<[f64; 2]> = Vec::new();

@@ -66,6 +66,67 @@ impl Model {
         }
     }
 
+    /// Checks the parameters and that the model is usable on a cover whose
+    /// forces are clamped at `max_force_n`: finite, no force below
+    /// −`max_force_n` or above it at zero counts, and force never
+    /// decreasing as the counts grow over the 10-bit range the chip
+    /// reports (a decreasing model turns a harder push into less force,
+    /// which the cover must never do). The message names the problem.
+    pub fn validate_for(&self, max_force_n: f64) -> Result<(), (String, String)> {
+        self.validate()?;
+        let key = match self {
+            Model::Linear { .. } => "gain_n_per_count",
+            Model::Polynomial { .. } => "coefficients",
+            Model::PiecewiseLinear { .. } => "points",
+        };
+        if let Model::Linear {
+            gain_n_per_count,
+            offset_n,
+        } = self
+        {
+            if !(*gain_n_per_count > 0.0 && *gain_n_per_count <= max_force_n) {
+                return Err((
+                    "gain_n_per_count".into(),
+                    format!("{gain_n_per_count} is out of range: must be above 0 and at most {max_force_n} N a count"),
+                ));
+            }
+            if offset_n.abs() > max_force_n {
+                return Err((
+                    "offset_n".into(),
+                    format!("{offset_n} is out of range: must be within ±{max_force_n} N"),
+                ));
+            }
+            return Ok(());
+        }
+        let at_zero = self.eval(0.0);
+        if at_zero.abs() > max_force_n {
+            return Err((
+                key.into(),
+                format!("gives {at_zero} N at zero counts (limit ±{max_force_n} N)"),
+            ));
+        }
+        // Monotone wherever the force is not yet clamped: 0 to 1023 counts,
+        // the MPR121's 10-bit range.
+        let mut previous = at_zero;
+        for counts in 1..=1023 {
+            let f = self.eval(f64::from(counts));
+            if !f.is_finite() {
+                return Err((key.into(), format!("gives {f} at {counts} counts")));
+            }
+            if f < previous - 1e-9 && previous < max_force_n {
+                return Err((
+                    key.into(),
+                    format!("force decreases from {previous:.3} N to {f:.3} N at {counts} counts: a harder push must never read as less force"),
+                ));
+            }
+            if previous >= max_force_n {
+                break;
+            }
+            previous = f;
+        }
+        Ok(())
+    }
+
     /// Checks the parameters; the message names the problem.
     pub fn validate(&self) -> Result<(), (String, String)> {
         let finite = |name: &str, v: f64| {

@@ -5,7 +5,9 @@
 use crate::calibration::{Calibration, Model};
 use crate::geometry::Layout;
 use crate::tactile::TAXELS;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::ffi::OsString;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -33,7 +35,7 @@ impl fmt::Display for ConfigError {
 impl std::error::Error for ConfigError {}
 
 /// `[link]`.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkConfig {
     /// Serial device; absent means the simulated Touch Board.
@@ -61,7 +63,7 @@ impl Default for LinkConfig {
 }
 
 /// `[controller]`.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
     /// Control rate.
@@ -84,7 +86,7 @@ impl Default for ControllerConfig {
 
 /// The base admittance `M_v q̈ + D_v q̇ = τ_v` (paper eq. 2) and the
 /// SUMMIT-XL STEEL's limits.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdmittanceConfig {
     /// Virtual mass (x, y: kg; yaw: kg·m²).
@@ -110,7 +112,7 @@ impl Default for AdmittanceConfig {
     }
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 struct CalibrationFile {
     deadband_counts: f64,
@@ -133,12 +135,13 @@ impl Default for CalibrationFile {
     }
 }
 
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 struct ConfigFile {
     link: LinkConfig,
     controller: ControllerConfig,
     calibration: CalibrationFile,
+    #[serde(skip_serializing_if = "Option::is_none")]
     geometry: Option<Layout>,
     whole_body: crate::control::whole_body::Gains,
     #[cfg(feature = "ros2")]
@@ -182,64 +185,55 @@ impl Config {
 
     /// Parses and validates TOML text; `file` names it in errors.
     pub fn from_toml_str(text: &str, file: &Path) -> Result<Config, ConfigError> {
+        Config::validate(parse_file(text, file)?, &|_| file.to_path_buf())
+    }
+
+    /// Checks every value of a parsed configuration; `file_of` names the
+    /// file a key came from.
+    fn validate(raw: ConfigFile, file_of: &dyn Fn(&str) -> PathBuf) -> Result<Config, ConfigError> {
         let err = |key: String, problem: String| ConfigError {
-            file: file.to_path_buf(),
+            file: file_of(&key),
             key,
             problem,
         };
-        let raw: ConfigFile = toml::from_str(text).map_err(|e| {
-            let before = e.span().map(|s| &text[..s.start.min(text.len())]);
-            let line = before.map(|b| b.matches('\n').count() + 1);
-            let message = e.message().to_string();
-            let key = match (unknown_key(&message), before) {
-                (Some(k), Some(b)) => match table_header(b) {
-                    Some(h) => format!("{h}.{k}"),
-                    None => k,
-                },
-                (Some(k), None) => k,
-                (None, _) => String::new(),
-            };
-            let where_ = line.map(|l| format!("line {l}: ")).unwrap_or_default();
-            err(key, format!("{where_}{message}"))
-        })?;
-
-        let finite_positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(err(key.into(), format!("{v} must be a positive finite number")))
-            }
-        };
-        finite_positive("controller.rate_hz", raw.controller.rate_hz)?;
-        finite_positive("controller.staleness_ms", raw.controller.staleness_ms)?;
-        let a = &raw.controller.admittance;
-        for (name, values) in [
-            ("mass", a.mass),
-            ("damping", a.damping),
-            ("max_velocity", a.max_velocity),
-            ("max_acceleration", a.max_acceleration),
-        ] {
-            for (i, v) in values.iter().enumerate() {
-                finite_positive(&format!("controller.admittance.{name}[{i}]"), *v)?;
-            }
+        let check = Ranges { err: &err };
+        check.f64("controller.rate_hz", raw.controller.rate_hz, RATE_HZ)?;
+        check.f64("controller.staleness_ms", raw.controller.staleness_ms, STALENESS_MS)?;
+        let period_ms = 1000.0 / raw.controller.rate_hz;
+        if raw.controller.staleness_ms < period_ms {
+            return Err(err(
+                "controller.staleness_ms".into(),
+                format!(
+                    "{} ms is shorter than one control period ({period_ms} ms at controller.rate_hz = {})",
+                    raw.controller.staleness_ms, raw.controller.rate_hz
+                ),
+            ));
         }
-        if raw.link.baud == 0 {
-            return Err(err("link.baud".into(), "must be positive".into()));
+        check.base("controller.admittance", &raw.controller.admittance)?;
+        check.u64("link.baud", u64::from(raw.link.baud), BAUD)?;
+        check.u64("link.heartbeat_timeout_ms", raw.link.heartbeat_timeout_ms, HEARTBEAT_MS)?;
+        check.u64("link.backoff_ms", raw.link.backoff_ms, BACKOFF_MS)?;
+        check.u64("link.max_backoff_ms", raw.link.max_backoff_ms, BACKOFF_MS)?;
+        if raw.link.max_backoff_ms < raw.link.backoff_ms {
+            return Err(err(
+                "link.max_backoff_ms".into(),
+                format!(
+                    "{} is less than link.backoff_ms = {}",
+                    raw.link.max_backoff_ms, raw.link.backoff_ms
+                ),
+            ));
         }
-        if raw.link.heartbeat_timeout_ms == 0 {
-            return Err(err("link.heartbeat_timeout_ms".into(), "must be positive".into()));
+        if let Some(port) = &raw.link.port {
+            if port.is_empty() || port.contains('\0') {
+                return Err(err("link.port".into(), format!("{port:?} is not a device path")));
+            }
         }
 
         let c = &raw.calibration;
-        if !(c.deadband_counts.is_finite() && c.deadband_counts >= 0.0) {
-            return Err(err(
-                "calibration.deadband_counts".into(),
-                format!("{} must be ≥ 0", c.deadband_counts),
-            ));
-        }
-        finite_positive("calibration.max_force_n", c.max_force_n)?;
+        check.f64("calibration.deadband_counts", c.deadband_counts, DEADBAND_COUNTS)?;
+        check.f64("calibration.max_force_n", c.max_force_n, MAX_FORCE_N)?;
         c.default
-            .validate()
+            .validate_for(c.max_force_n)
             .map_err(|(k, p)| err(format!("calibration.default.{k}"), p))?;
         let mut models = vec![c.default.clone(); TAXELS];
         let mut seen = [false; TAXELS];
@@ -269,7 +263,9 @@ impl Config {
             let model: Model = toml::Value::Table(table)
                 .try_into()
                 .map_err(|e: toml::de::Error| err(key.clone(), e.message().to_string()))?;
-            model.validate().map_err(|(k, p)| err(format!("{key}.{k}"), p))?;
+            model
+                .validate_for(c.max_force_n)
+                .map_err(|(k, p)| err(format!("{key}.{k}"), p))?;
             models[index] = model;
         }
 
@@ -281,48 +277,35 @@ impl Config {
             ));
         }
         for (i, t) in geometry.taxel.iter().enumerate() {
-            for (name, v) in [("x_m", t.x_m), ("y_m", t.y_m), ("angle_deg", t.angle_deg)] {
-                if !v.is_finite() {
-                    return Err(err(
-                        format!("geometry.taxel[{i}].{name}"),
-                        format!("{v} is not a finite number"),
-                    ));
-                }
-            }
+            check.f64(&format!("geometry.taxel[{i}].x_m"), t.x_m, POSITION_M)?;
+            check.f64(&format!("geometry.taxel[{i}].y_m"), t.y_m, POSITION_M)?;
+            check.f64(&format!("geometry.taxel[{i}].angle_deg"), t.angle_deg, ANGLE_DEG)?;
         }
         let g = &raw.whole_body;
-        for (i, v) in g.stiffness.iter().chain(g.damping.iter().flatten()).enumerate() {
-            if !(v.is_finite() && *v >= 0.0) {
+        for (i, v) in g.stiffness.iter().enumerate() {
+            check.f64(&format!("whole_body.stiffness[{i}]"), *v, STIFFNESS)?;
+        }
+        for (i, v) in g.damping.iter().flatten().enumerate() {
+            check.f64(&format!("whole_body.damping[{i}]"), *v, DAMPING)?;
+        }
+        check.f64("whole_body.eta_base", g.eta_base, ETA)?;
+        check.f64("whole_body.eta_arm", g.eta_arm, ETA)?;
+        check.f64("whole_body.nullspace_stiffness", g.nullspace_stiffness, STIFFNESS)?;
+        if let Some(d) = g.nullspace_damping {
+            check.f64("whole_body.nullspace_damping", d, DAMPING)?;
+        }
+        check.base("whole_body.base", &g.base)?;
+        #[cfg(feature = "ros2")]
+        {
+            if raw.ros2.networks.is_empty() {
                 return Err(err(
-                    format!("whole_body.stiffness/damping[{i}]"),
-                    format!("{v} must be a finite number ≥ 0"),
+                    "ros2.networks".into(),
+                    "needs at least one address (127.0.0.1 for this machine only)".into(),
                 ));
             }
-        }
-        finite_positive("whole_body.eta_base", g.eta_base)?;
-        finite_positive("whole_body.eta_arm", g.eta_arm)?;
-        if !(g.nullspace_stiffness.is_finite() && g.nullspace_stiffness >= 0.0) {
-            return Err(err(
-                "whole_body.nullspace_stiffness".into(),
-                format!("{} must be ≥ 0", g.nullspace_stiffness),
-            ));
-        }
-        for (name, values) in [
-            ("mass", g.base.mass),
-            ("damping", g.base.damping),
-            ("max_velocity", g.base.max_velocity),
-            ("max_acceleration", g.base.max_acceleration),
-        ] {
-            for (i, v) in values.iter().enumerate() {
-                finite_positive(&format!("whole_body.base.{name}[{i}]"), *v)?;
-            }
-        }
-        #[cfg(feature = "ros2")]
-        if raw.ros2.networks.is_empty() {
-            return Err(err(
-                "ros2.networks".into(),
-                "needs at least one address (127.0.0.1 for this machine only)".into(),
-            ));
+            // DDS maps the domain to UDP ports 7400 + 250·domain + …: above
+            // 232 they leave the 16-bit range (DDSI-RTPS 2.3, 9.6.1.1).
+            check.u64("ros2.domain_id", u64::from(raw.ros2.domain_id), DOMAIN_ID)?;
         }
         Ok(Config {
             #[cfg(feature = "ros2")]
@@ -333,6 +316,399 @@ impl Config {
             calibration: Calibration::new(models, c.deadband_counts, c.max_force_n),
             geometry,
         })
+    }
+}
+
+/// Where a configuration layer comes from, in increasing precedence.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Source {
+    /// The file.
+    pub path: PathBuf,
+    /// How it was found: `/etc`, `$XDG_CONFIG_HOME`, `$MOCAS_CONFIG` or
+    /// `--config`.
+    pub found_by: &'static str,
+    /// Whether it must exist (named explicitly) or is read only if present.
+    pub required: bool,
+}
+
+/// The files a configuration is read from, lowest precedence first:
+/// `/etc/mocas/config.toml`, `$XDG_CONFIG_HOME/mocas/config.toml` (or
+/// `~/.config/...`), `$MOCAS_CONFIG`, then `--config`. `var` reads the
+/// environment (a parameter so tests can give their own).
+pub fn sources(explicit: Option<&Path>, var: &dyn Fn(&str) -> Option<OsString>) -> Vec<Source> {
+    let mut out = vec![Source {
+        path: PathBuf::from("/etc/mocas/config.toml"),
+        found_by: "/etc",
+        required: false,
+    }];
+    let xdg = var("XDG_CONFIG_HOME")
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+        .or_else(|| {
+            var("HOME")
+                .filter(|v| !v.is_empty())
+                .map(|h| PathBuf::from(h).join(".config"))
+        });
+    if let Some(dir) = xdg {
+        out.push(Source {
+            path: dir.join("mocas").join("config.toml"),
+            found_by: "$XDG_CONFIG_HOME",
+            required: false,
+        });
+    }
+    if let Some(p) = var("MOCAS_CONFIG").filter(|v| !v.is_empty()) {
+        out.push(Source {
+            path: PathBuf::from(p),
+            found_by: "$MOCAS_CONFIG",
+            required: true,
+        });
+    }
+    if let Some(p) = explicit {
+        out.push(Source {
+            path: p.to_path_buf(),
+            found_by: "--config",
+            required: true,
+        });
+    }
+    out
+}
+
+/// A configuration merged from its layers, with where each key came from.
+#[derive(Clone, Debug)]
+pub struct Layered {
+    /// The validated result.
+    pub config: Config,
+    /// The files that were read, lowest precedence first.
+    pub files: Vec<Source>,
+    /// The effective configuration as TOML values (defaults included).
+    pub effective: toml::Table,
+    /// For each dotted key set by a file, the file (index into `files`).
+    pub origin: BTreeMap<String, usize>,
+}
+
+impl Layered {
+    /// Reads every layer that exists and merges them key by key: a key set
+    /// in a later layer replaces the same key of an earlier one (tables
+    /// merge, arrays and values replace). Each file must be valid on its
+    /// own; the merged whole is validated again.
+    pub fn load(sources: &[Source]) -> Result<Layered, ConfigError> {
+        let mut files = Vec::new();
+        let mut merged = toml::Table::new();
+        let mut origin = BTreeMap::new();
+        for source in sources {
+            let text = match std::fs::read_to_string(&source.path) {
+                Ok(t) => t,
+                Err(e) if !source.required && e.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(e) => {
+                    return Err(ConfigError {
+                        file: source.path.clone(),
+                        key: String::new(),
+                        problem: format!("cannot read ({}): {e}", source.found_by),
+                    })
+                }
+            };
+            // On its own first, for messages with the file's line numbers.
+            Config::from_toml_str(&text, &source.path)?;
+            let table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError {
+                file: source.path.clone(),
+                key: String::new(),
+                problem: e.message().to_string(),
+            })?;
+            merge(&mut merged, table, "", files.len(), &mut origin);
+            files.push(source.clone());
+        }
+        let raw: ConfigFile = toml::Value::Table(merged.clone())
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError {
+                file: files
+                    .last()
+                    .map(|s| s.path.clone())
+                    .unwrap_or_else(|| "<built-in>".into()),
+                key: String::new(),
+                problem: e.message().to_string(),
+            })?;
+        let file_of = |key: &str| {
+            // "a.b[2].c" is set by whichever file set "a.b" or "a.b[2].c".
+            let mut k = key.to_string();
+            loop {
+                if let Some(i) = origin.get(&k) {
+                    return files[*i].path.clone();
+                }
+                match k.rfind(['.', '[']) {
+                    Some(cut) => k.truncate(cut),
+                    None => return PathBuf::from("<built-in>"),
+                }
+            }
+        };
+        let config = Config::validate(raw, &file_of)?;
+        let mut effective = defaults_table();
+        let mut ignored = BTreeMap::new();
+        merge(&mut effective, merged, "", 0, &mut ignored);
+        Ok(Layered {
+            config,
+            files,
+            effective,
+            origin,
+        })
+    }
+
+    /// The effective configuration as TOML, each key followed by a comment
+    /// naming its file (or `built-in`).
+    pub fn annotated(&self) -> String {
+        let mut out = String::from("# Effective mocas configuration; layers read, lowest precedence first:\n");
+        if self.files.is_empty() {
+            out.push_str("#   (none: built-in defaults)\n");
+        }
+        for s in &self.files {
+            out.push_str(&format!("#   {} ({})\n", s.path.display(), s.found_by));
+        }
+        write_table(&mut out, &self.effective, "", &|key| match self.origin.get(key) {
+            Some(i) => self.files[*i].path.display().to_string(),
+            None => "built-in".to_string(),
+        });
+        out
+    }
+}
+
+/// The defaults as a TOML table.
+fn defaults_table() -> toml::Table {
+    let defaults = ConfigFile {
+        geometry: Some(Layout::default()),
+        ..ConfigFile::default()
+    };
+    match toml::Table::try_from(defaults) {
+        Ok(t) => t,
+        Err(_) => toml::Table::new(),
+    }
+}
+
+fn merge(into: &mut toml::Table, from: toml::Table, prefix: &str, layer: usize, origin: &mut BTreeMap<String, usize>) {
+    for (key, value) in from {
+        let path = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        match (into.get_mut(&key), value) {
+            (Some(toml::Value::Table(existing)), toml::Value::Table(table)) => {
+                merge(existing, table, &path, layer, origin);
+            }
+            (_, toml::Value::Table(table)) => {
+                let mut fresh = toml::Table::new();
+                merge(&mut fresh, table, &path, layer, origin);
+                into.insert(key, toml::Value::Table(fresh));
+            }
+            (_, value) => {
+                // A replaced array's old per-element origins no longer hold.
+                let stale: Vec<String> = origin
+                    .range(path.clone()..)
+                    .take_while(|(k, _)| k.starts_with(&path))
+                    .map(|(k, _)| k.clone())
+                    .filter(|k| k.len() > path.len() && k[path.len()..].starts_with(['.', '[']))
+                    .collect();
+                for k in stale {
+                    origin.remove(&k);
+                }
+                origin.insert(path, layer);
+                into.insert(key, value);
+            }
+        }
+    }
+}
+
+fn write_table(out: &mut String, table: &toml::Table, prefix: &str, origin: &dyn Fn(&str) -> String) {
+    let mut subtables = Vec::new();
+    for (key, value) in table {
+        let path = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        match value {
+            toml::Value::Table(t) => subtables.push((path, t)),
+            v => out.push_str(&format!("{key} = {v}  # {}\n", origin(&path))),
+        }
+    }
+    for (path, t) in subtables {
+        out.push_str(&format!("\n[{path}]\n"));
+        write_table(out, t, &path, origin);
+    }
+}
+
+/// Parses one file's TOML into the raw configuration, with the line and
+/// key of the first problem.
+fn parse_file(text: &str, file: &Path) -> Result<ConfigFile, ConfigError> {
+    let err = |key: String, problem: String| ConfigError {
+        file: file.to_path_buf(),
+        key,
+        problem,
+    };
+    let raw: ConfigFile = toml::from_str(text).map_err(|e| {
+        let before = e.span().map(|s| &text[..s.start.min(text.len())]);
+        let line = before.map(|b| b.matches('\n').count() + 1);
+        let message = e.message().to_string();
+        let key = match (unknown_key(&message), before) {
+            (Some(k), Some(b)) => match table_header(b) {
+                Some(h) => format!("{h}.{k}"),
+                None => k,
+            },
+            (Some(k), None) => k,
+            (None, _) => String::new(),
+        };
+        let where_ = line.map(|l| format!("line {l}: ")).unwrap_or_default();
+        err(key, format!("{where_}{message}"))
+    })?;
+    Ok(raw)
+}
+
+/// An allowed closed range of a setting, with its unit for messages.
+#[derive(Clone, Copy)]
+struct Range<T> {
+    min: T,
+    max: T,
+    unit: &'static str,
+}
+
+const RATE_HZ: Range<f64> = Range {
+    min: 1.0,
+    max: 10_000.0,
+    unit: "Hz",
+};
+const STALENESS_MS: Range<f64> = Range {
+    min: 0.1,
+    max: 1000.0,
+    unit: "ms",
+};
+const BAUD: Range<u64> = Range {
+    min: 300,
+    max: 4_000_000,
+    unit: "baud",
+};
+const HEARTBEAT_MS: Range<u64> = Range {
+    min: 10,
+    max: 60_000,
+    unit: "ms",
+};
+const BACKOFF_MS: Range<u64> = Range {
+    min: 1,
+    max: 60_000,
+    unit: "ms",
+};
+const DEADBAND_COUNTS: Range<f64> = Range {
+    min: 0.0,
+    max: 100.0,
+    unit: "counts",
+};
+const MAX_FORCE_N: Range<f64> = Range {
+    min: 1.0,
+    max: 2000.0,
+    unit: "N",
+};
+/// Taxel positions: the MOCA-S base is 0.72 × 0.58 m; 5 m allows any
+/// mobile base without letting a typo through.
+const POSITION_M: Range<f64> = Range {
+    min: -5.0,
+    max: 5.0,
+    unit: "m",
+};
+const ANGLE_DEG: Range<f64> = Range {
+    min: -360.0,
+    max: 360.0,
+    unit: "degrees",
+};
+const STIFFNESS: Range<f64> = Range {
+    min: 0.0,
+    max: 100_000.0,
+    unit: "N/m or N·m/rad",
+};
+const DAMPING: Range<f64> = Range {
+    min: 0.0,
+    max: 10_000.0,
+    unit: "N·s/m or N·m·s/rad",
+};
+const ETA: Range<f64> = Range {
+    min: 0.001,
+    max: 1000.0,
+    unit: "",
+};
+const MASS: Range<f64> = Range {
+    min: 0.01,
+    max: 10_000.0,
+    unit: "kg or kg·m²",
+};
+const BASE_DAMPING: Range<f64> = Range {
+    min: 0.001,
+    max: 100_000.0,
+    unit: "N·s/m or N·m·s/rad",
+};
+/// Base limits: the SUMMIT-XL STEEL driver accepts ±1.0 m/s and ±1.5 rad/s
+/// (Robotnik's rbsummit_steel_ros2_control.yaml); 10 leaves room for other
+/// bases while rejecting nonsense.
+const BASE_VELOCITY: Range<f64> = Range {
+    min: 0.001,
+    max: 10.0,
+    unit: "m/s or rad/s",
+};
+const BASE_ACCELERATION: Range<f64> = Range {
+    min: 0.001,
+    max: 50.0,
+    unit: "m/s² or rad/s²",
+};
+#[cfg(feature = "ros2")]
+const DOMAIN_ID: Range<u64> = Range {
+    min: 0,
+    max: 232,
+    unit: "",
+};
+
+/// Range checks whose messages name the key, the value and the range.
+struct Ranges<'a, E: Fn(String, String) -> ConfigError> {
+    err: &'a E,
+}
+
+impl<E: Fn(String, String) -> ConfigError> Ranges<'_, E> {
+    fn f64(&self, key: &str, value: f64, range: Range<f64>) -> Result<(), ConfigError> {
+        if value.is_finite() && (range.min..=range.max).contains(&value) {
+            return Ok(());
+        }
+        Err((self.err)(
+            key.into(),
+            format!(
+                "{value} is out of range: must be {} to {} {}",
+                range.min, range.max, range.unit
+            )
+            .trim_end()
+            .to_string(),
+        ))
+    }
+
+    fn u64(&self, key: &str, value: u64, range: Range<u64>) -> Result<(), ConfigError> {
+        if (range.min..=range.max).contains(&value) {
+            return Ok(());
+        }
+        Err((self.err)(
+            key.into(),
+            format!(
+                "{value} is out of range: must be {} to {} {}",
+                range.min, range.max, range.unit
+            )
+            .trim_end()
+            .to_string(),
+        ))
+    }
+
+    fn base(&self, table: &str, a: &AdmittanceConfig) -> Result<(), ConfigError> {
+        for (name, values, range) in [
+            ("mass", a.mass, MASS),
+            ("damping", a.damping, BASE_DAMPING),
+            ("max_velocity", a.max_velocity, BASE_VELOCITY),
+            ("max_acceleration", a.max_acceleration, BASE_ACCELERATION),
+        ] {
+            for (i, v) in values.iter().enumerate() {
+                self.f64(&format!("{table}.{name}[{i}]"), *v, range)?;
+            }
+        }
+        Ok(())
     }
 }
 

@@ -24,7 +24,7 @@ use serde::Deserialize;
 type Matrix6 = SMatrix<f64, 6, 6>;
 
 /// Controller gains, from `[whole_body]` in the configuration.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Gains {
     /// Cartesian stiffness K_d: x, y, z (N/m), then rotation (N·m/rad).

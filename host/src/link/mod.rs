@@ -12,7 +12,7 @@ pub mod ports;
 
 use std::io::{ErrorKind, Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 
@@ -64,6 +64,7 @@ pub enum LinkEvent {
 pub struct Link {
     commands: std::sync::mpsc::Sender<Vec<u8>>,
     stop: Arc<AtomicBool>,
+    last_error: Arc<Mutex<Option<String>>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -73,13 +74,16 @@ impl Link {
         let (commands, command_rx) = std::sync::mpsc::channel();
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
+        let last_error = Arc::new(Mutex::new(None));
+        let errors = last_error.clone();
         let thread = std::thread::Builder::new()
             .name("mocas-link".into())
-            .spawn(move || run(settings, events, command_rx, flag))
+            .spawn(move || run(settings, events, command_rx, flag, errors))
             .expect("spawn the link thread");
         Link {
             commands,
             stop,
+            last_error,
             thread: Some(thread),
         }
     }
@@ -87,6 +91,12 @@ impl Link {
     /// Queues bytes for the device (sent while a port is open).
     pub fn send(&self, bytes: Vec<u8>) {
         let _ = self.commands.send(bytes);
+    }
+
+    /// Why the port could not be opened the last time it was tried (with a
+    /// hint), or `None` once it is open.
+    pub fn last_error(&self) -> Option<String> {
+        self.last_error.lock().ok().and_then(|e| e.clone())
     }
 
     /// A handle that queues bytes, for other tasks.
@@ -111,17 +121,66 @@ fn resolve(spec: &PortSpec) -> Option<String> {
     }
 }
 
+/// Sleeps for `d`, waking early when the link is stopped, so that a long
+/// back-off never delays a shutdown.
+fn pause(stop: &AtomicBool, d: Duration) {
+    let until = Instant::now() + d;
+    while !stop.load(Ordering::SeqCst) {
+        let left = until.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        std::thread::sleep(left.min(Duration::from_millis(10)));
+    }
+}
+
+/// What went wrong opening `path`, with what usually fixes it.
+pub fn describe_open_error(path: &str, error: &serialport::Error) -> String {
+    let hint = match error.kind() {
+        serialport::ErrorKind::Io(ErrorKind::PermissionDenied) => {
+            " (hint: add your user to the `dialout` group — `sudo usermod -aG dialout $USER`, then log in again — \
+             or install the udev rule of docs/flashing.md)"
+        }
+        serialport::ErrorKind::NoDevice | serialport::ErrorKind::Io(ErrorKind::NotFound) => {
+            " (hint: `mocas devices` lists the serial ports)"
+        }
+        _ => "",
+    };
+    format!("cannot open {path}: {error}{hint}")
+}
+
+/// Records an open failure: logged at the default level when it is new,
+/// kept for [`Link::last_error`].
+fn note_error(last: &Mutex<Option<String>>, message: String) {
+    if let Ok(mut slot) = last.lock() {
+        if slot.as_deref() != Some(message.as_str()) {
+            tracing::warn!("{message}; retrying");
+            *slot = Some(message);
+        }
+    }
+}
+
 fn run(
     settings: LinkSettings,
     events: mpsc::Sender<LinkEvent>,
     commands: std::sync::mpsc::Receiver<Vec<u8>>,
     stop: Arc<AtomicBool>,
+    last_error: Arc<Mutex<Option<String>>>,
 ) {
     let mut backoff = settings.backoff;
     let mut buf = vec![0u8; 4096];
     while !stop.load(Ordering::SeqCst) {
         let Some(path) = resolve(&settings.port) else {
-            std::thread::sleep(backoff);
+            note_error(
+                &last_error,
+                match &settings.port {
+                    PortSpec::Path(p) => {
+                        format!("cannot open {p}: no such device (hint: `mocas devices` lists the serial ports)")
+                    }
+                    PortSpec::TouchBoard => "no Touch Board (USB 2A6E:8003) is plugged in".to_string(),
+                },
+            );
+            pause(&stop, backoff);
             backoff = (backoff * 2).min(settings.max_backoff);
             continue;
         };
@@ -131,12 +190,15 @@ fn run(
         let mut port = match port {
             Ok(p) => p,
             Err(e) => {
-                tracing::debug!("open {path}: {e}");
-                std::thread::sleep(backoff);
+                note_error(&last_error, describe_open_error(&path, &e));
+                pause(&stop, backoff);
                 backoff = (backoff * 2).min(settings.max_backoff);
                 continue;
             }
         };
+        if let Ok(mut slot) = last_error.lock() {
+            *slot = None;
+        }
         // Stale commands from before the disconnect are not for this board.
         while commands.try_recv().is_ok() {}
         if events
@@ -178,6 +240,6 @@ fn run(
             return;
         }
         backoff = settings.backoff;
-        std::thread::sleep(backoff);
+        pause(&stop, backoff);
     }
 }

@@ -1,5 +1,7 @@
-//! Where the bridge's data goes besides the controller: recordings.
+//! Where the bridge's data goes besides the controller: logs, recordings,
+//! the terminal view and ROS 2.
 
+pub mod log;
 pub mod monitor;
 pub mod record;
 #[cfg(feature = "ros2")]

@@ -1,0 +1,97 @@
+//! What several subcommands share: the configuration, the port or a
+//! simulated board, the controller, and waiting for the device.
+
+use super::{ControllerKind, Session};
+use anyhow::{Context, Result};
+use mocas_host::config::{self, Config, Layered};
+use mocas_host::control::Controller;
+use mocas_host::frames::Notice;
+use mocas_host::link::PortSpec;
+use mocas_host::sim::{SimOptions, SimulatedBoard};
+use std::path::Path;
+use std::time::Duration;
+
+/// The configuration layers for `explicit` (`--config`) in this
+/// environment, read and merged.
+pub fn load_layers(explicit: Option<&Path>) -> Result<Layered> {
+    let sources = config::sources(explicit, &|name| std::env::var_os(name));
+    Ok(Layered::load(&sources)?)
+}
+
+/// The effective configuration.
+pub fn load_config(explicit: Option<&Path>) -> Result<Config> {
+    Ok(load_layers(explicit)?.config)
+}
+
+/// What `run`, `record` and `monitor` share: the configuration, the port
+/// (from `--port` or `[link] port`) and `--duration`.
+pub fn setup(session: Session) -> Result<(Config, Option<String>, Option<f64>)> {
+    let Session { port, config, duration } = session;
+    let mut config = load_config(config.as_deref())?;
+    let port = port.or_else(|| config.link.port.take());
+    Ok((config, port, duration))
+}
+
+/// The port to use, or a simulated board when none is given.
+pub fn open_target(port: Option<String>) -> Result<(PortSpec, Option<SimulatedBoard>)> {
+    match port.as_deref() {
+        Some("auto") => Ok((PortSpec::TouchBoard, None)),
+        Some("") => anyhow::bail!("--port: empty; give a device path, or `auto`"),
+        Some(p) => Ok((PortSpec::Path(p.to_string()), None)),
+        None => {
+            let board =
+                SimulatedBoard::start(SimOptions::default()).context("cannot start the simulated Touch Board")?;
+            tracing::info!("simulated Touch Board on {}", board.path());
+            Ok((PortSpec::Path(board.path().to_string()), Some(board)))
+        }
+    }
+}
+
+/// The controller of `kind` with the configured gains.
+pub fn make_controller(kind: ControllerKind, config: &Config) -> Box<dyn Controller> {
+    use mocas_host::control::{admittance::BaseAdmittance, robot::RobotController};
+    match kind {
+        ControllerKind::Admittance => Box::new(BaseAdmittance::new(config.controller.admittance.clone())),
+        ControllerKind::FollowMe => Box::new(RobotController::new(config.whole_body.clone(), true)),
+        ControllerKind::Impedance => Box::new(RobotController::new(config.whole_body.clone(), false)),
+    }
+}
+
+/// Waits for a notice matching `pick`, up to `timeout`.
+pub async fn wait_for<T>(
+    notices: &mut tokio::sync::broadcast::Receiver<Notice>,
+    timeout: Duration,
+    mut pick: impl FnMut(&Notice) -> Option<T>,
+) -> Option<T> {
+    tokio::time::timeout(timeout, async {
+        loop {
+            match notices.recv().await {
+                Ok(n) => {
+                    if let Some(v) = pick(&n) {
+                        return Some(v);
+                    }
+                }
+                Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
+                Err(_) => return None,
+            }
+        }
+    })
+    .await
+    .ok()
+    .flatten()
+}
+
+/// Rounds to `places` decimals, for readable JSON.
+pub fn round(v: f64, places: i32) -> f64 {
+    let k = 10f64.powi(places);
+    (v * k).round() / k
+}
+
+/// Why nothing came from the device: the link's last open error, with a
+/// hint, or plain silence.
+pub fn no_answer(link_error: Option<String>, what: &str) -> anyhow::Error {
+    match link_error {
+        Some(e) => anyhow::anyhow!("{what}: {e}"),
+        None => anyhow::anyhow!("{what}: the port opened but the device did not answer"),
+    }
+}

@@ -1,0 +1,55 @@
+//! `mocas replay`: a recording back through calibration, wrench and
+//! controller.
+
+use super::common::{load_config, make_controller};
+use super::ControllerKind;
+use anyhow::{bail, Context, Result};
+use mocas_host::output::record;
+use std::io::Write;
+use std::path::Path;
+
+/// Replays `file`; fails when the replayed wrenches differ from the
+/// recorded ones.
+pub fn replay(file: &Path, config: Option<&Path>, controller: ControllerKind, json: bool) -> Result<()> {
+    let config = load_config(config)?;
+    let recording = record::read(file)
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("cannot replay {}", file.display()))?;
+    let mut law = make_controller(controller, &config);
+    let (samples, report) = record::replay(&recording, &config, law.as_mut());
+    if json {
+        let mut out = std::io::stdout().lock();
+        for s in &samples {
+            let line = serde_json::json!({
+                "sequence": s.sequence,
+                "device_time_us": s.device_time_us,
+                "forces_n": s.forces_n,
+                "wrench": s.wrench.to_array(),
+                "invalid": s.invalid,
+            });
+            if writeln!(out, "{line}").is_err() {
+                return Ok(());
+            }
+        }
+        let _ = writeln!(out, "{}", serde_json::to_string(&report)?);
+    }
+    eprintln!(
+        "{}: {} samples replayed; {} recorded wrenches compared, {} differ (largest difference {:.3e}); \
+         {} controller steps, largest base speed {:.3} m/s; topics {:?}",
+        file.display(),
+        report.samples,
+        report.compared,
+        report.mismatches,
+        report.max_difference,
+        report.control_steps,
+        report.max_base_speed,
+        recording.counts
+    );
+    if report.mismatches > 0 {
+        bail!(
+            "{} replayed wrenches differ from the recording (was it made with another configuration?)",
+            report.mismatches
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,115 @@
+//! ROS 2: the publisher `run --ros2` starts, and `mocas ros2-listen`.
+
+use anyhow::Result;
+use mocas_host::bridge::Bridge;
+use mocas_host::config::Config;
+use std::path::Path;
+
+/// Starts the publisher when `on`.
+#[cfg(feature = "ros2")]
+pub fn start(on: bool, config: &Config, bridge: &Bridge) -> Result<Option<tokio::task::JoinHandle<()>>> {
+    if !on {
+        return Ok(None);
+    }
+    let c = config.ros2.clone();
+    eprintln!(
+        "ROS 2: domain {}, namespace {}, networks {:?}",
+        c.domain_id, c.namespace, c.networks
+    );
+    let tactile = bridge.tactile.clone();
+    Ok(Some(tokio::spawn(async move {
+        if let Err(e) = mocas_host::output::ros2::publish(c, tactile).await {
+            tracing::error!("ROS 2: {e}");
+        }
+    })))
+}
+
+/// Without the `ros2` feature there is nothing to start.
+#[cfg(not(feature = "ros2"))]
+pub fn start(on: bool, _: &Config, _: &Bridge) -> Result<Option<tokio::task::JoinHandle<()>>> {
+    if on {
+        anyhow::bail!("this build has no ROS 2 support (cargo feature `ros2`)");
+    }
+    Ok(None)
+}
+
+/// Listens to the bridge's topics for `duration` s and prints one JSON
+/// document.
+#[cfg(feature = "ros2")]
+pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
+    use anyhow::anyhow;
+    use mocas_host::output::ros2::{self, DiagnosticArray, Float32MultiArray, WrenchStamped};
+    use std::time::{Duration, Instant};
+    let config = super::common::load_config(config)?.ros2;
+    let (_context, mut node) = ros2::node(&config, "_listener").map_err(anyhow::Error::msg)?;
+    let spinner = node.spinner().map_err(|e| anyhow!("ROS 2 spinner: {e}"))?;
+    tokio::spawn(spinner.spin());
+    let topics = ros2::Topics::create(&node, &config).map_err(anyhow::Error::msg)?;
+    let ws = node
+        .create_subscription::<WrenchStamped>(&topics.wrench, None)
+        .map_err(|e| anyhow!("ROS 2 subscription: {e:?}"))?;
+    let fs = node
+        .create_subscription::<Float32MultiArray>(&topics.forces, None)
+        .map_err(|e| anyhow!("ROS 2 subscription: {e:?}"))?;
+    let ds = node
+        .create_subscription::<DiagnosticArray>(&topics.diagnostics, None)
+        .map_err(|e| anyhow!("ROS 2 subscription: {e:?}"))?;
+    let started = Instant::now();
+    let (mut nw, mut nf, mut nd) = (0u64, 0u64, 0u64);
+    let (mut first_w, mut last_w_at) = (None, None);
+    let mut min_fy: f64 = 0.0;
+    let mut max_f: f32 = 0.0;
+    let mut last_w = None;
+    let mut layout = None;
+    let mut last_diag = None;
+    while started.elapsed().as_secs_f64() < duration {
+        let mut idle = true;
+        while let Ok(Some((w, _))) = ws.take() {
+            idle = false;
+            nw += 1;
+            let t = started.elapsed().as_secs_f64();
+            first_w.get_or_insert(t);
+            last_w_at = Some(t);
+            min_fy = min_fy.min(w.wrench.force.y);
+            last_w = Some(w);
+        }
+        while let Ok(Some((f, _))) = fs.take() {
+            idle = false;
+            nf += 1;
+            max_f = f.data.iter().copied().fold(max_f, f32::max);
+            layout = Some(f.layout);
+        }
+        while let Ok(Some((d, _))) = ds.take() {
+            idle = false;
+            nd += 1;
+            last_diag = Some(d);
+        }
+        if idle {
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+    }
+    let wrench_rate = match (first_w, last_w_at) {
+        (Some(a), Some(b)) if b > a => (nw.saturating_sub(1)) as f64 / (b - a),
+        _ => 0.0,
+    };
+    let report = serde_json::json!({
+        "wrench_messages": nw,
+        "wrench_rate_hz": wrench_rate,
+        "forces_messages": nf,
+        "diagnostics_messages": nd,
+        "min_wrench_fy": min_fy,
+        "max_taxel_force": max_f,
+        "frame_id": last_w.as_ref().map(|w| w.header.frame_id.clone()),
+        "layout_label": layout.as_ref().and_then(|l| l.dim.first().map(|d| d.label.clone())),
+        "diagnostic_message": last_diag.as_ref().and_then(|d| d.status.first().map(|s| s.message.clone())),
+        "diagnostic_values": last_diag.as_ref().and_then(|d| d.status.first().map(|s| s.values.iter().map(|kv| (kv.key.clone(), kv.value.clone())).collect::<std::collections::BTreeMap<_, _>>())),
+    });
+    println!("{report}");
+    Ok(())
+}
+
+/// Without the `ros2` feature there is nothing to listen with.
+#[cfg(not(feature = "ros2"))]
+pub async fn listen(_: Option<&Path>, _: f64) -> Result<()> {
+    anyhow::bail!("this build has no ROS 2 support (cargo feature `ros2`)")
+}
