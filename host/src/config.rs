@@ -558,7 +558,45 @@ fn parse_file(text: &str, file: &Path) -> Result<ConfigFile, ConfigError> {
         let where_ = line.map(|l| format!("line {l}: ")).unwrap_or_default();
         err(key, format!("{where_}{message}"))
     })?;
+    // serde fills a fixed-size array from the first elements and toml lets
+    // the rest go unread: compare every array's length with what was read.
+    if let (Ok(given), Ok(read)) = (text.parse::<toml::Table>(), toml::Table::try_from(&raw)) {
+        same_lengths(&toml::Value::Table(given), &toml::Value::Table(read), "").map_err(|(k, p)| err(k, p))?;
+    }
     Ok(raw)
+}
+
+/// Finds an array in `given` longer or shorter than the one at the same
+/// key in `read`.
+fn same_lengths(given: &toml::Value, read: &toml::Value, key: &str) -> Result<(), (String, String)> {
+    match (given, read) {
+        (toml::Value::Table(g), toml::Value::Table(r)) => {
+            for (k, v) in g {
+                if let Some(rv) = r.get(k) {
+                    let path = if key.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{key}.{k}")
+                    };
+                    same_lengths(v, rv, &path)?;
+                }
+            }
+            Ok(())
+        }
+        (toml::Value::Array(g), toml::Value::Array(r)) => {
+            if g.len() != r.len() {
+                return Err((
+                    key.to_string(),
+                    format!("has {} elements; it takes exactly {}", g.len(), r.len()),
+                ));
+            }
+            for (i, (gv, rv)) in g.iter().zip(r).enumerate() {
+                same_lengths(gv, rv, &format!("{key}[{i}]"))?;
+            }
+            Ok(())
+        }
+        _ => Ok(()),
+    }
 }
 
 /// An allowed closed range of a setting, with its unit for messages.
@@ -671,10 +709,16 @@ impl<E: Fn(String, String) -> ConfigError> Ranges<'_, E> {
         if value.is_finite() && (range.min..=range.max).contains(&value) {
             return Ok(());
         }
+        // 1e300 as 1e300, not as 301 digits.
+        let shown = if value != 0.0 && !(1e-4..1e9).contains(&value.abs()) {
+            format!("{value:e}")
+        } else {
+            format!("{value}")
+        };
         Err((self.err)(
             key.into(),
             format!(
-                "{value} is out of range: must be {} to {} {}",
+                "{shown} is out of range: must be {} to {} {}",
                 range.min, range.max, range.unit
             )
             .trim_end()

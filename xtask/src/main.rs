@@ -100,7 +100,7 @@ fn cargo(args: &[&str]) -> Command {
 }
 
 /// Debian packages the checks need (see .ci/run for what each is for).
-const DEBIAN_PACKAGES: [&str; 13] = [
+const DEBIAN_PACKAGES: [&str; 12] = [
     "gcc-avr",
     "binutils-avr",
     "avr-libc",
@@ -112,7 +112,6 @@ const DEBIAN_PACKAGES: [&str; 13] = [
     "make",
     "avrdude",
     "tmux",
-    "fonts-dejavu-core",
     "iproute2",
 ];
 
@@ -161,12 +160,7 @@ fn setup() -> Result {
         "tmux",
         "ip",
     ];
-    let headers = [
-        "/usr/include/libelf.h",
-        "/usr/include/zlib.h",
-        "/usr/include/zstd.h",
-        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    ];
+    let headers = ["/usr/include/libelf.h", "/usr/include/zlib.h", "/usr/include/zstd.h"];
     let missing_debian = tools.iter().any(|t| !on_path(t)) || headers.iter().any(|h| !Path::new(h).exists());
     if missing_debian {
         if !is_root() {

@@ -4,7 +4,7 @@
 //! (`-p atmega32u4 -c avr109 -b 57600 -D -U flash:w:FILE:i`).
 
 use super::ports::{self, PortInfo};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -133,5 +133,76 @@ pub fn flash(port: Option<&str>, hex: &Path) -> Result<(), String> {
         Ok(())
     } else {
         Err(format!("avrdude failed ({status})"))
+    }
+}
+
+/// The firmware image's file name.
+pub const HEX_NAME: &str = "mocas-touchboard.hex";
+
+/// Where a firmware image is looked for, in order: `$MOCAS_FIRMWARE`;
+/// beside the executable, and in `../share/mocas/` from it (where a
+/// package or `cargo install --root` plus a copy puts it); the checkout
+/// this `mocas` was built from, when it is still there.
+pub fn candidates(exe: Option<&Path>, env: Option<PathBuf>) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Some(p) = env {
+        out.push(p);
+    }
+    if let Some(dir) = exe.and_then(Path::parent) {
+        out.push(dir.join(HEX_NAME));
+        out.push(dir.join("../share/mocas").join(HEX_NAME));
+    }
+    let checkout = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| checkout.join("target"));
+    out.push(target.join("avr/avr-none/release").join(HEX_NAME));
+    out
+}
+
+/// The HEX to flash: `file` if given, else the first candidate that exists.
+pub fn find_firmware(file: Option<PathBuf>) -> Result<PathBuf, String> {
+    if let Some(f) = file {
+        if !f.is_file() {
+            return Err(format!("{}: no such firmware file", f.display()));
+        }
+        return Ok(f);
+    }
+    let exe = std::env::current_exe().ok();
+    let tried = candidates(exe.as_deref(), std::env::var_os("MOCAS_FIRMWARE").map(PathBuf::from));
+    match tried.iter().find(|p| p.is_file()) {
+        Some(p) => Ok(p.clone()),
+        None => Err(format!(
+            "no firmware image found; looked at:\n{}\nbuild it with `cargo xtask firmware` in the mocas checkout, \
+             or name the file: `mocas flash FILE.hex` (or set MOCAS_FIRMWARE)",
+            tried
+                .iter()
+                .map(|p| format!("  {}", p.display()))
+                .collect::<Vec<_>>()
+                .join("\n")
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn firmware_is_looked_for_in_the_environment_then_beside_the_executable() {
+        let found = candidates(
+            Some(Path::new("/opt/mocas/bin/mocas")),
+            Some(PathBuf::from("/srv/fw.hex")),
+        );
+        assert_eq!(found[0], PathBuf::from("/srv/fw.hex"));
+        assert_eq!(found[1], PathBuf::from("/opt/mocas/bin").join(HEX_NAME));
+        assert_eq!(found[2], PathBuf::from("/opt/mocas/bin/../share/mocas").join(HEX_NAME));
+        assert!(found[3].ends_with(Path::new("avr/avr-none/release").join(HEX_NAME)));
+    }
+
+    #[test]
+    fn a_missing_named_file_is_an_error() {
+        let e = find_firmware(Some(PathBuf::from("/nonexistent/fw.hex"))).unwrap_err();
+        assert!(e.contains("/nonexistent/fw.hex"), "{e}");
     }
 }

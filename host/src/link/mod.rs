@@ -243,3 +243,20 @@ fn run(
         pause(&stop, backoff);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn open_errors_carry_a_hint() {
+        let denied = serialport::Error::new(
+            serialport::ErrorKind::Io(ErrorKind::PermissionDenied),
+            "Permission denied",
+        );
+        let text = describe_open_error("/dev/ttyACM0", &denied);
+        assert!(text.contains("/dev/ttyACM0") && text.contains("Permission denied") && text.contains("dialout"));
+        let gone = serialport::Error::new(serialport::ErrorKind::NoDevice, "gone");
+        assert!(describe_open_error("/dev/x", &gone).contains("mocas devices"));
+    }
+}

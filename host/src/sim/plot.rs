@@ -6,17 +6,15 @@ use plotters::prelude::*;
 use std::path::Path;
 use std::sync::OnceLock;
 
-/// Debian's fonts-dejavu-core; plotters draws text with it.
-pub const FONT_PATH: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+/// DejaVu Sans, subset to the characters plots use (host/assets, with its
+/// licence): built in, so plots draw on any machine `mocas` is installed on.
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-subset.ttf");
 
 fn register_font() -> Result<(), String> {
     static DONE: OnceLock<Result<(), String>> = OnceLock::new();
     DONE.get_or_init(|| {
-        let bytes = std::fs::read(FONT_PATH)
-            .map_err(|e| format!("{FONT_PATH}: {e} (install Debian's fonts-dejavu-core to draw plots)"))?;
-        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-            .map_err(|_| format!("{FONT_PATH}: not a usable font"))
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+            .map_err(|_| "the built-in plot font is not usable".to_string())
     })
     .clone()
 }
