@@ -59,7 +59,8 @@ impl Model {
                 if n < 2 {
                     return f64::NAN;
                 }
-                let i = points[1..n - 1].iter().take_while(|p| p[0] < counts).count();
+                // Sorted by counts: a binary search finds the segment.
+                let i = points[1..n - 1].partition_point(|p| p[0] < counts);
                 let (a, b) = (points[i], points[i + 1]);
                 a[1] + (b[1] - a[1]) * (counts - a[0]) / (b[0] - a[0])
             }

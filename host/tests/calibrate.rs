@@ -122,3 +122,44 @@ fn bad_files_name_the_line() {
     let one = parse_csv("trial,taxel,force_n,counts\n1,1,10,8\n2,1,10,9\n", "rig.csv").unwrap();
     assert!(fit(&one, 2).is_err());
 }
+
+#[test]
+fn many_distinct_force_levels_fit_in_one_pass() {
+    // A rig that logs a continuous force ramp gives a distinct level per
+    // reading; grouping them must not compare every level with every
+    // reading (300 000² would take hours).
+    let readings: Vec<Reading> = (0..300_000u32)
+        .map(|i| {
+            let force_n = f64::from(i) * 100.0 / 300_000.0;
+            Reading {
+                trial: 1,
+                taxel: 2,
+                force_n,
+                counts: force_n * 0.84,
+            }
+        })
+        .collect();
+    let fits = fit(&readings, 2).unwrap();
+    assert_eq!(fits[0].levels.len(), 300_000);
+    assert!(
+        (fits[0].gain_n_per_count - 1.0 / 0.84).abs() < 1e-6,
+        "{}",
+        fits[0].gain_n_per_count
+    );
+}
+
+#[test]
+fn huge_counts_do_not_fit_into_nan() {
+    // Within the 10-bit range but far from the rig's: scaled fits stay finite.
+    let readings: Vec<Reading> = (0..=10)
+        .map(|i| Reading {
+            trial: 1,
+            taxel: 1,
+            force_n: 10.0 * f64::from(i),
+            counts: 100.0 * f64::from(i) + 3.0,
+        })
+        .collect();
+    let fits = fit(&readings, 6).unwrap();
+    assert!(fits[0].polynomial.iter().all(|c| c.is_finite()));
+    assert!(fits[0].rmse_polynomial_n < 1e-6, "{}", fits[0].rmse_polynomial_n);
+}
