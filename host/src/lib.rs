@@ -16,6 +16,7 @@
 pub mod bridge;
 pub mod calibrate;
 pub mod calibration;
+pub mod clock;
 pub mod config;
 pub mod control;
 pub mod frames;
