@@ -1,4 +1,11 @@
 //! Wiring: link thread → decoding task → tactile state → controller feed.
+//!
+//! Every task of the bridge (decoding, the controller feed, the recorder,
+//! and any the caller adds with [`Bridge::spawn`], such as the ROS 2
+//! publisher) is supervised: a panic or an exit of any of them is a failure
+//! of the bridge. The failure is logged, the other tasks are stopped, the
+//! controller output is made stale (the base stops), and
+//! [`Bridge::failed`] resolves, so the caller can exit non-zero.
 
 use crate::config::Config;
 use crate::control::{self, admittance::BaseAdmittance, ControlOutput, Controller, FeedSettings};
@@ -8,10 +15,136 @@ use crate::link::{Link, LinkEvent, LinkSettings, PortSpec};
 use crate::output::record::{now_ns, Recorder};
 use crate::tactile::TactileState;
 use mocas_protocol::Command;
+use std::future::Future;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tokio::sync::{broadcast, mpsc, watch};
-use tokio::task::JoinHandle;
+use tokio::task::{AbortHandle, JoinHandle};
+
+/// How often the bridge asks a device that streams samples without having
+/// said hello for one.
+pub const HELLO_RETRY: Duration = Duration::from_millis(500);
+
+/// Why the bridge stopped working.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BridgeFailure {
+    /// The task that failed.
+    pub task: &'static str,
+    /// What happened to it.
+    pub reason: String,
+}
+
+impl std::fmt::Display for BridgeFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "the bridge's {} task {}", self.task, self.reason)
+    }
+}
+
+impl std::error::Error for BridgeFailure {}
+
+/// The supervision shared by the tasks' monitors.
+struct Supervisor {
+    stopping: AtomicBool,
+    failure: watch::Sender<Option<BridgeFailure>>,
+    control: Arc<watch::Sender<ControlOutput>>,
+    tasks: Mutex<Vec<AbortHandle>>,
+}
+
+impl Supervisor {
+    fn fail(&self, task: &'static str, reason: String) {
+        if self.stopping.load(Ordering::SeqCst) {
+            return;
+        }
+        let failure = BridgeFailure { task, reason };
+        let first = self.failure.send_if_modified(|f| {
+            if f.is_none() {
+                *f = Some(failure.clone());
+                true
+            } else {
+                false
+            }
+        });
+        if first {
+            tracing::error!("{failure}: the bridge has failed; controller output stale, base stopped");
+            for t in self.tasks.lock().unwrap_or_else(|p| p.into_inner()).iter() {
+                t.abort();
+            }
+        } else {
+            tracing::error!("{failure} (after the bridge had failed)");
+        }
+        self.stop_output();
+    }
+
+    /// After a failure or at shutdown: the last output says stale, zero
+    /// command, whatever the feed published before it stopped.
+    fn stop_output(&self) {
+        self.control.send_modify(|out| {
+            *out = ControlOutput {
+                stale: true,
+                step: out.step,
+                at: Some(Instant::now()),
+                ..ControlOutput::default()
+            }
+        });
+    }
+
+    fn over(&self) -> bool {
+        self.stopping.load(Ordering::SeqCst) || self.failure.borrow().is_some()
+    }
+
+    /// Runs `future` as a task of the bridge, with a monitor that reports
+    /// its panic or exit.
+    fn spawn(
+        self: &Arc<Self>,
+        name: &'static str,
+        future: impl Future<Output = ()> + Send + 'static,
+    ) -> JoinHandle<()> {
+        let task = tokio::spawn(future);
+        self.tasks
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(task.abort_handle());
+        let supervisor = self.clone();
+        if supervisor.over() {
+            task.abort();
+        }
+        tokio::spawn(async move {
+            match task.await {
+                Ok(()) => supervisor.fail(name, "exited".into()),
+                Err(e) if e.is_panic() => {
+                    let reason = format!("panicked: {}", panic_message(e.into_panic()));
+                    supervisor.fail(name, reason)
+                }
+                Err(_) => {}
+            }
+            // Whatever this task published last is not the final word.
+            if supervisor.over() {
+                supervisor.stop_output();
+            }
+        })
+    }
+}
+
+fn panic_message(payload: Box<dyn std::any::Any + Send>) -> String {
+    match payload.downcast::<String>() {
+        Ok(s) => *s,
+        Err(payload) => match payload.downcast::<&'static str>() {
+            Ok(s) => (*s).to_string(),
+            Err(_) => "(no message)".to_string(),
+        },
+    }
+}
+
+/// A duration from a configured number of seconds, never panicking: not a
+/// number or not positive is zero, too large is `Duration::MAX`.
+fn seconds(s: f64) -> Duration {
+    if s.is_nan() || s <= 0.0 {
+        Duration::ZERO
+    } else {
+        Duration::try_from_secs_f64(s).unwrap_or(Duration::MAX)
+    }
+}
 
 /// A running bridge.
 pub struct Bridge {
@@ -22,7 +155,9 @@ pub struct Bridge {
     /// Hellos, events and compatibility notices from the device.
     pub notices: broadcast::Sender<Notice>,
     link: Link,
-    tasks: Vec<JoinHandle<()>>,
+    monitors: Vec<JoinHandle<()>>,
+    supervisor: Arc<Supervisor>,
+    failure: watch::Receiver<Option<BridgeFailure>>,
     recorder: Arc<Mutex<Option<Recorder>>>,
 }
 
@@ -66,14 +201,23 @@ impl Bridge {
             },
             events_tx,
         );
+        let settings = FeedSettings {
+            period: seconds(1.0 / config.controller.rate_hz),
+            staleness: seconds(config.controller.staleness_ms / 1000.0),
+        };
         let (state_tx, tactile) = watch::channel(TactileState::default());
         let (notices, _) = broadcast::channel(64);
         let mut decoder = FrameDecoder::new(config.calibration.clone(), WrenchMap::new(&config.geometry));
+        decoder.set_staleness(settings.staleness);
         let commands = link.sender();
         let notice_tx = notices.clone();
-        let decode = tokio::spawn(async move {
+        let staleness = settings.staleness;
+        let decode = async move {
             let mut last_health_s = 0;
             let mut event_log = crate::output::log::RateLimit::default();
+            // Asking for a hello: when last, and whether the user was told.
+            let mut asked: Option<Instant> = None;
+            let mut told = false;
             while let Some(event) = events.recv().await {
                 match event {
                     LinkEvent::Connected { path } => {
@@ -84,6 +228,8 @@ impl Bridge {
                         h.connects += 1;
                         // Whatever the board said at boot is long gone.
                         let _ = commands.send(command_frame(&Command::RequestInfo));
+                        asked = Some(Instant::now());
+                        told = false;
                     }
                     LinkEvent::Disconnected { reason } => {
                         if reason == crate::link::STOPPED {
@@ -96,6 +242,7 @@ impl Bridge {
                     }
                     LinkEvent::Bytes(bytes, at) => {
                         let mut samples = Vec::new();
+                        let ignored = decoder.health().ignored;
                         decoder.feed(
                             &bytes,
                             at,
@@ -105,6 +252,24 @@ impl Bridge {
                                 let _ = notice_tx.send(n);
                             },
                         );
+                        if decoder.needs_hello() && !decoder.health().incompatible {
+                            if decoder.health().ignored > ignored && !told {
+                                tracing::warn!(
+                                    "the device streams samples but has not said hello: its version is unchecked, \
+                                     so its samples are not used; asking it for a hello every {} ms",
+                                    HELLO_RETRY.as_millis()
+                                );
+                                told = true;
+                            }
+                            if asked.is_none_or(|t| t.elapsed() >= HELLO_RETRY) {
+                                tracing::debug!("asking the device for a hello");
+                                let _ = commands.send(command_frame(&Command::RequestInfo));
+                                asked = Some(Instant::now());
+                            }
+                        } else if told && !decoder.needs_hello() {
+                            tracing::info!("the device said hello; using its samples");
+                            told = false;
+                        }
                         let health = decoder.health().clone();
                         if let Ok(mut guard) = record.lock() {
                             if let Some(r) = guard.as_mut() {
@@ -123,7 +288,14 @@ impl Bridge {
                                 }
                             }
                         }
-                        let newest = samples.pop();
+                        // The newest state is the newest sample that is
+                        // still fresh by the device's clock: a backlog is
+                        // dropped, never acted on.
+                        let now = Instant::now();
+                        let newest = samples
+                            .into_iter()
+                            .rev()
+                            .find(|s| !s.behind && s.age(now).is_some_and(|a| a <= staleness));
                         state_tx.send_modify(|state| {
                             if newest.is_some() {
                                 state.sample = newest;
@@ -136,18 +308,25 @@ impl Bridge {
                 let health = decoder.health().clone();
                 state_tx.send_modify(|state| state.health = health);
             }
-        });
-        let (control_tx, control) = watch::channel(ControlOutput::default());
-        let settings = FeedSettings {
-            period: Duration::from_secs_f64(1.0 / config.controller.rate_hz),
-            staleness: Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
         };
-        let feed = tokio::spawn(control::run_feed(controller, tactile.clone(), control_tx, settings));
-        let mut tasks = vec![decode, feed];
+        let (control_tx, control) = watch::channel(ControlOutput::default());
+        let control_tx = Arc::new(control_tx);
+        let (failure_tx, failure) = watch::channel(None);
+        let supervisor = Arc::new(Supervisor {
+            stopping: AtomicBool::new(false),
+            failure: failure_tx,
+            control: control_tx.clone(),
+            tasks: Mutex::new(Vec::new()),
+        });
+        let mut monitors = vec![supervisor.spawn("decoding", decode)];
+        let feed_tactile = tactile.clone();
+        monitors.push(supervisor.spawn("controller feed", async move {
+            control::run_feed(controller, feed_tactile, &control_tx, settings).await
+        }));
         if recorder.lock().map(|g| g.is_some()).unwrap_or(false) {
             let mut rx = control.clone();
             let record = recorder.clone();
-            tasks.push(tokio::spawn(async move {
+            monitors.push(supervisor.spawn("recorder", async move {
                 let mut tick = tokio::time::interval(Duration::from_millis(10));
                 loop {
                     tick.tick().await;
@@ -170,9 +349,38 @@ impl Bridge {
             control,
             notices,
             link,
-            tasks,
+            monitors,
+            supervisor,
+            failure,
             recorder,
         }
+    }
+
+    /// Runs `task` as part of the bridge (an output such as the ROS 2
+    /// publisher): its panic or exit is a failure of the bridge, and it is
+    /// stopped with the bridge.
+    pub fn spawn(&mut self, name: &'static str, task: impl Future<Output = ()> + Send + 'static) {
+        let monitor = self.supervisor.spawn(name, task);
+        self.monitors.push(monitor);
+    }
+
+    /// Resolves when a task of the bridge has failed (never, if none does);
+    /// by then the controller output is stale.
+    pub fn failed(&self) -> impl Future<Output = BridgeFailure> + Send + 'static {
+        let mut failure = self.failure.clone();
+        async move {
+            let found = failure.wait_for(|f| f.is_some()).await.ok().and_then(|f| f.clone());
+            match found {
+                Some(f) => f,
+                // The supervisor lives as long as its tasks' monitors.
+                None => std::future::pending().await,
+            }
+        }
+    }
+
+    /// The failure, if a task of the bridge has failed.
+    pub fn failure(&self) -> Option<BridgeFailure> {
+        self.failure.borrow().clone()
     }
 
     /// Why the port could not be opened, if it is not open.
@@ -185,16 +393,24 @@ impl Bridge {
         self.link.send(command_frame(command));
     }
 
-    /// Stops everything.
+    /// Stops everything; the last controller output is stale.
     pub async fn shutdown(self) {
         let Bridge {
-            link, tasks, recorder, ..
+            link,
+            monitors,
+            supervisor,
+            recorder,
+            ..
         } = self;
+        supervisor.stopping.store(true, Ordering::SeqCst);
         drop(link);
-        for t in tasks {
+        for t in supervisor.tasks.lock().unwrap_or_else(|p| p.into_inner()).iter() {
             t.abort();
-            let _ = t.await;
         }
+        for m in monitors {
+            let _ = m.await;
+        }
+        supervisor.stop_output();
         let taken = recorder.lock().ok().and_then(|mut g| g.take());
         if let Some(r) = taken {
             if let Err(e) = r.finish() {

@@ -186,7 +186,9 @@ impl ClockMap {
             self.insert(ext, host_ns);
             // The sample itself bounds the offset: it cannot have been taken
             // after it arrived.
-            let window = self.window_offset(ext).min(host_ns.saturating_sub(ext.saturating_mul(1000)));
+            let window = self
+                .window_offset(ext)
+                .min(host_ns.saturating_sub(ext.saturating_mul(1000)));
             let max_rise = (delta as f64 * self.settings.max_drift_ppm / 1000.0).ceil() as i64;
             let estimate = match self.estimate {
                 Some(old) => window.min(old.saturating_add(max_rise)),
@@ -236,7 +238,11 @@ impl ClockMap {
                 // Offset at `ext`: the estimate at the newest stamp, moved
                 // back along the drift for an older one.
                 let back = (ext - newest) as f64 * self.drift;
-                Some(ext.saturating_mul(1000).saturating_add(offset).saturating_add(back as i64))
+                Some(
+                    ext.saturating_mul(1000)
+                        .saturating_add(offset)
+                        .saturating_add(back as i64),
+                )
             }
             _ => None,
         };
@@ -307,7 +313,10 @@ impl ClockMap {
     fn window_offset(&self, ext: i64) -> i64 {
         self.buckets
             .iter()
-            .map(|b| b.offset_ns.saturating_add(((ext - b.device_us) as f64 * self.drift) as i64))
+            .map(|b| {
+                b.offset_ns
+                    .saturating_add(((ext - b.device_us) as f64 * self.drift) as i64)
+            })
             .min()
             .unwrap_or(i64::MAX)
     }
@@ -401,7 +410,11 @@ mod tests {
             // Ten minutes: without the drift fit the error would reach 60 ms.
             let (map, worst) = run(&device, 600_000, 2);
             assert!(worst < 300_000, "{ppm} ppm: worst error {worst} ns");
-            assert!((map.drift_ppm() - ppm).abs() < 10.0, "{ppm} ppm fitted as {}", map.drift_ppm());
+            assert!(
+                (map.drift_ppm() - ppm).abs() < 10.0,
+                "{ppm} ppm fitted as {}",
+                map.drift_ppm()
+            );
         }
     }
 
@@ -437,7 +450,10 @@ mod tests {
             let m = map.observe(device.stamp(k), host);
             let age = host - m.taken_ns.expect("settled");
             let true_age = host - device.taken_ns(k);
-            assert!((age - true_age + 200_000).abs() < 100_000, "sample {k}: age {age}, true {true_age}");
+            assert!(
+                (age - true_age + 200_000).abs() < 100_000,
+                "sample {k}: age {age}, true {true_age}"
+            );
         }
     }
 

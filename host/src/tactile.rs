@@ -4,7 +4,7 @@
 //! the serial link.
 
 use serde::Serialize;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Taxels on the MOCA-S cover.
 pub const TAXELS: usize = 11;
@@ -46,7 +46,11 @@ pub struct FrameErrors {
 impl FrameErrors {
     /// All of them.
     pub fn total(&self) -> u32 {
-        self.cobs + self.too_short + self.crc + self.decode + self.overlong
+        self.cobs
+            .saturating_add(self.too_short)
+            .saturating_add(self.crc)
+            .saturating_add(self.decode)
+            .saturating_add(self.overlong)
     }
 }
 
@@ -72,6 +76,34 @@ pub struct Health {
     pub frame_rate_hz: f64,
     /// The device's protocol does not match ours; its samples are ignored.
     pub incompatible: bool,
+    /// No hello has come from the device since the link opened or the
+    /// device rebooted: its version is unchecked, so its samples are
+    /// ignored (the bridge keeps asking for a hello).
+    pub awaiting_hello: bool,
+    /// Samples ignored because the device was incompatible or had not said
+    /// hello. They are neither frames nor losses.
+    pub ignored: u64,
+    /// Samples numbered or stamped before the newest one already seen
+    /// (reordered, repeated, or a restart not yet confirmed): never used as
+    /// the newest state, and never counted as losses.
+    pub out_of_order: u64,
+    /// Times the device's drop counter went down (a reset of the counter,
+    /// not 2³² − 1 drops).
+    pub counter_resets: u64,
+    /// Device restarts seen: `Boot` events, and restarts inferred from the
+    /// stamps when the `Boot` event was lost.
+    pub device_restarts: u64,
+    /// Samples that were already older than the staleness limit when they
+    /// were decoded, by the device's clock (a backlog): never acted on.
+    pub stale_dropped: u64,
+    /// Age of the newest sample when it was decoded, by the device's clock
+    /// mapped onto the host's, ms; `None` while the clock map settles.
+    pub sample_age_ms: Option<f64>,
+    /// The device-to-host clock map has settled.
+    pub clock_synced: bool,
+    /// The device clock's drift against the host's, ppm (positive: the
+    /// device runs slow).
+    pub clock_drift_ppm: f64,
 }
 
 /// One calibrated sample.
@@ -84,6 +116,14 @@ pub struct TactileSample {
     /// When the frame was decoded on the host.
     #[serde(skip)]
     pub received: Instant,
+    /// When the device took the sample, on the host's clock (the device's
+    /// stamp through the clock map); `None` while the map settles, and then
+    /// the sample has no known age and is never fresh.
+    #[serde(skip)]
+    pub taken: Option<Instant>,
+    /// Numbered or stamped before a sample already seen: older data, never
+    /// the newest state.
+    pub behind: bool,
     /// Raw deltas, counts.
     pub deltas: [i16; TAXELS],
     /// Calibrated normal force per taxel, N (T1 first).
@@ -95,6 +135,13 @@ pub struct TactileSample {
     pub invalid: bool,
     /// The device's raw status bits.
     pub status: u16,
+}
+
+impl TactileSample {
+    /// Its age at `now` by the device's clock; `None` if unknown.
+    pub fn age(&self, now: Instant) -> Option<Duration> {
+        self.taken.map(|t| now.saturating_duration_since(t))
+    }
 }
 
 /// What consumers read: the latest sample (if any) and the health.

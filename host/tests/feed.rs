@@ -11,6 +11,8 @@ fn state(received: Instant, fx: f64, link_up: bool, invalid: bool) -> TactileSta
             sequence: 1,
             device_time_us: 0,
             received,
+            taken: Some(received),
+            behind: false,
             deltas: [0; 11],
             forces_n: [0.0; 11],
             wrench: Wrench { fx, fy: 0.0, mz: 0.0 },
@@ -125,4 +127,56 @@ fn whole_body_controller_stops_the_base_on_stale_data() {
     let fresh = state(t0 + Duration::from_millis(30), -40.0, true, false);
     let out = feed_step(&mut c, &fresh, &SETTINGS, t0 + Duration::from_millis(30), 22);
     assert!(!out.stale && out.base_velocity[0].abs() < 0.01, "{out:?}");
+}
+
+#[test]
+fn age_is_when_the_sample_was_taken_not_when_it_was_read() {
+    let mut c = BaseAdmittance::new(AdmittanceConfig::default());
+    let now = Instant::now() + Duration::from_secs(1);
+    // Read just now, but taken 30 ms ago by the device's clock: a backlog.
+    let mut s = state(now, -30.0, true, false);
+    s.sample.as_mut().unwrap().taken = Some(now - Duration::from_millis(30));
+    let out = feed_step(&mut c, &s, &SETTINGS, now, 0);
+    assert!(out.stale, "{out:?}");
+    assert_eq!(out.base_velocity, [0.0; 3]);
+    assert_eq!(out.data_age_ms, None);
+    // Taken 5 ms ago: fresh, and the output says which sample and how old.
+    s.sample.as_mut().unwrap().taken = Some(now - Duration::from_millis(5));
+    let out = feed_step(&mut c, &s, &SETTINGS, now, 1);
+    assert!(!out.stale, "{out:?}");
+    assert_eq!(out.sequence, Some(1));
+    assert!((out.data_age_ms.unwrap() - 5.0).abs() < 1e-9, "{out:?}");
+    // No known age (the clock map has not settled): stale.
+    s.sample.as_mut().unwrap().taken = None;
+    assert!(feed_step(&mut c, &s, &SETTINGS, now, 2).stale);
+}
+
+#[test]
+fn a_device_without_a_hello_is_not_used() {
+    let mut c = BaseAdmittance::new(AdmittanceConfig::default());
+    let now = Instant::now();
+    let mut s = state(now, -30.0, true, false);
+    s.health.awaiting_hello = true;
+    assert!(feed_step(&mut c, &s, &SETTINGS, now, 0).stale);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_feed_runs_on_any_period_without_panicking() {
+    use mocas_host::control::{run_feed, ControlOutput};
+    for period in [Duration::ZERO, Duration::from_nanos(1), Duration::MAX] {
+        let (_tx, rx) = tokio::sync::watch::channel(TactileState::default());
+        let (out_tx, out_rx) = tokio::sync::watch::channel(ControlOutput::default());
+        let settings = FeedSettings {
+            period,
+            staleness: Duration::MAX,
+        };
+        let c = Box::new(BaseAdmittance::new(AdmittanceConfig::default()));
+        let feed = tokio::spawn(async move { run_feed(c, rx, &out_tx, settings).await });
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        assert!(!feed.is_finished(), "the feed stopped with period {period:?}");
+        // It ran (the first tick is immediate) and said stale: no sample.
+        assert!(out_rx.borrow().stale);
+        feed.abort();
+        assert!(feed.await.unwrap_err().is_cancelled());
+    }
 }

@@ -135,9 +135,9 @@ async fn unplug_and_replug_on_a_renamed_port() {
     })
     .await;
     wait_until(&bridge, Duration::from_secs(5), "fresh samples", |s| {
-        s.sample
-            .as_ref()
-            .is_some_and(|x| x.forces_n[5] > 20.0 && x.received.elapsed() < Duration::from_millis(50))
+        s.sample.as_ref().is_some_and(|x| {
+            x.forces_n[5] > 20.0 && x.age(Instant::now()).is_some_and(|a| a < Duration::from_millis(50))
+        })
     })
     .await;
     tokio::time::sleep(Duration::from_millis(100)).await;

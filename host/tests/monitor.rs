@@ -31,6 +31,8 @@ fn pushed_t6() -> TactileState {
             sequence: 1234,
             device_time_us: 1_234_000,
             received: Instant::now(),
+            taken: Some(Instant::now()),
+            behind: false,
             deltas: [0; 11],
             forces_n: forces,
             wrench: Wrench {

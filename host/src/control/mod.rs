@@ -1,8 +1,10 @@
 //! The controller feed: a task at a fixed rate that reads the latest
 //! tactile sample and runs a controller, with the fail-safe around it.
 //!
-//! If the newest sample is older than the staleness limit, flagged invalid,
-//! or the link is down, the output is marked stale and the base velocity
+//! If the newest sample is older than the staleness limit by the device's
+//! clock (when the board took it, not when the host read it), has no known
+//! age, is flagged invalid, or the link is down or the device unchecked
+//! (no compatible hello), the output is marked stale and the base velocity
 //! command is zero. The controllers themselves (a plain base admittance
 //! here; the whole-body ones plug in the same way) only ever see fresh data.
 
@@ -22,7 +24,7 @@ pub struct ControlInput {
     pub wrench: Wrench,
     /// Per-taxel forces.
     pub forces_n: [f64; TAXELS],
-    /// Age of the sample when the step began.
+    /// Age of the sample when the step began, by the device's clock.
     pub age: Duration,
 }
 
@@ -38,6 +40,16 @@ pub struct ControlOutput {
     pub stale: bool,
     /// Control steps so far.
     pub step: u64,
+    /// Sequence number of the sample this output acted on (`None` when
+    /// stale).
+    pub sequence: Option<u32>,
+    /// Device time of that sample, µs (wrapping).
+    pub device_time_us: Option<u32>,
+    /// Its age when the step ran, by the device's clock, ms.
+    pub data_age_ms: Option<f64>,
+    /// When the step ran.
+    #[serde(skip)]
+    pub at: Option<Instant>,
 }
 
 /// A controller the feed can run.
@@ -69,20 +81,24 @@ pub fn feed_step(
     now: Instant,
     step: u64,
 ) -> ControlOutput {
-    let fresh = state.health.link_up
-        && !state.health.incompatible
-        && state
-            .sample
-            .as_ref()
-            .is_some_and(|s| !s.invalid && now.saturating_duration_since(s.received) <= settings.staleness);
-    let mut out = match (&state.sample, fresh) {
-        (Some(sample), true) => {
+    let usable = state.health.link_up && !state.health.incompatible && !state.health.awaiting_hello;
+    let fresh = state.sample.as_ref().filter(|s| usable && !s.invalid).and_then(|s| {
+        let age = s.age(now)?;
+        (age <= settings.staleness).then_some((s, age))
+    });
+    let mut out = match fresh {
+        Some((sample, age)) => {
             let input = ControlInput {
                 wrench: sample.wrench,
                 forces_n: sample.forces_n,
-                age: now.saturating_duration_since(sample.received),
+                age,
             };
-            controller.step(&input, settings.period.as_secs_f64())
+            let mut out = controller.step(&input, settings.period.as_secs_f64());
+            out.stale = false;
+            out.sequence = Some(sample.sequence);
+            out.device_time_us = Some(sample.device_time_us);
+            out.data_age_ms = Some(age.as_secs_f64() * 1000.0);
+            out
         }
         _ => {
             controller.halt();
@@ -93,17 +109,33 @@ pub fn feed_step(
         }
     };
     out.step = step;
+    out.at = Some(now);
     out
 }
+
+/// The shortest control period the feed runs at; a shorter one (down to
+/// zero, which would panic the timer) is raised to it.
+pub const MIN_PERIOD: Duration = Duration::from_micros(100);
+/// The longest control period the feed runs at (a longer one, up to
+/// `Duration::MAX`, would overflow the timer's arithmetic).
+pub const MAX_PERIOD: Duration = Duration::from_secs(3600);
 
 /// Runs `controller` every `settings.period` until `tactile` closes;
 /// publishes each output on `output`.
 pub async fn run_feed(
     mut controller: Box<dyn Controller>,
     tactile: watch::Receiver<TactileState>,
-    output: watch::Sender<ControlOutput>,
+    output: &watch::Sender<ControlOutput>,
     settings: FeedSettings,
 ) {
+    let period = settings.period.clamp(MIN_PERIOD, MAX_PERIOD);
+    if period != settings.period {
+        tracing::warn!(
+            "controller period {:?} is outside {MIN_PERIOD:?}..={MAX_PERIOD:?}; running at {period:?}",
+            settings.period
+        );
+    }
+    let settings = FeedSettings { period, ..settings };
     let mut interval = tokio::time::interval(settings.period);
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut step = 0u64;
