@@ -5,11 +5,12 @@ use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
 use std::path::Path;
 
-/// Starts the publisher when `on`.
+/// Starts the publisher when `on`, as a task of the bridge (its end is a
+/// failure of the bridge).
 #[cfg(feature = "ros2")]
-pub fn start(on: bool, config: &Config, bridge: &Bridge) -> Result<Option<tokio::task::JoinHandle<()>>> {
+pub fn start(on: bool, config: &Config, bridge: &mut Bridge) -> Result<()> {
     if !on {
-        return Ok(None);
+        return Ok(());
     }
     let c = config.ros2.clone();
     eprintln!(
@@ -17,20 +18,21 @@ pub fn start(on: bool, config: &Config, bridge: &Bridge) -> Result<Option<tokio:
         c.domain_id, c.namespace, c.networks
     );
     let tactile = bridge.tactile.clone();
-    Ok(Some(tokio::spawn(async move {
+    bridge.spawn("ROS 2 publisher", async move {
         if let Err(e) = mocas_host::output::ros2::publish(c, tactile).await {
             tracing::error!("ROS 2: {e}");
         }
-    })))
+    });
+    Ok(())
 }
 
 /// Without the `ros2` feature there is nothing to start.
 #[cfg(not(feature = "ros2"))]
-pub fn start(on: bool, _: &Config, _: &Bridge) -> Result<Option<tokio::task::JoinHandle<()>>> {
+pub fn start(on: bool, _: &Config, _: &mut Bridge) -> Result<()> {
     if on {
         anyhow::bail!("this build has no ROS 2 support (cargo feature `ros2`)");
     }
-    Ok(None)
+    Ok(())
 }
 
 /// Listens to the bridge's topics for `duration` s and prints one JSON

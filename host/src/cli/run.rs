@@ -69,8 +69,10 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
     };
     let (spec, _board) = open_target(port)?;
     let law = make_controller(controller, &config);
-    let bridge = Bridge::start_recording(&config, spec, law, recorder);
-    let _ros2 = super::ros2::start(ros2, &config, &bridge)?;
+    let mut bridge = Bridge::start_recording(&config, spec, law, recorder);
+    super::ros2::start(ros2, &config, &mut bridge)?;
+    let failed = bridge.failed();
+    tokio::pin!(failed);
     let started = Instant::now();
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate));
     let tty = !json && std::io::stdout().is_terminal();
@@ -88,6 +90,7 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
             _ = ticker.tick() => {}
             _ = &mut deadline => break,
             _ = stop.requested() => break,
+            _ = &mut failed => break,
         }
         let t = started.elapsed().as_secs_f64();
         let state = bridge.tactile.borrow().clone();
@@ -110,7 +113,11 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
     }
     let connects = bridge.tactile.borrow().health.connects;
     let link_error = bridge.link_error();
+    let failure = bridge.failure();
     bridge.shutdown().await;
+    if let Some(failure) = failure {
+        return Err(anyhow::Error::new(failure).context("the bridge stopped the base"));
+    }
     if connects == 0 && duration.is_some() && !stop.is_requested() {
         return Err(
             super::common::no_answer(link_error, "never connected to the Touch Board")
@@ -133,6 +140,7 @@ struct JsonLine<'a> {
     base_velocity: [f64; 3],
     arm_torque: Option<[f64; 7]>,
     step: u64,
+    data_age_ms: Option<f64>,
     health: &'a Health,
 }
 
@@ -155,6 +163,7 @@ pub fn json_line(t: f64, state: &TactileState, control: &ControlOutput) -> Strin
         base_velocity: control.base_velocity.map(|v| round(v, 4)),
         arm_torque: control.arm_torque.map(|t| t.map(|v| round(v, 3))),
         step: control.step,
+        data_age_ms: control.data_age_ms.map(|v| round(v, 3)),
         health: &state.health,
     };
     serde_json::to_string(&line).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
