@@ -43,14 +43,20 @@ async fn samples_ignored_while_incompatible_are_not_lost_later() {
     let bridge = started(&board).await;
     // The board says it speaks another protocol: its samples are ignored.
     board.inject(&hello_payload(PROTOCOL_VERSION + 1, 0x1234_5678));
-    wait_until(&bridge, Duration::from_secs(2), "incompatible", |s| s.health.incompatible).await;
+    wait_until(&bridge, Duration::from_secs(2), "incompatible", |s| {
+        s.health.incompatible
+    })
+    .await;
     tokio::time::sleep(Duration::from_millis(300)).await;
     let during = bridge.tactile.borrow().health.clone();
     assert!(during.ignored > 200, "{during:?}");
     assert!(bridge.control.borrow().stale);
     // Reflashed: a compatible hello, and samples are used again.
     board.inject(&hello_payload(PROTOCOL_VERSION, SCHEMA_HASH));
-    wait_until(&bridge, Duration::from_secs(2), "compatible", |s| !s.health.incompatible).await;
+    wait_until(&bridge, Duration::from_secs(2), "compatible", |s| {
+        !s.health.incompatible
+    })
+    .await;
     tokio::time::sleep(Duration::from_millis(200)).await;
     let h = bridge.tactile.borrow().health.clone();
     assert!(h.frames > during.frames + 100, "{h:?}");

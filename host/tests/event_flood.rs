@@ -12,7 +12,10 @@ use support::*;
 async fn an_event_flood_costs_no_sample_and_no_freshness() {
     let board = FakeBoard::start(Behaviour::default(), 123);
     let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
-    wait_until(&bridge, Duration::from_secs(5), "fresh", |s| s.health.clock_synced && s.sample.is_some()).await;
+    wait_until(&bridge, Duration::from_secs(5), "fresh", |s| {
+        s.health.clock_synced && s.sample.is_some()
+    })
+    .await;
     let (outputs, watcher) = collect_outputs(&bridge);
     let before = bridge.tactile.borrow().health.clone();
     // 20 events every 2 ms for 2 s: 20,000 events, 10,000 a second.

@@ -29,7 +29,10 @@ async fn a_board_that_never_says_hello_is_not_used() {
     assert!(h.ignored > 1000, "{h:?}");
     assert_eq!(h.frames, 0, "{h:?}");
     assert!(bridge.tactile.borrow().sample.is_none());
-    assert!(outputs.lock().unwrap().iter().all(|o| o.stale), "a fresh output without a hello");
+    assert!(
+        outputs.lock().unwrap().iter().all(|o| o.stale),
+        "a fresh output without a hello"
+    );
     // Asked at connect and then every 500 ms: a bounded rate.
     let asked = board.requests();
     assert!((3..=6).contains(&asked), "{asked} requests in 1.6 s");

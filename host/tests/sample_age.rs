@@ -126,7 +126,13 @@ async fn old_stamped_samples_are_never_the_newest_state() {
         }));
         let until = Instant::now() + Duration::from_millis(100);
         while Instant::now() < until {
-            if bridge.tactile.borrow().sample.as_ref().is_some_and(|s| s.forces_n[5] > 1.0) {
+            if bridge
+                .tactile
+                .borrow()
+                .sample
+                .as_ref()
+                .is_some_and(|s| s.forces_n[5] > 1.0)
+            {
                 pushed_state += 1;
             }
             tokio::time::sleep(Duration::from_micros(500)).await;

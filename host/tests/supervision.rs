@@ -36,10 +36,13 @@ async fn a_controller_panic_stops_the_base_and_fails_the_bridge() {
         Box::new(Fragile { steps: 300 }),
     );
     let mut control = bridge.control.clone();
-    tokio::time::timeout(Duration::from_secs(5), control.wait_for(|o| !o.stale && o.base_velocity[0] > 0.0))
-        .await
-        .expect("the base moved")
-        .unwrap();
+    tokio::time::timeout(
+        Duration::from_secs(5),
+        control.wait_for(|o| !o.stale && o.base_velocity[0] > 0.0),
+    )
+    .await
+    .expect("the base moved")
+    .unwrap();
     let failure = tokio::time::timeout(Duration::from_secs(5), bridge.failed())
         .await
         .expect("the panic is a failure of the bridge");
@@ -69,7 +72,9 @@ async fn an_output_task_that_ends_or_panics_fails_the_bridge() {
                 panic!("no participant");
             }
         });
-        let failure = tokio::time::timeout(Duration::from_secs(5), bridge.failed()).await.unwrap();
+        let failure = tokio::time::timeout(Duration::from_secs(5), bridge.failed())
+            .await
+            .unwrap();
         assert_eq!(failure.task, "ROS 2 publisher");
         let want = if panics { "panicked: no participant" } else { "exited" };
         assert_eq!(failure.reason, want);
@@ -79,7 +84,11 @@ async fn an_output_task_that_ends_or_panics_fails_the_bridge() {
         assert!(out.stale, "{out:?}");
         let step = out.step;
         tokio::time::sleep(Duration::from_millis(50)).await;
-        assert_eq!(bridge.control.borrow().step, step, "the feed still runs after the failure");
+        assert_eq!(
+            bridge.control.borrow().step,
+            step,
+            "the feed still runs after the failure"
+        );
         bridge.shutdown().await;
     }
 }
@@ -94,7 +103,10 @@ async fn absurd_rates_and_limits_do_not_panic_the_feed() {
         let bridge = Bridge::start(&config, PortSpec::Path(board.path().into()));
         tokio::time::sleep(Duration::from_millis(300)).await;
         assert_eq!(bridge.failure(), None, "rate {rate_hz}, staleness {staleness_ms}");
-        assert!(bridge.control.borrow().step > 0 || rate_hz < 1.0, "the feed never ran at {rate_hz} Hz");
+        assert!(
+            bridge.control.borrow().step > 0 || rate_hz < 1.0,
+            "the feed never ran at {rate_hz} Hz"
+        );
         bridge.shutdown().await;
     }
 }

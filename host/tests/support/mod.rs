@@ -20,7 +20,11 @@ pub fn crc16(bytes: &[u8]) -> u16 {
     for &b in bytes {
         crc ^= u16::from(b) << 8;
         for _ in 0..8 {
-            crc = if crc & 0x8000 != 0 { (crc << 1) ^ 0x1021 } else { crc << 1 };
+            crc = if crc & 0x8000 != 0 {
+                (crc << 1) ^ 0x1021
+            } else {
+                crc << 1
+            };
         }
     }
     crc
@@ -117,7 +121,7 @@ pub fn hello_payload(protocol_version: u16, schema_hash: u32) -> Vec<u8> {
     p.push(12); // electrodes
     varint(&mut p, 1000); // sample period, µs
     p.push(0); // filter shift
-    // SensorConfig: afe1, afe2, ecr, auto_config, usl, lsl, target_level.
+               // SensorConfig: afe1, afe2, ecr, auto_config, usl, lsl, target_level.
     p.extend_from_slice(&[0x10, 0x24, 0x4C, 0x0B, 200, 130, 180]);
     p.extend_from_slice(&[16; 12]); // cdc
     p.extend_from_slice(&[1; 6]); // cdt
@@ -423,3 +427,5 @@ pub fn collect_outputs(
     });
     (seen, task)
 }
+
+pub mod loaded;
