@@ -1,17 +1,40 @@
 //! Host decode cost per frame: de-frame + decode + calibrate + wrench.
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use mocas_host::calibration::Calibration;
+use mocas_host::clock::{ClockMap, ClockSettings};
 use mocas_host::config::Config;
 use mocas_host::frames::FrameDecoder;
 use mocas_host::geometry::WrenchMap;
-use mocas_protocol::{encode_sample_frame, Sample, StatusFlags, MAX_DEVICE_FRAME_LEN};
+use mocas_protocol::{
+    encode_frame, encode_sample_frame, DeviceInfo, DeviceMessage, FirmwareVersion, Sample, SensorConfig, StatusFlags,
+    MAX_DEVICE_FRAME_LEN, PROTOCOL_VERSION, SCHEMA_HASH,
+};
 use std::hint::black_box;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
-fn stream(frames: u32) -> Vec<u8> {
+/// A compatible hello (as the device sends at the start of every session:
+/// without one the decoder uses no sample), then `frames` samples from
+/// `first` on, 1 ms apart.
+fn stream(first: u32, frames: u32) -> Vec<u8> {
     let mut out = Vec::new();
-    for i in 0..frames {
+    let hello = DeviceMessage::Hello(DeviceInfo {
+        protocol_version: PROTOCOL_VERSION,
+        schema_hash: SCHEMA_HASH,
+        firmware_version: FirmwareVersion {
+            major: 0,
+            minor: 1,
+            patch: 0,
+        },
+        electrode_count: 12,
+        sample_period_us: 1000,
+        filter_shift: 0,
+        sensor: SensorConfig::default(),
+    });
+    let mut buf = [0u8; MAX_DEVICE_FRAME_LEN];
+    let n = encode_frame(&hello, &mut buf).expect("a hello fits its frame");
+    out.extend_from_slice(&buf[..n]);
+    for i in first..first + frames {
         let sample = Sample {
             sequence: i,
             timestamp_us: i * 1000,
@@ -29,17 +52,31 @@ fn stream(frames: u32) -> Vec<u8> {
 fn pipeline(c: &mut Criterion) {
     let config = Config::default();
     let frames = 1000u32;
-    let bytes = stream(frames);
+
     let mut group = c.benchmark_group("host_pipeline");
     group.throughput(Throughput::Elements(u64::from(frames)));
     group.bench_function("deframe_decode_calibrate_wrench_x1000", |b| {
         let mut decoder = FrameDecoder::new(config.calibration.clone(), WrenchMap::new(&config.geometry));
-        let now = Instant::now();
-        b.iter(|| {
-            let mut fx = 0.0;
-            decoder.feed(black_box(&bytes), now, |s| fx += s.wrench.fx, |_| {});
-            fx
-        })
+        let start = Instant::now();
+        let mut pass = 0u32;
+        // Each pass continues the stream, a second later on both clocks.
+        b.iter_batched(
+            || {
+                pass += 1;
+                (
+                    stream(pass * frames, frames),
+                    start + Duration::from_secs(u64::from(pass)),
+                )
+            },
+            |(bytes, at)| {
+                let mut fx = 0.0;
+                decoder.feed(black_box(&bytes), at, |s| fx += s.wrench.fx, |_| {});
+                fx
+            },
+            BatchSize::PerIteration,
+        );
+        let h = decoder.health();
+        assert!(h.frames > 0 && h.out_of_order == 0 && h.lost == 0, "{h:?}");
     });
     group.finish();
 
@@ -58,5 +95,18 @@ fn pipeline(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, pipeline);
+fn clock_map(c: &mut Criterion) {
+    c.bench_function("clock_map_observe_one_sample", |b| {
+        let mut map = ClockMap::new(ClockSettings::default());
+        let mut k = 0u32;
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            let device = k.wrapping_mul(1000);
+            let host = i64::from(k) * 1_000_000 + 150_000 + i64::from(k % 7) * 10_000;
+            map.observe(black_box(device), black_box(host))
+        })
+    });
+}
+
+criterion_group!(benches, pipeline, clock_map);
 criterion_main!(benches);
