@@ -30,10 +30,15 @@ pub async fn record(session: Session, file: &Path, mut stop: Stop) -> Result<()>
     tokio::select! {
         _ = deadline => {}
         _ = stop.requested() => {}
+        _ = bridge.failed() => {}
     }
     let health = bridge.tactile.borrow().health.clone();
     let link_error = bridge.link_error();
+    let failure = bridge.failure();
     bridge.shutdown().await;
+    if let Some(failure) = failure {
+        return Err(anyhow::Error::new(failure).context(format!("recording to {} stopped", file.display())));
+    }
     eprintln!("{}: {} frames", file.display(), health.frames);
     if health.connects == 0 && !stop.is_requested() {
         return Err(super::common::no_answer(
