@@ -33,7 +33,9 @@ fn forces_applied_in_the_model_come_out_of_the_host() {
     target.take();
     // The host uses no sample before a compatible hello: ask for one, as
     // the bridge does when it connects (the boot hello was taken above).
-    target.send(&mocas_host::bridge::command_frame(&mocas_protocol::Command::RequestInfo));
+    target.send(&mocas_host::bridge::command_frame(
+        &mocas_protocol::Command::RequestInfo,
+    ));
     target.run_ms(200);
     let bytes = target.sim.take_output();
     for (name, calibration, tolerance) in [
