@@ -63,6 +63,9 @@ async fn a_stalled_transport_backlog_is_not_acted_on() {
     let board = FakeBoard::start(
         Behaviour {
             deltas: push(),
+            // After a stall the transport catches up at 3 frames a period:
+            // 150 ms of backlog arrive over 75 ms, most of it old.
+            drain_per_period: 3,
             ..Behaviour::default()
         },
         7_000_000,
@@ -77,7 +80,7 @@ async fn a_stalled_transport_backlog_is_not_acted_on() {
     assert!(!bridge.control.borrow().stale, "not fresh before the stall");
     for _ in 0..3 {
         // The transport stalls for 150 ms (under the 250 ms heartbeat) and
-        // then delivers everything it held at once.
+        // then delivers what it held, faster than real time.
         board.behave(|b| b.holding = true);
         tokio::time::sleep(Duration::from_millis(150)).await;
         board.behave(|b| b.holding = false);
@@ -94,7 +97,7 @@ async fn a_stalled_transport_backlog_is_not_acted_on() {
     assert!(fresh > 100, "only {fresh} fresh outputs");
     assert!(outs.iter().any(|o| o.stale), "the stalls never made the output stale");
     // Most of each 150 ms backlog was older than 20 ms when decoded.
-    assert!(h.stale_dropped > 300, "{h:?}");
+    assert!(h.stale_dropped > 150, "{h:?}");
     assert_eq!(h.lost, 0);
     watcher.abort();
     bridge.shutdown().await;

@@ -163,6 +163,9 @@ pub struct Behaviour {
     pub deltas: [i16; 12],
     /// Added to the dropped-frames counter the board reports.
     pub dropped_bias: i64,
+    /// Frames sent per period, oldest first, from the queue that holding
+    /// filled (a transport that catches up at this multiple of real time).
+    pub drain_per_period: usize,
 }
 
 impl Default for Behaviour {
@@ -174,6 +177,7 @@ impl Default for Behaviour {
             version: (PROTOCOL_VERSION, SCHEMA_HASH),
             deltas: [0; 12],
             dropped_bias: 0,
+            drain_per_period: usize::MAX,
         }
     }
 }
@@ -182,7 +186,7 @@ struct Shared {
     behaviour: Behaviour,
     /// Frames to send before the next sample.
     inject: VecDeque<Vec<u8>>,
-    held: Vec<u8>,
+    held: VecDeque<Vec<u8>>,
     /// Every sample taken: its fields and the host time it was taken.
     taken: Vec<(FakeSample, Instant)>,
     requests: u32,
@@ -213,7 +217,7 @@ impl FakeBoard {
         let shared = Arc::new(Mutex::new(Shared {
             behaviour,
             inject: VecDeque::new(),
-            held: Vec::new(),
+            held: VecDeque::new(),
             taken: Vec::new(),
             requests: 0,
             sequence: 0,
@@ -281,16 +285,13 @@ impl FakeBoard {
                         };
                         s.sequence = s.sequence.wrapping_add(1);
                         s.taken.push((sample, at));
-                        let f = frame(&sample_payload(&sample));
-                        if s.behaviour.holding {
-                            s.held.extend(f);
-                        } else {
-                            let held = std::mem::take(&mut s.held);
-                            out.extend(held);
+                        s.held.push_back(frame(&sample_payload(&sample)));
+                    }
+                    if !s.behaviour.holding {
+                        let n = s.behaviour.drain_per_period.min(s.held.len());
+                        for f in s.held.drain(..n) {
                             out.extend(f);
                         }
-                    } else if !s.behaviour.holding && !s.held.is_empty() {
-                        out.extend(std::mem::take(&mut s.held));
                     }
                 }
                 if !out.is_empty() {
