@@ -155,3 +155,43 @@ async fn old_stamped_samples_are_never_the_newest_state() {
     watcher.abort();
     bridge.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_reboot_restarts_the_clock_map_with_or_without_its_boot_event() {
+    for announce in [true, false] {
+        let board = FakeBoard::start(Behaviour::default(), 900_000_000);
+        let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
+        let (outputs, watcher) = collect_outputs(&bridge);
+        wait_until(&bridge, Duration::from_secs(5), "a synced clock", |s| {
+            s.health.clock_synced && s.sample.is_some()
+        })
+        .await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let before = bridge.tactile.borrow().health.clone();
+        board.reboot(announce);
+        let rebooted = Instant::now();
+        // Fresh again on the new timeline, which starts 900 s behind.
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let mut control = bridge.control.clone();
+        tokio::time::timeout(
+            Duration::from_secs(3),
+            control.wait_for(|o| !o.stale && o.device_time_us < Some(10_000_000)),
+        )
+        .await
+        .unwrap_or_else(|_| panic!("never fresh after the reboot (Boot event sent: {announce})"))
+        .unwrap();
+        let back_after = rebooted.elapsed();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let h = bridge.tactile.borrow().health.clone();
+        println!("Boot event sent: {announce}; fresh again {back_after:?} after the reboot; {h:?}");
+        assert_eq!(h.device_restarts - before.device_restarts, 1, "{h:?}");
+        assert_eq!(h.lost, 0, "{h:?}");
+        if announce {
+            assert!(back_after < Duration::from_millis(500), "{back_after:?}");
+        }
+        let outs = outputs.lock().unwrap().clone();
+        check_fresh(&board, &outs);
+        watcher.abort();
+        bridge.shutdown().await;
+    }
+}

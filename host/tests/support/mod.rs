@@ -166,6 +166,8 @@ pub struct Behaviour {
     /// Frames sent per period, oldest first, from the queue that holding
     /// filled (a transport that catches up at this multiple of real time).
     pub drain_per_period: usize,
+    /// Added (wrapping) to the board's clock.
+    pub clock_shift_us: u32,
 }
 
 impl Default for Behaviour {
@@ -178,6 +180,7 @@ impl Default for Behaviour {
             deltas: [0; 12],
             dropped_bias: 0,
             drain_per_period: usize::MAX,
+            clock_shift_us: 0,
         }
     }
 }
@@ -278,7 +281,9 @@ impl FakeBoard {
                         let at = Instant::now();
                         let sample = FakeSample {
                             sequence: s.sequence,
-                            timestamp_us: clock_base_us.wrapping_add((at - epoch).as_micros() as u32),
+                            timestamp_us: clock_base_us
+                                .wrapping_add((at - epoch).as_micros() as u32)
+                                .wrapping_add(s.behaviour.clock_shift_us),
                             status: 0,
                             dropped_frames: (i64::from(s.dropped) + s.behaviour.dropped_bias) as u32,
                             deltas: s.behaviour.deltas,
@@ -332,6 +337,26 @@ impl FakeBoard {
             all.extend(frame(&p));
         }
         self.shared.lock().unwrap().inject.push_back(all);
+    }
+
+    /// The board resets: sequence, drop counter and clock start again from
+    /// zero; with `announce`, it sends a Boot event and a hello first (as
+    /// the firmware does), otherwise the Boot event is lost.
+    pub fn reboot(&self, announce: bool) {
+        let mut s = self.shared.lock().unwrap();
+        let now = self
+            .clock_base_us
+            .wrapping_add(Instant::now().saturating_duration_since(self.epoch).as_micros() as u32);
+        s.behaviour.clock_shift_us = 0u32.wrapping_sub(now);
+        s.sequence = 0;
+        s.dropped = 0;
+        s.held.clear();
+        if announce {
+            let (v, h) = s.behaviour.version;
+            let mut f = frame(&boot_payload(3));
+            f.extend(frame(&hello_payload(v, h)));
+            s.inject.push_back(f);
+        }
     }
 
     /// RequestInfo commands received.
