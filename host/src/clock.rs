@@ -124,6 +124,8 @@ pub struct ClockMap {
     newest: Option<(u32, i64)>,
     started_ns: i64,
     buckets: VecDeque<Bucket>,
+    /// Of the closed buckets, the one lowest along the drift.
+    closed: Option<Bucket>,
     /// Drift, ns of host per µs of device, minus 1000 (so ppm / 1000).
     drift: f64,
     /// The current estimate: offset (ns) at the newest device time.
@@ -140,6 +142,7 @@ impl ClockMap {
             newest: None,
             started_ns: 0,
             buckets: VecDeque::with_capacity(settings.buckets + 1),
+            closed: None,
             drift: 0.0,
             estimate: None,
             behind: None,
@@ -276,6 +279,7 @@ impl ClockMap {
                     self.buckets.pop_front();
                 }
                 self.fit_drift();
+                self.close();
             }
         }
     }
@@ -309,16 +313,32 @@ impl ClockMap {
         }
     }
 
-    /// The lowest bucket minimum, projected to `ext` along the drift.
+    /// The lowest bucket minimum, projected to `ext` along the drift: the
+    /// closed buckets' part is kept from the last push (it changes only
+    /// then), the filling bucket's is computed here.
     fn window_offset(&self, ext: i64) -> i64 {
-        self.buckets
+        let project = |b: &Bucket| {
+            b.offset_ns
+                .saturating_add(((ext - b.device_us) as f64 * self.drift) as i64)
+        };
+        let filling = self.buckets.back().map_or(i64::MAX, project);
+        filling.min(self.closed.map_or(i64::MAX, |b| project(&b)))
+    }
+
+    /// After a push or a new drift: the closed bucket whose projection is
+    /// lowest (with one drift for all, the same bucket at any `ext`).
+    fn close(&mut self) {
+        let n = self.buckets.len().saturating_sub(1);
+        self.closed = self
+            .buckets
             .iter()
-            .map(|b| {
-                b.offset_ns
-                    .saturating_add(((ext - b.device_us) as f64 * self.drift) as i64)
+            .take(n)
+            .min_by(|a, b| {
+                let ka = a.offset_ns as f64 - a.device_us as f64 * self.drift;
+                let kb = b.offset_ns as f64 - b.device_us as f64 * self.drift;
+                ka.total_cmp(&kb)
             })
-            .min()
-            .unwrap_or(i64::MAX)
+            .copied();
     }
 }
 
