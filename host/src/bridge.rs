@@ -157,7 +157,9 @@ impl Bridge {
                     let out = rx.borrow_and_update().clone();
                     if let Ok(mut guard) = record.lock() {
                         if let Some(r) = guard.as_mut() {
-                            if r.control(now_ns(), &out).is_err() {
+                            // tick: chunks close on time even with the link down.
+                            if let Err(e) = r.control(now_ns(), &out).and_then(|()| r.tick()) {
+                                tracing::error!("recording failed ({e}); stopping it");
                                 *guard = None;
                             }
                         }

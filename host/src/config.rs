@@ -146,6 +146,7 @@ struct ConfigFile {
     whole_body: crate::control::whole_body::Gains,
     #[cfg(feature = "ros2")]
     ros2: crate::output::ros2::Ros2Config,
+    record: crate::output::record::RecordConfig,
 }
 
 /// The validated configuration.
@@ -164,6 +165,8 @@ pub struct Config {
     /// `[ros2]`: topics, domain and networks for `--ros2`.
     #[cfg(feature = "ros2")]
     pub ros2: crate::output::ros2::Ros2Config,
+    /// `[record]`: compression, chunk interval, caps of recordings.
+    pub record: crate::output::record::RecordOptions,
 }
 
 impl Default for Config {
@@ -307,7 +310,14 @@ impl Config {
             // 232 they leave the 16-bit range (DDSI-RTPS 2.3, 9.6.1.1).
             check.u64("ros2.domain_id", u64::from(raw.ros2.domain_id), DOMAIN_ID)?;
         }
+        let record = raw.record.options().map_err(|e| match e {
+            crate::output::record::RecordError::Option { key, value, problem } => {
+                err(key, format!("{value}: {problem}"))
+            }
+            other => err("record".into(), other.to_string()),
+        })?;
         Ok(Config {
+            record,
             #[cfg(feature = "ros2")]
             ros2: raw.ros2,
             whole_body: raw.whole_body,

@@ -1,5 +1,6 @@
 //! Recording from the simulated board, read back with the mcap crate, and
-//! replayed to the same wrench, value for value.
+//! replayed to the same wrench, value for value, from memory and streamed;
+//! a file of the format before compression still replays.
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
 use mocas_host::control::admittance::BaseAdmittance;
@@ -70,6 +71,52 @@ async fn record_read_back_and_replay() {
         report.max_base_speed > 0.05,
         "the controller moved the base on the replayed push"
     );
+
+    // Streamed, the same replay.
+    let mut streaming_controller = BaseAdmittance::new(config.controller.admittance.clone());
+    let mut streamed = Vec::new();
+    let streamed_report = record::replay_file(&path, &config, &mut streaming_controller, |s| {
+        streamed.push((s.sequence, s.wrench.to_array()))
+    })
+    .unwrap();
+    assert_eq!(streamed.len(), samples.len());
+    assert!(streamed
+        .iter()
+        .zip(&samples)
+        .all(|(a, b)| a.0 == b.sequence && a.1 == b.wrench.to_array()));
+    assert_eq!(streamed_report.compared, report.compared);
+    assert_eq!(streamed_report.mismatches, 0);
+    assert_eq!(streamed_report.max_base_speed, report.max_base_speed);
+    assert_eq!(streamed_report.topics, recording.counts);
+    // Chunks are zstd.
+    assert!(summary.chunk_indexes.iter().all(|c| c.compression == "zstd"));
+}
+
+/// `tests/fixtures/recording-v0.mcap`: 0.12 s from the simulated board,
+/// written by `mocas record` before chunk compression, chunk clock and
+/// metadata (one uncompressed chunk).
+#[test]
+fn a_recording_of_the_first_format_still_replays() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/recording-v0.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert!(summary.chunk_indexes.iter().all(|c| c.compression.is_empty()));
+    let config = Config::default();
+    let mut controller = BaseAdmittance::new(config.controller.admittance.clone());
+    let mut n = 0;
+    let report = record::replay_file(&path, &config, &mut controller, |_| n += 1).unwrap();
+    assert_eq!(report.samples, 123, "{report:?}");
+    assert_eq!(n, 123);
+    assert_eq!(report.compared, 123);
+    assert_eq!(report.mismatches, 0, "{report:?}");
+    assert_eq!(report.topics["/mocas/raw"], 122);
+    // And a salvage of it says it was complete.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("copy.mcap");
+    let r = record::recover(&path, &out).unwrap();
+    assert!(r.complete, "{r}");
+    assert_eq!(r.recovered, report.topics.values().sum::<usize>() as u64);
+    assert_eq!(r.chunk_interval_ms, None);
 }
 
 #[test]
@@ -80,5 +127,9 @@ fn a_damaged_file_is_an_error_not_a_panic() {
     assert!(record::read(&path).is_err());
     assert!(record::read(&dir.path().join("missing.mcap"))
         .unwrap_err()
+        .to_string()
         .contains("missing.mcap"));
+    let mut controller = BaseAdmittance::new(Config::default().controller.admittance.clone());
+    let e = record::replay_file(&path, &Config::default(), &mut controller, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("junk.mcap"), "{e}");
 }
