@@ -52,7 +52,7 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
     match command {
         Cmd::Run(args) => run::run(args, stop).await,
         Cmd::Ros2Listen { config, duration } => ros2::listen(config.as_deref(), duration).await,
-        Cmd::Record { file, session } => record::record(session, &file, stop).await,
+        Cmd::Record(args) => record::record(args, stop).await,
         Cmd::Replay {
             file,
             config,

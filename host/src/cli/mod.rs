@@ -138,13 +138,9 @@ pub enum Cmd {
         #[arg(long, default_value = "5", value_parser = seconds, allow_negative_numbers = true)]
         duration: f64,
     },
-    /// Record the cover to an MCAP file (the bridge without the live view).
-    Record {
-        /// The MCAP file.
-        file: PathBuf,
-        #[command(flatten)]
-        session: Session,
-    },
+    /// Record the cover to an MCAP file (the bridge without the live view),
+    /// or salvage a recording cut short (--recover).
+    Record(record::RecordArgs),
     /// Feed a recording back through calibration, wrench and controller.
     Replay {
         /// The MCAP file.

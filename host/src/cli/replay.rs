@@ -12,25 +12,27 @@ use std::path::Path;
 /// recorded ones.
 pub fn replay(file: &Path, config: Option<&Path>, controller: ControllerKind, json: bool) -> Result<()> {
     let config = load_config(config)?;
-    let recording = record::read(file)
-        .map_err(anyhow::Error::msg)
-        .with_context(|| format!("cannot replay {}", file.display()))?;
     let mut law = make_controller(controller, &config);
-    let (samples, report) = record::replay(&recording, &config, law.as_mut());
-    if json {
-        let mut out = std::io::stdout().lock();
-        for s in &samples {
-            let line = serde_json::json!({
-                "sequence": s.sequence,
-                "device_time_us": s.device_time_us,
-                "forces_n": s.forces_n,
-                "wrench": s.wrench.to_array(),
-                "invalid": s.invalid,
-            });
-            if writeln!(out, "{line}").is_err() {
-                return Ok(());
-            }
+    let mut out = std::io::stdout().lock();
+    let mut printing = json;
+    // Streamed: each sample is printed as it is replayed.
+    let report = record::replay_file(file, &config, law.as_mut(), |s| {
+        if !printing {
+            return;
         }
+        let line = serde_json::json!({
+            "sequence": s.sequence,
+            "device_time_us": s.device_time_us,
+            "forces_n": s.forces_n,
+            "wrench": s.wrench.to_array(),
+            "invalid": s.invalid,
+        });
+        // The reader went away (a closed pipe): stop printing, finish the
+        // comparison.
+        printing = writeln!(out, "{line}").is_ok();
+    })
+    .with_context(|| format!("cannot replay {}", file.display()))?;
+    if printing {
         let _ = writeln!(out, "{}", serde_json::to_string(&report)?);
     }
     eprintln!(
@@ -43,7 +45,7 @@ pub fn replay(file: &Path, config: Option<&Path>, controller: ControllerKind, js
         report.max_difference,
         report.control_steps,
         report.max_base_speed,
-        recording.counts
+        report.topics
     );
     if report.mismatches > 0 {
         bail!(

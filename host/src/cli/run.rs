@@ -4,11 +4,10 @@
 use super::common::{make_controller, open_target, round, setup};
 use super::stop::Stop;
 use super::{ControllerKind, Session};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use mocas_host::bridge::Bridge;
 use mocas_host::control::ControlOutput;
-use mocas_host::output::record::Recorder;
 use mocas_host::tactile::{Health, TactileState, TAXELS};
 use serde::Serialize;
 use std::io::{IsTerminal, Write};
@@ -33,6 +32,8 @@ pub struct RunArgs {
     /// Record to this MCAP file.
     #[arg(long)]
     record: Option<PathBuf>,
+    #[command(flatten)]
+    caps: super::record::Caps,
     /// Publish to ROS 2 topics (`[ros2]` in the configuration; loopback
     /// only unless it names an interface).
     #[arg(long)]
@@ -56,15 +57,12 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
         rate,
         controller,
         record,
+        caps,
         ros2,
     } = args;
     let (config, port, duration) = setup(session)?;
     let recorder = match &record {
-        Some(path) => Some(
-            Recorder::create(path)
-                .map_err(anyhow::Error::msg)
-                .with_context(|| format!("cannot record to {}", path.display()))?,
-        ),
+        Some(path) => Some(caps.create(path, &config)?),
         None => None,
     };
     let (spec, _board) = open_target(port)?;

@@ -172,7 +172,7 @@ pub enum Compression {
 }
 
 /// `[record]` in the configuration.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RecordConfig {
     /// `"zstd"` (default) or `"none"`.
