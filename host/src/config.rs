@@ -300,10 +300,17 @@ impl Config {
         check.base("whole_body.base", &g.base)?;
         #[cfg(feature = "ros2")]
         {
-            if raw.ros2.networks.is_empty() {
+            // DDS binds its sockets to this one address (RustDDS listens on
+            // IPv4 only, and one socket binds to one address; see
+            // host/vendor/rustdds/README.md).
+            if !matches!(raw.ros2.networks.as_slice(), [std::net::IpAddr::V4(_)]) {
                 return Err(err(
                     "ros2.networks".into(),
-                    "needs at least one address (127.0.0.1 for this machine only)".into(),
+                    format!(
+                        "{:?}: must name exactly one IPv4 address: 127.0.0.1 for this machine only, \
+                         the robot's interface address for a fleet, 0.0.0.0 for every interface",
+                        raw.ros2.networks
+                    ),
                 ));
             }
             // DDS maps the domain to UDP ports 7400 + 250·domain + …: above

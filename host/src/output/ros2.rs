@@ -8,8 +8,10 @@
 //! | `taxel_forces` | `std_msgs/Float32MultiArray` (layout labelled T1..T11) | every sample, best effort |
 //! | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` (link and sensor health) | 1 Hz, reliable |
 //!
-//! The participant binds to the configured networks only: loopback by
-//! default, so nothing leaves the machine until an interface is named.
+//! The participant binds to the configured network only: every socket to
+//! its address (the multicast listeners to the DDS group), multicast joined
+//! on its interface alone; loopback by default, so nothing leaves the
+//! machine until an interface is named.
 
 use crate::tactile::{Health, TactileState, TAXELS};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
@@ -37,7 +39,8 @@ pub struct Ros2Config {
     pub forces_topic: String,
     /// Diagnostics topic.
     pub diagnostics_topic: String,
-    /// Addresses of the interfaces DDS may use.
+    /// The address of the one interface DDS may use (a list of one;
+    /// `0.0.0.0` for all of them).
     pub networks: Vec<IpAddr>,
 }
 
@@ -244,10 +247,14 @@ fn split_name(name: &str, namespace: &str) -> Result<Name, String> {
 
 /// A ROS 2 node and its context, loopback unless configured otherwise.
 pub fn node(config: &Ros2Config, name_suffix: &str) -> Result<(Context, ros2_client::Node), String> {
-    let participant = DomainParticipantBuilder::new(config.domain_id)
-        .with_only_networks(config.networks.clone())
-        .build()
-        .map_err(|e| format!("DDS participant: {e}"))?;
+    let mut builder = DomainParticipantBuilder::new(config.domain_id);
+    // 0.0.0.0 asks for every interface: RustDDS's own default. Anything
+    // else is the one address every socket binds to (the patched RustDDS
+    // in host/vendor/rustdds) and the only interface multicast is joined on.
+    if !config.networks.iter().all(|a| a.is_unspecified()) {
+        builder = builder.with_only_networks(config.networks.clone());
+    }
+    let participant = builder.build().map_err(|e| format!("DDS participant: {e}"))?;
     let context = Context::from_domain_participant(participant).map_err(|e| format!("ROS 2 context: {e}"))?;
     let node = context
         .new_node(
