@@ -1,7 +1,8 @@
 //! Multi-step jobs for the mocas workspace: `cargo xtask <job>`.
 //!
 //! - `setup`: install what a fresh machine lacks (Debian packages as root,
-//!   the nightly's rust-src, cargo-fuzz); `test` runs it first.
+//!   the nightly's rust-src, the Python MCAP reader in TARGET/venv,
+//!   cargo-fuzz); `test` runs it first.
 //! - `test`: everything CI checks (format, clippy, docs, the AVR builds, all
 //!   tests, fuzz smoke runs).
 //! - `fuzz [SECONDS]`: run every fuzz target for SECONDS (default 30).
@@ -100,7 +101,7 @@ fn cargo(args: &[&str]) -> Command {
 }
 
 /// Debian packages the checks need (see .ci/run for what each is for).
-const DEBIAN_PACKAGES: [&str; 12] = [
+const DEBIAN_PACKAGES: [&str; 13] = [
     "gcc-avr",
     "binutils-avr",
     "avr-libc",
@@ -113,11 +114,24 @@ const DEBIAN_PACKAGES: [&str; 12] = [
     "avrdude",
     "tmux",
     "iproute2",
+    "python3-venv",
 ];
+
+/// Foxglove's MCAP reader for Python: the independent check of recordings
+/// (host/tests/record_signals.rs), in TARGET/venv, never the system Python.
+const PYTHON_MCAP: &str = "mcap==1.6.0";
 
 fn have(program: &str, arg: &str) -> bool {
     Command::new(program)
         .arg(arg)
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+fn have_all(program: &str, args: &[&str]) -> bool {
+    Command::new(program)
+        .args(args)
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false)
@@ -148,7 +162,8 @@ fn is_root() -> bool {
 }
 
 /// Installs what a fresh machine lacks: Debian packages, the nightly's
-/// rust-src, cargo-fuzz. Needs root for the packages.
+/// rust-src, the Python MCAP reader (in TARGET/venv), cargo-fuzz. Needs
+/// root for the packages.
 fn setup() -> Result {
     let tools = [
         "avr-gcc",
@@ -161,7 +176,9 @@ fn setup() -> Result {
         "ip",
     ];
     let headers = ["/usr/include/libelf.h", "/usr/include/zlib.h", "/usr/include/zstd.h"];
-    let missing_debian = tools.iter().any(|t| !on_path(t)) || headers.iter().any(|h| !Path::new(h).exists());
+    let missing_debian = tools.iter().any(|t| !on_path(t))
+        || headers.iter().any(|h| !Path::new(h).exists())
+        || !have_all("python3", &["-m", "venv", "--help"]);
     if missing_debian {
         if !is_root() {
             return Err(format!(
@@ -182,6 +199,18 @@ fn setup() -> Result {
         step(
             "rust-src for the nightly",
             Command::new("rustup").args(["component", "add", "rust-src", "--toolchain", "nightly"]),
+        )?;
+    }
+    let venv = target_dir().join("venv");
+    let python = venv.join("bin/python");
+    if !have_all(&python.to_string_lossy(), &["-c", "import mcap.reader"]) {
+        step(
+            "Python venv for the MCAP check",
+            Command::new("python3").args(["-m", "venv"]).arg(&venv),
+        )?;
+        step(
+            PYTHON_MCAP,
+            Command::new(&python).args(["-m", "pip", "install", "-q", PYTHON_MCAP]),
         )?;
     }
     if !have("cargo-fuzz", "--version") {
