@@ -207,7 +207,7 @@ fn a_size_cap_rotates_into_numbered_complete_files() {
     let mut opts = options(10);
     opts.max_bytes = Some(record::MIN_SIZE_CAP);
     let mut rec = Recorder::create_with(&base, opts).unwrap();
-    assert_eq!(rec.current_path(), Some(dir.path().join("capped_0.mcap").as_path()));
+    assert_eq!(rec.first_path(), dir.path().join("capped_0.mcap").as_path());
     let written = write(&mut rec, 12_000, 5);
     let files = rec.finish().unwrap();
     assert!(files.len() >= 3, "{files:?}");
@@ -342,4 +342,41 @@ fn option_ranges_are_checked_with_the_value_and_range() {
     assert_eq!(c.record.max_duration, Some(Duration::from_secs(3600)));
     assert_eq!(c.record.compression, Compression::None);
     assert_eq!(c.record.chunk_interval, Duration::from_millis(500));
+}
+
+#[test]
+fn a_disk_error_on_the_writer_thread_reaches_the_caller() {
+    // A full disk at the start: a clear error at once.
+    let e = Recorder::create_with(Path::new("/dev/full"), options(20))
+        .err()
+        .expect("an error");
+    assert!(e.to_string().contains("/dev/full"), "{e}");
+    assert!(e.to_string().to_lowercase().contains("space"), "{e}");
+    // Later, on the writer thread: the next file of a rotation cannot be
+    // created (its directory is gone). The next call says why instead of
+    // recording nothing in silence.
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("gone");
+    std::fs::create_dir(&sub).unwrap();
+    let mut opts = options(20);
+    opts.max_duration = Some(Duration::from_secs(1));
+    let mut rec = Recorder::create_with(&sub.join("rot.mcap"), opts).unwrap();
+    std::fs::remove_dir_all(&sub).unwrap();
+    let started = Instant::now();
+    let error = loop {
+        let r = rec.raw(1, &frame(1)).and_then(|()| rec.tick());
+        if let Err(e) = r {
+            break e;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "no error from the lost directory"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert!(started.elapsed() >= Duration::from_millis(900), "{error}");
+    assert!(error.to_string().contains("rot_1.mcap"), "{error}");
+    // And the recorder stays stopped, with an error, not a panic.
+    assert!(rec.raw(2, &frame(2)).is_err());
+    let _ = rec.finish();
 }

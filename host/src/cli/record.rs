@@ -45,7 +45,7 @@ impl Caps {
         }
         let recorder =
             Recorder::create_with(path, options).with_context(|| format!("cannot record to {}", path.display()))?;
-        if let Some(first) = recorder.current_path().filter(|p| *p != path) {
+        if let Some(first) = Some(recorder.first_path()).filter(|p| *p != path) {
             eprintln!(
                 "recording to {} (a new file at each cap: {})",
                 first.display(),

@@ -16,9 +16,12 @@
 //!   by default): everything before the open chunk is on disk as complete,
 //!   CRC-checked chunks, so `kill -9` or a power cut loses at most the open
 //!   chunk, and [`recover`] copies every complete chunk into a valid file.
-//!   With [`RecordOptions::sync`] each closed chunk is also `fdatasync`ed,
-//!   off the recording path, on a thread of its own.
-//! - **zstd chunk compression** (single-threaded, the default level).
+//!   With [`RecordOptions::sync`] each closed chunk is also `fdatasync`ed.
+//! - **Off the bridge's path**: a [`Recorder`] serialises and queues; a
+//!   thread of its own compresses and writes, so a slow disk never holds
+//!   up the bridge.
+//! - **zstd chunk compression** (single-threaded, level 6; no per-message
+//!   index records, which cost more than the compressed data saves).
 //! - **Caps with rotation**: with a size or duration cap the recording is a
 //!   series `STEM_0.mcap`, `STEM_1.mcap`, … (rosbag2's naming), each a
 //!   complete MCAP file with all channels.
@@ -60,6 +63,9 @@ const WRENCH_SCHEMA: &str = r#"{"type":"object","title":"mocas.Wrench","properti
 const HEALTH_SCHEMA: &str = r#"{"type":"object","title":"mocas.Health","properties":{"link_up":{"type":"boolean"},"frames":{"type":"integer"},"lost":{"type":"integer"},"device_dropped":{"type":"integer"},"frame_rate_hz":{"type":"number"}}}"#;
 const CONTROL_SCHEMA: &str = r#"{"type":"object","title":"mocas.Control","properties":{"base_velocity":{"type":"array","items":{"type":"number"}},"arm_torque":{"type":["array","null"],"items":{"type":"number"}},"stale":{"type":"boolean"}}}"#;
 
+/// zstd level of the chunks.
+const ZSTD_LEVEL: u32 = 6;
+
 /// Name of the metadata record that says how a file was written.
 pub const METADATA_NAME: &str = "mocas.recording";
 /// Its key for the chunk interval, ms.
@@ -91,7 +97,7 @@ pub enum RecordError {
         source: io::Error,
     },
     /// The MCAP writer refused.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {}", path.display(), mcap_text(source))]
     Write {
         /// The file.
         path: PathBuf,
@@ -106,9 +112,10 @@ pub enum RecordError {
     },
     /// Reading stopped at a damaged or missing part.
     #[error(
-        "{}: damaged or unfinished after {messages} messages: {source} \
+        "{}: damaged or unfinished after {messages} messages: {} \
          (`mocas record --recover` salvages its complete chunks)",
-        path.display()
+        path.display(),
+        mcap_text(source)
     )]
     Damaged {
         /// The file.
@@ -140,9 +147,12 @@ pub enum RecordError {
     },
 }
 
-impl From<RecordError> for String {
-    fn from(e: RecordError) -> String {
-        e.to_string()
+/// An MCAP error with the I/O error inside it spelled out (the crate's own
+/// text for it says only "I/O error").
+fn mcap_text(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
     }
 }
 
@@ -300,7 +310,7 @@ pub struct RecordOptions {
     pub compression: Compression,
     /// Longest a chunk stays open.
     pub chunk_interval: Duration,
-    /// `fdatasync` each closed chunk (on a thread of its own).
+    /// `fdatasync` each closed chunk.
     pub sync: bool,
     /// Rotate when a file reaches this many bytes (checked as each chunk
     /// closes, so a file ends at most one chunk past it).
@@ -356,56 +366,6 @@ struct WrenchMsg {
     mz: f64,
 }
 
-/// `fdatasync` off the recording path: each request carries a handle to
-/// the file; pending requests coalesce.
-struct Syncer {
-    tx: Option<mpsc::Sender<File>>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Syncer {
-    fn start() -> io::Result<Syncer> {
-        let (tx, rx) = mpsc::channel::<File>();
-        let thread = std::thread::Builder::new()
-            .name("mocas-record-sync".into())
-            .spawn(move || {
-                while let Ok(mut file) = rx.recv() {
-                    // Only the newest matters once it is done.
-                    while let Ok(newer) = rx.try_recv() {
-                        file = newer;
-                    }
-                    if let Err(e) = file.sync_data() {
-                        tracing::warn!("recording: fdatasync: {e}");
-                    }
-                }
-            })?;
-        Ok(Syncer {
-            tx: Some(tx),
-            thread: Some(thread),
-        })
-    }
-
-    fn request(&self, file: &File) {
-        if let (Some(tx), Ok(f)) = (&self.tx, file.try_clone()) {
-            let _ = tx.send(f);
-        }
-    }
-
-    /// Waits for the requests sent so far.
-    fn stop(&mut self) {
-        self.tx = None;
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for Syncer {
-    fn drop(&mut self) {
-        self.stop();
-    }
-}
-
 /// One open file of a recording.
 struct Part {
     path: PathBuf,
@@ -430,9 +390,16 @@ impl Part {
         };
         let mut writer = mcap::WriteOptions::new()
             .compression(compression)
+            // Measured on the 1 kHz stream (docs/integration.md): level 6
+            // shrinks chunks 6.5× (the default, 3: 5.6×) for 0.2 % of a core.
+            .compression_level(ZSTD_LEVEL)
             // One thread: the machine has cores to spare for the bridge,
             // not for a 0.4 MB/s stream.
             .compression_threads(0)
+            // A 16-byte index entry per message, uncompressed, outside the
+            // chunks, was 40 % of a compressed file; readers find messages
+            // by the chunk index (half a second a chunk) without them.
+            .emit_message_indexes(false)
             .profile("")
             .library(concat!("mocas ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
@@ -484,8 +451,8 @@ impl Part {
     }
 }
 
-/// An open recording: one file, or a series of them with a cap.
-pub struct Recorder {
+/// What a writer thread writes: one file, or a series of them with a cap.
+struct FileWriter {
     base: PathBuf,
     options: RecordOptions,
     part: Option<Part>,
@@ -493,47 +460,25 @@ pub struct Recorder {
     /// When the open chunk got its first message.
     chunk_opened: Option<Instant>,
     sequence: u32,
-    syncer: Option<Syncer>,
     finished: Vec<PathBuf>,
 }
 
-impl Recorder {
-    /// Creates `path` and its channels, with the default options (zstd,
-    /// chunks closed every 500 ms, synced, no cap).
-    pub fn create(path: &Path) -> Result<Recorder, RecordError> {
-        Recorder::create_with(path, RecordOptions::default())
-    }
+/// The channel of a message, looked up in the file it goes to.
+type ChannelOf = fn(&Part) -> u16;
 
-    /// Creates the recording's first file (`path`, or `STEM_0.EXT` with a
-    /// cap; see [`part_path`]).
-    pub fn create_with(path: &Path, options: RecordOptions) -> Result<Recorder, RecordError> {
+impl FileWriter {
+    fn create(path: &Path, options: RecordOptions) -> Result<FileWriter, RecordError> {
         let first = part_path(path, 0, options.rotates());
         let part = Part::create(&first, &options)?;
-        let syncer = if options.sync {
-            Some(Syncer::start().map_err(io_err(&first))?)
-        } else {
-            None
-        };
-        Ok(Recorder {
+        Ok(FileWriter {
             base: path.to_path_buf(),
             options,
             part: Some(part),
             index: 0,
             chunk_opened: None,
             sequence: 0,
-            syncer,
             finished: Vec::new(),
         })
-    }
-
-    /// The file being written.
-    pub fn current_path(&self) -> Option<&Path> {
-        self.part.as_ref().map(|p| p.path.as_path())
-    }
-
-    /// The files already complete (rotated out).
-    pub fn finished_paths(&self) -> &[PathBuf] {
-        &self.finished
     }
 
     fn part<'a>(part: &'a mut Option<Part>, base: &Path) -> Result<&'a mut Part, RecordError> {
@@ -546,11 +491,11 @@ impl Recorder {
         }
     }
 
-    fn write(&mut self, channel: fn(&Part) -> u16, time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
+    fn write(&mut self, channel: ChannelOf, time_ns: u64, data: &[u8]) -> Result<(), RecordError> {
         self.rotate_if_due()?;
         self.sequence = self.sequence.wrapping_add(1);
         let sequence = self.sequence;
-        let part = Recorder::part(&mut self.part, &self.base)?;
+        let part = FileWriter::part(&mut self.part, &self.base)?;
         let header = mcap::records::MessageHeader {
             channel_id: channel(part),
             sequence,
@@ -567,14 +512,29 @@ impl Recorder {
         Ok(())
     }
 
-    /// Closes the open chunk (if any) and hands it to the OS (and to
-    /// `fdatasync`); rotates if the file is past its size cap.
-    pub fn close_chunk(&mut self) -> Result<(), RecordError> {
+    /// How long the thread may wait for a message before it must close a
+    /// chunk or rotate.
+    fn idle_limit(&self) -> Duration {
+        let mut limit = self.options.chunk_interval;
+        if let Some(t) = self.chunk_opened {
+            limit = limit.min((t + self.options.chunk_interval).saturating_duration_since(Instant::now()));
+        }
+        if let (Some(cap), Some(p)) = (self.options.max_duration, &self.part) {
+            limit = limit.min((p.opened + cap).saturating_duration_since(Instant::now()));
+        }
+        limit
+    }
+
+    /// Closes the open chunk (if any), hands it to the OS and `fdatasync`s
+    /// it; rotates if the file is past its size cap.
+    fn close_chunk(&mut self) -> Result<(), RecordError> {
         self.chunk_opened = None;
-        let part = Recorder::part(&mut self.part, &self.base)?;
+        let part = FileWriter::part(&mut self.part, &self.base)?;
         part.writer.flush().map_err(write_err(&part.path))?;
-        if let Some(s) = &self.syncer {
-            s.request(&part.handle);
+        if self.options.sync {
+            if let Err(e) = part.handle.sync_data() {
+                tracing::warn!("recording: fdatasync {}: {e}", part.path.display());
+            }
         }
         if let Some(cap) = self.options.max_bytes {
             let len = part.handle.metadata().map_err(io_err(&part.path))?.len();
@@ -585,10 +545,9 @@ impl Recorder {
         Ok(())
     }
 
-    /// Call now and then (the bridge does every 10 ms): closes a chunk
-    /// that has been open for the chunk interval even when no message
-    /// comes, and rotates a file that reached its duration cap.
-    pub fn tick(&mut self) -> Result<(), RecordError> {
+    /// Closes a chunk open for the chunk interval and rotates a file at its
+    /// duration cap, even when no message comes.
+    fn tick(&mut self) -> Result<(), RecordError> {
         if self
             .chunk_opened
             .is_some_and(|t| t.elapsed() >= self.options.chunk_interval)
@@ -628,16 +587,127 @@ impl Recorder {
         // `finish` wrote through the BufWriter's buffer; flush it.
         let mut inner = part.writer.into_inner();
         std::io::Write::flush(&mut inner).map_err(io_err(&part.path))?;
-        if let Some(s) = &self.syncer {
-            s.request(&part.handle);
+        if self.options.sync {
+            inner.get_ref().sync_data().map_err(io_err(&part.path))?;
         }
         self.finished.push(part.path);
         Ok(())
     }
 
+    /// The writer thread: messages in until the recorder finishes or goes
+    /// away, chunks closed on the clock in between.
+    fn run(mut self, rx: mpsc::Receiver<Op>) -> Result<Vec<PathBuf>, RecordError> {
+        loop {
+            match rx.recv_timeout(self.idle_limit()) {
+                Ok(Op::Message { channel, time_ns, data }) => self.write(channel, time_ns, &data)?,
+                Err(mpsc::RecvTimeoutError::Timeout) => self.tick()?,
+                Ok(Op::Finish) | Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+        }
+        self.finish_part()?;
+        Ok(self.finished)
+    }
+}
+
+enum Op {
+    Message {
+        channel: ChannelOf,
+        time_ns: u64,
+        data: Vec<u8>,
+    },
+    Finish,
+}
+
+/// Messages a recorder holds for its writer thread before it drops new ones
+/// (about 30 s at 1 kHz: three messages a sample, a control output every
+/// 10 ms).
+pub const QUEUE_MESSAGES: usize = 100_000;
+
+/// An open recording: one file, or a series of them with a cap.
+///
+/// The file is written on a thread of its own, so the disk (a slow card,
+/// `fdatasync`, the page cache pushing back) never holds up the bridge: the
+/// methods only serialise and queue. A message that finds the queue full
+/// ([`QUEUE_MESSAGES`]) is dropped and counted ([`Recorder::dropped`]). An
+/// error on the thread ends the recording and is returned by the next call.
+pub struct Recorder {
+    tx: Option<mpsc::SyncSender<Op>>,
+    thread: Option<std::thread::JoinHandle<Result<Vec<PathBuf>, RecordError>>>,
+    first: PathBuf,
+    dropped: u64,
+}
+
+impl Recorder {
+    /// Creates `path` and its channels, with the default options (zstd,
+    /// chunks closed every 500 ms, synced, no cap).
+    pub fn create(path: &Path) -> Result<Recorder, RecordError> {
+        Recorder::create_with(path, RecordOptions::default())
+    }
+
+    /// Creates the recording's first file (`path`, or `STEM_0.EXT` with a
+    /// cap; see [`part_path`]) and its writer thread.
+    pub fn create_with(path: &Path, options: RecordOptions) -> Result<Recorder, RecordError> {
+        let writer = FileWriter::create(path, options)?;
+        let first = writer.part.as_ref().map(|p| p.path.clone()).unwrap_or_default();
+        let (tx, rx) = mpsc::sync_channel(QUEUE_MESSAGES);
+        let thread = std::thread::Builder::new()
+            .name("mocas-record".into())
+            .spawn(move || writer.run(rx))
+            .map_err(io_err(&first))?;
+        Ok(Recorder {
+            tx: Some(tx),
+            thread: Some(thread),
+            first,
+            dropped: 0,
+        })
+    }
+
+    /// The recording's first file.
+    pub fn first_path(&self) -> &Path {
+        &self.first
+    }
+
+    /// Messages dropped because the writer thread fell behind.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// The writer thread's result, once it has stopped.
+    fn stopped(&mut self) -> RecordError {
+        self.tx = None;
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(Err(e))) => e,
+            Some(Err(_)) => RecordError::Write {
+                path: self.first.clone(),
+                source: mcap::McapError::AttemptedWriteAfterFailure,
+            },
+            _ => RecordError::Write {
+                path: self.first.clone(),
+                source: mcap::McapError::AttemptedWriteAfterFailure,
+            },
+        }
+    }
+
+    fn send(&mut self, channel: ChannelOf, time_ns: u64, data: Vec<u8>) -> Result<(), RecordError> {
+        let Some(tx) = &self.tx else {
+            return Err(self.stopped());
+        };
+        match tx.try_send(Op::Message { channel, time_ns, data }) {
+            Ok(()) => Ok(()),
+            Err(mpsc::TrySendError::Full(_)) => {
+                if self.dropped == 0 {
+                    tracing::warn!("recording: the disk is behind; dropping messages until it catches up");
+                }
+                self.dropped += 1;
+                Ok(())
+            }
+            Err(mpsc::TrySendError::Disconnected(_)) => Err(self.stopped()),
+        }
+    }
+
     /// Bytes as read from the port.
     pub fn raw(&mut self, time_ns: u64, bytes: &[u8]) -> Result<(), RecordError> {
-        self.write(|p| p.raw, time_ns, bytes)
+        self.send(|p| p.raw, time_ns, bytes.to_vec())
     }
 
     /// One calibrated sample.
@@ -650,7 +720,7 @@ impl Recorder {
             forces_n: &s.forces_n,
         })
         .expect("numbers and arrays serialise");
-        self.write(|p| p.forces, time_ns, &f)?;
+        self.send(|p| p.forces, time_ns, f)?;
         let w = serde_json::to_vec(&WrenchMsg {
             sequence: s.sequence,
             fx: s.wrench.fx,
@@ -658,29 +728,52 @@ impl Recorder {
             mz: s.wrench.mz,
         })
         .expect("numbers serialise");
-        self.write(|p| p.wrench, time_ns, &w)
+        self.send(|p| p.wrench, time_ns, w)
     }
 
     /// The health.
     pub fn health(&mut self, time_ns: u64, h: &Health) -> Result<(), RecordError> {
         let data = serde_json::to_vec(h).expect("the health serialises");
-        self.write(|p| p.health, time_ns, &data)
+        self.send(|p| p.health, time_ns, data)
     }
 
     /// A controller output.
     pub fn control(&mut self, time_ns: u64, c: &ControlOutput) -> Result<(), RecordError> {
         let data = serde_json::to_vec(c).expect("the controller output serialises");
-        self.write(|p| p.control, time_ns, &data)
+        self.send(|p| p.control, time_ns, data)
     }
 
-    /// Closes the open chunk, writes the summary and closes the file; waits
-    /// for the pending `fdatasync`. Returns every file of the recording.
-    pub fn finish(mut self) -> Result<Vec<PathBuf>, RecordError> {
-        let result = self.finish_part();
-        if let Some(s) = self.syncer.as_mut() {
-            s.stop();
+    /// Whether the recording is still going (the writer thread closes
+    /// chunks and rotates files by itself); its error if it stopped.
+    pub fn tick(&mut self) -> Result<(), RecordError> {
+        match &self.thread {
+            Some(t) if !t.is_finished() => Ok(()),
+            _ => Err(self.stopped()),
         }
-        result.map(|()| std::mem::take(&mut self.finished))
+    }
+
+    /// Writes what is queued, closes the open chunk, writes the summary and
+    /// closes the file. Returns every file of the recording.
+    pub fn finish(mut self) -> Result<Vec<PathBuf>, RecordError> {
+        self.close()
+    }
+
+    fn close(&mut self) -> Result<Vec<PathBuf>, RecordError> {
+        if let Some(tx) = self.tx.take() {
+            // Behind whatever is queued; a full queue waits for room.
+            let _ = tx.send(Op::Finish);
+        }
+        if self.dropped > 0 {
+            tracing::warn!("recording: {} messages dropped while the disk was behind", self.dropped);
+        }
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(RecordError::Write {
+                path: self.first.clone(),
+                source: mcap::McapError::AttemptedWriteAfterFailure,
+            }),
+            None => Ok(Vec::new()),
+        }
     }
 }
 
@@ -688,8 +781,8 @@ impl Drop for Recorder {
     /// A recorder dropped on any path (an error, a task torn down) still
     /// leaves a complete file.
     fn drop(&mut self) {
-        if self.part.is_some() {
-            if let Err(e) = self.finish_part() {
+        if self.thread.is_some() {
+            if let Err(e) = self.close() {
                 tracing::error!("recording: {e}");
             }
         }
