@@ -89,20 +89,20 @@ pub fn now_ns() -> u64 {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     /// Creating, writing or reading a file.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// Why.
-        source: io::Error,
+        error: io::Error,
     },
     /// The MCAP writer refused.
-    #[error("{}: {}", path.display(), mcap_text(source))]
+    #[error("{}: {}", path.display(), mcap_text(error))]
     Write {
         /// The file.
         path: PathBuf,
         /// Why.
-        source: mcap::McapError,
+        error: mcap::McapError,
     },
     /// The file does not start like an MCAP file.
     #[error("{}: not an MCAP file", path.display())]
@@ -115,7 +115,7 @@ pub enum RecordError {
         "{}: damaged or unfinished after {messages} messages: {} \
          (`mocas record --recover` salvages its complete chunks)",
         path.display(),
-        mcap_text(source)
+        mcap_text(error)
     )]
     Damaged {
         /// The file.
@@ -123,17 +123,17 @@ pub enum RecordError {
         /// Messages read before it.
         messages: u64,
         /// The reader's error.
-        source: mcap::McapError,
+        error: mcap::McapError,
     },
     /// A message that does not parse.
-    #[error("{}: bad {topic} message: {source}", path.display())]
+    #[error("{}: bad {topic} message: {error}", path.display())]
     BadMessage {
         /// The file.
         path: PathBuf,
         /// Its topic.
         topic: &'static str,
         /// Why.
-        source: serde_json::Error,
+        error: serde_json::Error,
     },
     /// A recording option out of its range.
     #[error("{key} = {value}: {problem}")]
@@ -157,16 +157,16 @@ fn mcap_text(e: &mcap::McapError) -> String {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> RecordError + '_ {
-    move |source| RecordError::Io {
+    move |error| RecordError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     }
 }
 
 fn write_err(path: &Path) -> impl FnOnce(mcap::McapError) -> RecordError + '_ {
-    move |source| RecordError::Write {
+    move |error| RecordError::Write {
         path: path.to_path_buf(),
-        source,
+        error,
     }
 }
 
@@ -486,7 +486,7 @@ impl FileWriter {
             Some(p) => Ok(p),
             None => Err(RecordError::Write {
                 path: base.to_path_buf(),
-                source: mcap::McapError::AttemptedWriteAfterFailure,
+                error: mcap::McapError::AttemptedWriteAfterFailure,
             }),
         }
     }
@@ -679,11 +679,11 @@ impl Recorder {
             Some(Ok(Err(e))) => e,
             Some(Err(_)) => RecordError::Write {
                 path: self.first.clone(),
-                source: mcap::McapError::AttemptedWriteAfterFailure,
+                error: mcap::McapError::AttemptedWriteAfterFailure,
             },
             _ => RecordError::Write {
                 path: self.first.clone(),
-                source: mcap::McapError::AttemptedWriteAfterFailure,
+                error: mcap::McapError::AttemptedWriteAfterFailure,
             },
         }
     }
@@ -770,7 +770,7 @@ impl Recorder {
             Some(Ok(result)) => result,
             Some(Err(_)) => Err(RecordError::Write {
                 path: self.first.clone(),
-                source: mcap::McapError::AttemptedWriteAfterFailure,
+                error: mcap::McapError::AttemptedWriteAfterFailure,
             }),
             None => Ok(Vec::new()),
         }
@@ -839,10 +839,10 @@ pub fn for_each_message(
     let mut messages = 0u64;
     for message in mcap::io::MessageReader::new_with_options(BufReader::with_capacity(1 << 16, file), reader_options())
     {
-        let m = message.map_err(|source| RecordError::Damaged {
+        let m = message.map_err(|error| RecordError::Damaged {
             path: path.to_path_buf(),
             messages,
-            source,
+            error,
         })?;
         messages += 1;
         each(&m.channel.topic, m.log_time, &m.data)?;
@@ -883,10 +883,10 @@ pub fn read(path: &Path) -> Result<Recording, RecordError> {
 }
 
 fn parse_wrench(path: &Path, data: &[u8]) -> Result<RecordedWrench, RecordError> {
-    serde_json::from_slice(data).map_err(|source| RecordError::BadMessage {
+    serde_json::from_slice(data).map_err(|error| RecordError::BadMessage {
         path: path.to_path_buf(),
         topic: WRENCH_TOPIC,
-        source,
+        error,
     })
 }
 
