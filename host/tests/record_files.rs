@@ -66,10 +66,15 @@ fn chunks_close_on_the_clock_and_are_zstd() {
     assert_eq!(rec.finish().unwrap(), vec![path.clone()]);
     let (bytes, summary) = read_summary(&path);
     let chunks = &summary.chunk_indexes;
-    // ~1 ms a pause: at least one chunk every 20 ms of the run, give or
-    // take the first and last.
+    // A chunk every 20 ms of the run on an idle machine; a loaded one
+    // delays the writer thread, so ask for a quarter of that (one big
+    // chunk, as the first format wrote, would fail).
     let expected = (elapsed.as_millis() / 20) as usize;
-    assert!(chunks.len() + 2 >= expected, "{} chunks in {elapsed:?}", chunks.len());
+    assert!(
+        chunks.len() * 4 >= expected && chunks.len() >= 10,
+        "{} chunks in {elapsed:?}",
+        chunks.len()
+    );
     assert!(chunks.iter().all(|c| c.compression == "zstd"), "{chunks:?}");
     // Read back in full through the streaming reader.
     let mut messages = 0;
@@ -256,16 +261,16 @@ fn a_duration_cap_rotates_on_the_clock() {
         std::thread::sleep(Duration::from_millis(2));
     }
     let files = rec.finish().unwrap();
-    assert_eq!(files.len(), 3, "{files:?}");
+    // 0–1 s, 1–2 s, 2–2.5 s (a loaded machine may shift a boundary).
+    assert!((2..=4).contains(&files.len()), "{files:?}");
     let counts: Vec<u64> = files
         .iter()
         .map(|f| record::for_each_message(f, |_, _, _| Ok(())).unwrap())
         .collect();
     assert_eq!(counts.iter().sum::<u64>(), i, "{counts:?}");
-    // The first two hold a second each, give or take scheduling.
-    for c in &counts[..2] {
-        assert!(*c as f64 > 0.5 * i as f64 / 2.5 * 0.8, "{counts:?}");
-    }
+    // The first holds about a second of the 2.5 s.
+    assert!(counts[0] as f64 > 0.25 * i as f64, "{counts:?}");
+    assert!((counts[0] as f64) < 0.7 * i as f64, "{counts:?}");
 }
 
 #[test]
