@@ -160,3 +160,41 @@ fn kill_9_on_record_loses_at_most_the_last_second() {
     assert_eq!(first, 1);
     assert_eq!(last_seq, report["messages"].as_u64().unwrap(), "{report}");
 }
+
+#[test]
+fn caps_on_the_command_line_rotate_into_valid_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("capped.mcap");
+    let out = Command::new(MOCAS)
+        .args(["record", "--duration", "2.6", "--max-duration", "1"])
+        .arg(&base)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("capped_0.mcap"), "{stderr}");
+    assert!(!base.exists());
+    let mut total = 0;
+    let mut n = 0;
+    while dir.path().join(format!("capped_{n}.mcap")).exists() {
+        let report = check(&dir.path().join(format!("capped_{n}.mcap"))).unwrap();
+        assert_eq!(report["topics"].as_object().unwrap().len(), 5, "{report}");
+        total += report["messages"].as_u64().unwrap();
+        n += 1;
+    }
+    // 0–1 s, 1–2 s, 2–2.6 s, give or take where the board's start falls.
+    assert!((2..=4).contains(&n), "{n} files");
+    assert!(total > 1000, "{total}");
+    // A cap out of range is a usage error naming the option and its range.
+    let out = Command::new(MOCAS)
+        .args(["record", "--max-size", "10k"])
+        .arg(&base)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("--max-size = 10k") && stderr.contains("64 KiB"),
+        "{stderr}"
+    );
+}
