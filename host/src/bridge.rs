@@ -157,7 +157,8 @@ impl Bridge {
                     let out = rx.borrow_and_update().clone();
                     if let Ok(mut guard) = record.lock() {
                         if let Some(r) = guard.as_mut() {
-                            // tick: chunks close on time even with the link down.
+                            // tick: a failure of the writer thread shows even when
+                            // the link is down and nothing else is written.
                             if let Err(e) = r.control(now_ns(), &out).and_then(|()| r.tick()) {
                                 tracing::error!("recording failed ({e}); stopping it");
                                 *guard = None;
