@@ -146,6 +146,7 @@ struct ConfigFile {
     whole_body: crate::control::whole_body::Gains,
     #[cfg(feature = "ros2")]
     ros2: crate::output::ros2::Ros2Config,
+    record: crate::output::record::RecordConfig,
 }
 
 /// The validated configuration.
@@ -164,6 +165,8 @@ pub struct Config {
     /// `[ros2]`: topics, domain and networks for `--ros2`.
     #[cfg(feature = "ros2")]
     pub ros2: crate::output::ros2::Ros2Config,
+    /// `[record]`: compression, chunk interval, caps of recordings.
+    pub record: crate::output::record::RecordOptions,
 }
 
 impl Default for Config {
@@ -297,17 +300,31 @@ impl Config {
         check.base("whole_body.base", &g.base)?;
         #[cfg(feature = "ros2")]
         {
-            if raw.ros2.networks.is_empty() {
+            // DDS binds its sockets to this one address (RustDDS listens on
+            // IPv4 only, and one socket binds to one address; see
+            // host/vendor/rustdds/README.md).
+            if !matches!(raw.ros2.networks.as_slice(), [std::net::IpAddr::V4(_)]) {
                 return Err(err(
                     "ros2.networks".into(),
-                    "needs at least one address (127.0.0.1 for this machine only)".into(),
+                    format!(
+                        "{:?}: must name exactly one IPv4 address: 127.0.0.1 for this machine only, \
+                         the robot's interface address for a fleet, 0.0.0.0 for every interface",
+                        raw.ros2.networks
+                    ),
                 ));
             }
             // DDS maps the domain to UDP ports 7400 + 250·domain + …: above
             // 232 they leave the 16-bit range (DDSI-RTPS 2.3, 9.6.1.1).
             check.u64("ros2.domain_id", u64::from(raw.ros2.domain_id), DOMAIN_ID)?;
         }
+        let record = raw.record.options().map_err(|e| match e {
+            crate::output::record::RecordError::Option { key, value, problem } => {
+                err(key, format!("{value}: {problem}"))
+            }
+            other => err("record".into(), other.to_string()),
+        })?;
         Ok(Config {
+            record,
             #[cfg(feature = "ros2")]
             ros2: raw.ros2,
             whole_body: raw.whole_body,
