@@ -206,3 +206,16 @@ fn more_than_one_network_is_refused_with_the_reason() {
     assert!(stderr.contains("ros2.networks"), "{stderr}");
     assert!(stderr.contains("exactly one IPv4 address"), "{stderr}");
 }
+
+#[test]
+fn every_interface_is_an_explicit_choice() {
+    // `0.0.0.0` asks for RustDDS's own default: every interface.
+    let (sockets, groups) = bound_and_joined("all", 51, "[\"0.0.0.0\"]");
+    println!("sockets: {sockets:?}\ngroups: {groups:?}");
+    let base = 7400 + 250 * 51;
+    for port in [base, base + 1, base + 10, base + 11] {
+        assert!(sockets.contains(&("0.0.0.0".to_string(), port)), "{port}: {sockets:?}");
+    }
+    let dds: Vec<&String> = groups.iter().filter(|g| g.1 == DDS_GROUP).map(|g| &g.0).collect();
+    assert!(dds.contains(&&"v0".to_string()), "{groups:?}");
+}
