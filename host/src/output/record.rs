@@ -20,8 +20,9 @@
 //! - **Off the bridge's path**: a [`Recorder`] serialises and queues; a
 //!   thread of its own compresses and writes, so a slow disk never holds
 //!   up the bridge.
-//! - **zstd chunk compression** (single-threaded, level 6; no per-message
-//!   index records, which cost more than the compressed data saves).
+//! - **zstd chunk compression** (single-threaded, level 6) and no
+//!   per-message index records (uncompressed, they were 40 % of a
+//!   compressed file; readers find messages through the chunk index).
 //! - **Caps with rotation**: with a size or duration cap the recording is a
 //!   series `STEM_0.mcap`, `STEM_1.mcap`, … (rosbag2's naming), each a
 //!   complete MCAP file with all channels.
