@@ -1,12 +1,18 @@
 //! Panda dynamics: inverse dynamics by RNEA, the mass matrix by CRBA, and
 //! the terms built from them. Gravity points along −z of the arm base
 //! (mounted upright), 9.81 m/s².
+//!
+//! Both algorithms are Featherstone's ("Rigid Body Dynamics Algorithms",
+//! 2008, ch. 5 and 6) written for this arm: each body's inertia is kept as
+//! its ten parameters about the link origin ([`BodyInertia`]: mass, first
+//! moment, rotational inertia), every joint turns about its own z axis, and
+//! the rotations between neighbouring frames are applied as the few products
+//! they need ([`JointFrame`]), with each joint's sine and cosine computed
+//! once per call. No allocation, no 6×6 matrices.
 
-use super::kinematics::joint_pose;
+use super::joint::{add, cross, scale, sub, BodyInertia, JointFrame};
 use super::panda::{inertials, Inertial, DH};
-use super::spatial::{spatial_inertia, Pose};
 use super::{ArmMatrix, ArmVector, ARM_DOF};
-use nalgebra::{Matrix6, Vector3, Vector6};
 
 /// Standard gravity, m/s².
 pub const GRAVITY: f64 = 9.81;
@@ -15,7 +21,7 @@ pub const GRAVITY: f64 = 9.81;
 #[derive(Clone, Debug)]
 pub struct ArmDynamics {
     inertials: [Inertial; ARM_DOF],
-    spatial: [Matrix6<f64>; ARM_DOF],
+    bodies: [BodyInertia; ARM_DOF],
 }
 
 impl Default for ArmDynamics {
@@ -24,11 +30,31 @@ impl Default for ArmDynamics {
     }
 }
 
+/// Runs `$body` once for each listed joint index, written out: with the
+/// index a literal, each joint's twist is a constant and its matches and
+/// zero offsets fold away at compile time.
+macro_rules! each_joint {
+    ($i:ident in [$($n:literal)*] $body:block) => {
+        $( { let $i: usize = $n; $body } )*
+    };
+}
+pub(crate) use each_joint;
+
+/// The joint frames at `q`.
+#[inline(always)]
+fn frames(q: &ArmVector) -> [JointFrame; ARM_DOF] {
+    let mut x = [JointFrame::with_sin_cos(&DH[0], 0.0, 1.0); ARM_DOF];
+    each_joint!(i in [0 1 2 3 4 5 6] {
+        x[i] = JointFrame::new(&DH[i], q[i]);
+    });
+    x
+}
+
 impl ArmDynamics {
     /// From link inertials (link frames).
     pub fn new(inertials: [Inertial; ARM_DOF]) -> Self {
-        let spatial = inertials.map(|l| spatial_inertia(l.mass, &l.com, &l.inertia));
-        ArmDynamics { inertials, spatial }
+        let bodies = inertials.map(|l| BodyInertia::new(l.mass, &l.com, &l.inertia));
+        ArmDynamics { inertials, bodies }
     }
 
     /// The link inertials.
@@ -43,77 +69,74 @@ impl ArmDynamics {
     }
 
     fn rnea_with_gravity(&self, q: &ArmVector, qd: &ArmVector, qdd: &ArmVector, gravity: f64) -> ArmVector {
-        let z = Vector3::z();
-        let mut poses = [Pose::identity(); ARM_DOF];
-        let mut forces = [Vector3::zeros(); ARM_DOF];
-        let mut torques = [Vector3::zeros(); ARM_DOF];
-        // Base: gravity as an upward acceleration of the base.
-        let mut w = Vector3::zeros();
-        let mut wd = Vector3::zeros();
-        let mut a = Vector3::new(0.0, 0.0, gravity);
-        for i in 0..ARM_DOF {
-            let pose = joint_pose(&DH[i], q[i]);
-            let e = pose.rotation.transpose();
-            let p = pose.origin;
-            let a_child = e * (a + wd.cross(&p) + w.cross(&w.cross(&p)));
-            let w_parent = e * w;
-            let w_child = w_parent + z * qd[i];
-            let wd_child = e * wd + w_parent.cross(&(z * qd[i])) + z * qdd[i];
-            let l = &self.inertials[i];
-            let a_com = a_child + wd_child.cross(&l.com) + w_child.cross(&w_child.cross(&l.com));
-            forces[i] = a_com * l.mass;
-            torques[i] = l.inertia * wd_child + w_child.cross(&(l.inertia * w_child));
-            poses[i] = pose;
-            w = w_child;
-            wd = wd_child;
-            a = a_child;
-        }
+        let x = frames(q);
+        let mut forces = [[0.0; 3]; ARM_DOF];
+        let mut moments = [[0.0; 3]; ARM_DOF];
+        // Link 0 (fixed): gravity as an upward acceleration of the base.
+        // `w`, `wd`: angular velocity and acceleration; `a`: the classical
+        // acceleration of the frame origin; all in the current link's axes.
+        let mut w = [0.0; 3];
+        let mut wd = [0.0; 3];
+        let mut a = [0.0, 0.0, gravity];
+        each_joint!(i in [0 1 2 3 4 5 6] {
+            let f = &x[i];
+            // a + ω̇ × p + ω × (ω × p) = a − p × ω̇ − ω × (p × ω).
+            a = f.child_axes(sub(a, add(f.p_cross(wd), cross(w, f.p_cross(w)))));
+            let wp = f.child_axes(w);
+            let wdp = f.child_axes(wd);
+            // + ωₚ × (q̇ e_z) + q̈ e_z.
+            wd = [wdp[0] + wp[1] * qd[i], wdp[1] - wp[0] * qd[i], wdp[2] + qdd[i]];
+            w = [wp[0], wp[1], wp[2] + qd[i]];
+            // Newton–Euler about the link origin with h = m c and i_o:
+            // f = m a + ω̇ × h + ω × (ω × h), n = i_o ω̇ + ω × (i_o ω) + h × a.
+            let b = &self.bodies[i];
+            let h = b.h;
+            forces[i] = add(scale(b.m, a), add(cross(wd, h), cross(w, cross(w, h))));
+            moments[i] = add(add(b.i.mul(wd), cross(w, b.i.mul(w))), cross(h, a));
+        });
         let mut tau = ArmVector::zeros();
-        let mut f_next = Vector3::zeros();
-        let mut n_next = Vector3::zeros();
-        for i in (0..ARM_DOF).rev() {
-            let l = &self.inertials[i];
-            // Force and moment the next link exerts, in this link's frame.
-            let (f_child, n_child) = if i + 1 < ARM_DOF {
-                let next = &poses[i + 1];
-                let f = next.rotation * f_next;
-                (f, next.rotation * n_next + next.origin.cross(&f))
-            } else {
-                (Vector3::zeros(), Vector3::zeros())
-            };
-            let f = forces[i] + f_child;
-            let n = torques[i] + l.com.cross(&forces[i]) + n_child;
-            tau[i] = n.z;
-            f_next = f;
-            n_next = n;
-        }
+        let mut f = forces[ARM_DOF - 1];
+        let mut n = moments[ARM_DOF - 1];
+        tau[ARM_DOF - 1] = n[2];
+        each_joint!(i in [5 4 3 2 1] {
+            // What link i+1 exerts, in link i's axes, about link i's origin.
+            let (np, fp) = x[i + 1].force_to_parent(n, f);
+            n = add(moments[i], np);
+            f = add(forces[i], fp);
+            tau[i] = n[2];
+        });
+        tau[0] = moments[0][2] + x[1].force_to_parent_z(n, f);
         tau
     }
 
     /// Composite rigid body algorithm: the joint-space mass matrix.
     pub fn mass_matrix(&self, q: &ArmVector) -> ArmMatrix {
-        let mut x = [Matrix6::zeros(); ARM_DOF];
-        let mut ic = self.spatial;
-        for i in 0..ARM_DOF {
-            x[i] = joint_pose(&DH[i], q[i]).motion_to_child();
-        }
-        for i in (1..ARM_DOF).rev() {
-            let add = x[i].transpose() * ic[i] * x[i];
-            ic[i - 1] += add;
-        }
+        let x = frames(q);
+        // Composite inertias, each about its own link origin.
+        let mut ic = self.bodies;
+        each_joint!(i in [6 5 4 3 2 1] {
+            let up = x[i].inertia_to_parent(&ic[i]);
+            ic[i - 1].add(&up);
+        });
         let mut m = ArmMatrix::zeros();
-        for i in 0..ARM_DOF {
-            // S = e₃ (rotation about the joint's z).
-            let mut f: Vector6<f64> = ic[i].column(2).into_owned();
-            m[(i, i)] = f[2];
-            let mut j = i;
-            while j > 0 {
-                f = x[j].transpose() * f;
-                j -= 1;
-                m[(i, j)] = f[2];
-                m[(j, i)] = f[2];
+        each_joint!(i in [0 1 2 3 4 5 6] {
+            // The spatial force of a unit rotation about joint i's z axis:
+            // moment i_o e_z, force e_z × h.
+            let c = &ic[i];
+            let mut n = [c.i.xz, c.i.yz, c.i.zz];
+            let mut f = [-c.h[1], c.h[0], 0.0];
+            m[(i, i)] = n[2];
+            for j in (2..=i).rev() {
+                (n, f) = x[j].force_to_parent(n, f);
+                m[(i, j - 1)] = n[2];
+                m[(j - 1, i)] = n[2];
             }
-        }
+            if i > 0 {
+                let z = x[1].force_to_parent_z(n, f);
+                m[(i, 0)] = z;
+                m[(0, i)] = z;
+            }
+        });
         m
     }
 

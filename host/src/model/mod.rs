@@ -7,6 +7,7 @@
 //!   mass, the arm, and the 6×10 whole-body Jacobian.
 
 pub mod dynamics;
+pub mod joint;
 pub mod kinematics;
 pub mod panda;
 pub mod spatial;
