@@ -1,0 +1,149 @@
+// Pinocchio's C++ on the same Panda model and the same joint states as
+// mocas's model benchmark (host/examples/model_speed.rs), printing the time
+// per call of CRBA, RNEA and the TCP frame Jacobian.
+//
+// Model: example-robot-data's panda.urdf with both finger joints locked at 0
+// (pinocchio::buildReducedModel), so the hand and fingers are rigidly part of
+// link 7: exactly the 7-joint model of host/tests/fixtures/gen_panda_fixtures.py
+// that mocas's model is tested against. Frame: panda_hand_tcp.
+//
+// Usage: panda_bench URDF CONFIGS [REPETITIONS]
+// Output, one line per figure: `pinocchio ALGO SET median_ns min_ns max_ns`
+// (ns per call over REPETITIONS timed batches). Built and run by run.sh.
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/model.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/parsers/urdf.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace pin = pinocchio;
+
+struct State {
+  Eigen::VectorXd q, v, a;
+};
+
+static std::vector<State> read_states(const char* path) {
+  std::ifstream in(path);
+  if (!in) {
+    std::fprintf(stderr, "cannot open %s\n", path);
+    std::exit(2);
+  }
+  std::vector<State> out;
+  std::string line;
+  int lineno = 0;
+  while (std::getline(in, line)) {
+    ++lineno;
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream s(line);
+    double x[21];
+    for (double& xi : x) {
+      if (!(s >> xi)) {
+        std::fprintf(stderr, "%s:%d: expected 21 numbers\n", path, lineno);
+        std::exit(2);
+      }
+    }
+    State st{Eigen::VectorXd(7), Eigen::VectorXd(7), Eigen::VectorXd(7)};
+    for (int i = 0; i < 7; ++i) {
+      st.q[i] = x[i];
+      st.v[i] = x[7 + i];
+      st.a[i] = x[14 + i];
+    }
+    out.push_back(st);
+  }
+  if (out.size() < 2) {
+    std::fprintf(stderr, "%s: need the ready pose and at least one random state\n", path);
+    std::exit(2);
+  }
+  return out;
+}
+
+template <class T>
+static inline void keep(const T& x) {
+  asm volatile("" : : "g"(&x) : "memory");
+}
+
+// Times `calls` calls of f(state) cycling over `states`, `reps` times;
+// prints median, min and max ns per call.
+template <class F>
+static void time_it(const char* algo, const char* set, const std::vector<State>& states, int reps,
+                    F f) {
+  const int calls = 20000;
+  for (int i = 0; i < calls / 4; ++i) f(states[i % states.size()]);  // warm-up
+  std::vector<double> ns;
+  for (int r = 0; r < reps; ++r) {
+    auto t0 = std::chrono::steady_clock::now();
+    size_t k = 0;
+    for (int i = 0; i < calls; ++i) {
+      f(states[k]);
+      if (++k == states.size()) k = 0;
+    }
+    auto t1 = std::chrono::steady_clock::now();
+    ns.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count() / calls);
+  }
+  std::sort(ns.begin(), ns.end());
+  std::printf("pinocchio %s %s %.1f %.1f %.1f\n", algo, set, ns[ns.size() / 2], ns.front(),
+              ns.back());
+}
+
+int main(int argc, char** argv) {
+  if (argc < 3) {
+    std::fprintf(stderr, "usage: %s URDF CONFIGS [REPETITIONS]\n", argv[0]);
+    return 2;
+  }
+  const int reps = argc > 3 ? std::atoi(argv[3]) : 15;
+  if (reps < 1) {
+    std::fprintf(stderr, "REPETITIONS must be a positive integer\n");
+    return 2;
+  }
+  pin::Model full;
+  pin::urdf::buildModel(argv[1], full);
+  std::vector<pin::JointIndex> locked{full.getJointId("panda_finger_joint1"),
+                                      full.getJointId("panda_finger_joint2")};
+  pin::Model model = pin::buildReducedModel(full, locked, pin::neutral(full));
+  if (model.nq != 7 || model.nv != 7 || !model.existFrame("panda_hand_tcp")) {
+    std::fprintf(stderr, "unexpected model: nq %d nv %d\n", model.nq, model.nv);
+    return 1;
+  }
+  pin::Data data(model);
+  const pin::FrameIndex tcp = model.getFrameId("panda_hand_tcp");
+  const std::vector<State> all = read_states(argv[2]);
+  const std::vector<State> ready(all.begin(), all.begin() + 1);
+  const std::vector<State> random(all.begin() + 1, all.end());
+
+  // A sanity line on stderr: M[0][0] and g[1] at the ready pose.
+  pin::crba(model, data, ready[0].q);
+  const Eigen::VectorXd g = pin::computeGeneralizedGravity(model, data, ready[0].q);
+  std::fprintf(stderr, "pinocchio %s, nq %d, M00 %.12f, g1 %.12f at ready\n", PINOCCHIO_VERSION,
+               model.nq, data.M(0, 0), g[1]);
+
+  Eigen::Matrix<double, 6, Eigen::Dynamic> J(6, model.nv);
+  const std::vector<State>* sets[2] = {&ready, &random};
+  const char* names[2] = {"ready", "random"};
+  for (int s = 0; s < 2; ++s) {
+    const auto& st = *sets[s];
+    time_it("crba", names[s], st, reps, [&](const State& x) {
+      pin::crba(model, data, x.q);
+      keep(data.M);
+    });
+    time_it("rnea", names[s], st, reps, [&](const State& x) {
+      pin::rnea(model, data, x.q, x.v, x.a);
+      keep(data.tau);
+    });
+    time_it("jacobian", names[s], st, reps, [&](const State& x) {
+      J.setZero();
+      pin::computeFrameJacobian(model, data, x.q, tcp, pin::LOCAL_WORLD_ALIGNED, J);
+      keep(J);
+    });
+  }
+  return 0;
+}
