@@ -1,9 +1,9 @@
-//! The robot model and one whole-body controller step, for comparison with
-//! Pinocchio (published: about 0.65 µs CRBA, 0.64 µs RNEA, 1.0 µs Jacobian
-//! for a 6–7 DoF arm on an Apple M2; tests/fixtures/gen_panda_fixtures.py
-//! prints its timings on this machine).
+//! The robot model (at the ready pose and cycling over the 64 random joint
+//! states of benches/pinocchio/configs.txt) and one whole-body controller
+//! step. The side-by-side comparison with Pinocchio's C++ is
+//! benches/pinocchio/compare.py (docs/performance.md).
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use mocas_host::control::whole_body::{CartesianImpedance, FollowMe, Gains, Target};
 use mocas_host::model::dynamics::ArmDynamics;
 use mocas_host::model::kinematics::Kinematics;
@@ -22,6 +22,24 @@ fn state() -> BodyState {
     }
 }
 
+/// The random states of configs.txt: (q, v, a) from each line after the
+/// ready pose.
+fn random_states() -> Vec<[ArmVector; 3]> {
+    include_str!("pinocchio/configs.txt")
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .skip(1)
+        .map(|l| {
+            let x: Vec<f64> = l
+                .split_whitespace()
+                .map(|t| t.parse().expect("configs.txt: a number"))
+                .collect();
+            assert_eq!(x.len(), 21, "configs.txt: 21 numbers a line");
+            [0, 7, 14].map(|k| ArmVector::from_column_slice(&x[k..k + 7]))
+        })
+        .collect()
+}
+
 fn model(c: &mut Criterion) {
     let d = ArmDynamics::default();
     let s = state();
@@ -32,6 +50,25 @@ fn model(c: &mut Criterion) {
     });
     c.bench_function("panda_jacobian", |b| {
         b.iter(|| Kinematics::new(black_box(&s.arm)).jacobian())
+    });
+    let random = random_states();
+    let mut k = 0;
+    let mut next = move || {
+        k = (k + 1) % random.len();
+        random[k]
+    };
+    c.bench_function("panda_crba_random", |b| {
+        b.iter_batched(&mut next, |[q, _, _]| d.mass_matrix(&q), BatchSize::SmallInput)
+    });
+    c.bench_function("panda_rnea_random", |b| {
+        b.iter_batched(&mut next, |[q, v, a]| d.rnea(&q, &v, &a), BatchSize::SmallInput)
+    });
+    c.bench_function("panda_jacobian_random", |b| {
+        b.iter_batched(
+            &mut next,
+            |[q, _, _]| Kinematics::new(&q).jacobian(),
+            BatchSize::SmallInput,
+        )
     });
     let wb = WholeBody::new(Mount::default(), Vector3::new(20.0, 20.0, 5.0));
     c.bench_function("whole_body_terms_10dof", |b| b.iter(|| wb.terms(black_box(&s))));

@@ -177,3 +177,23 @@ fn a_passive_arm_conserves_energy() {
         "energy drifted by {worst} J of {e0} J"
     );
 }
+
+#[test]
+fn whole_body_terms_equal_the_separate_passes() {
+    // terms() computes the joint frames once for all passes; the results
+    // must be those of the passes run on their own.
+    use mocas_host::model::whole_body::{BodyState, Mount, WholeBody};
+    let wb = WholeBody::new(Mount::default(), nalgebra::Vector3::new(20.0, 20.0, 5.0));
+    for c in &fixtures().cases {
+        let mut s = BodyState::ready();
+        s.arm = v7(&c.q);
+        s.arm_velocity = v7(&c.v);
+        let t = wb.terms(&s);
+        let d = &wb.arm;
+        let m = d.mass_matrix(&s.arm);
+        assert_eq!(t.mass.fixed_view::<ARM_DOF, ARM_DOF>(3, 3).into_owned(), m);
+        assert_eq!(t.gravity, d.gravity(&s.arm));
+        assert_eq!(t.coriolis, d.coriolis(&s.arm, &s.arm_velocity));
+        assert_eq!(t.arm_jacobian, Kinematics::new(&s.arm).jacobian());
+    }
+}

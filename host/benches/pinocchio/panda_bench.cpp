@@ -7,7 +7,8 @@
 // link 7: exactly the 7-joint model of host/tests/fixtures/gen_panda_fixtures.py
 // that mocas's model is tested against. Frame: panda_hand_tcp.
 //
-// Usage: panda_bench URDF CONFIGS [REPETITIONS]
+// Usage: panda_bench URDF CONFIGS [REPETITIONS [ALGO]]
+// (ALGO: crba, rnea or jacobian times that one alone.)
 // Output, one line per figure: `pinocchio ALGO SET median_ns min_ns max_ns`
 // (ns per call over REPETITIONS timed batches). Built and run by run.sh.
 #include <pinocchio/algorithm/crba.hpp>
@@ -96,8 +97,8 @@ static void time_it(const char* algo, const char* set, const std::vector<State>&
 }
 
 int main(int argc, char** argv) {
-  if (argc < 3) {
-    std::fprintf(stderr, "usage: %s URDF CONFIGS [REPETITIONS]\n", argv[0]);
+  if (argc < 3 || argc > 5) {
+    std::fprintf(stderr, "usage: %s URDF CONFIGS [REPETITIONS [crba|rnea|jacobian]]\n", argv[0]);
     return 2;
   }
   const int reps = argc > 3 ? std::atoi(argv[3]) : 15;
@@ -105,6 +106,12 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "REPETITIONS must be a positive integer\n");
     return 2;
   }
+  const std::string only = argc > 4 ? argv[4] : "";
+  if (!only.empty() && only != "crba" && only != "rnea" && only != "jacobian") {
+    std::fprintf(stderr, "ALGO must be crba, rnea or jacobian\n");
+    return 2;
+  }
+  auto wanted = [&](const char* algo) { return only.empty() || only == algo; };
   pin::Model full;
   pin::urdf::buildModel(argv[1], full);
   std::vector<pin::JointIndex> locked{full.getJointId("panda_finger_joint1"),
@@ -131,19 +138,22 @@ int main(int argc, char** argv) {
   const char* names[2] = {"ready", "random"};
   for (int s = 0; s < 2; ++s) {
     const auto& st = *sets[s];
-    time_it("crba", names[s], st, reps, [&](const State& x) {
-      pin::crba(model, data, x.q);
-      keep(data.M);
-    });
-    time_it("rnea", names[s], st, reps, [&](const State& x) {
-      pin::rnea(model, data, x.q, x.v, x.a);
-      keep(data.tau);
-    });
-    time_it("jacobian", names[s], st, reps, [&](const State& x) {
-      J.setZero();
-      pin::computeFrameJacobian(model, data, x.q, tcp, pin::LOCAL_WORLD_ALIGNED, J);
-      keep(J);
-    });
+    if (wanted("crba"))
+      time_it("crba", names[s], st, reps, [&](const State& x) {
+        pin::crba(model, data, x.q);
+        keep(data.M);
+      });
+    if (wanted("rnea"))
+      time_it("rnea", names[s], st, reps, [&](const State& x) {
+        pin::rnea(model, data, x.q, x.v, x.a);
+        keep(data.tau);
+      });
+    if (wanted("jacobian"))
+      time_it("jacobian", names[s], st, reps, [&](const State& x) {
+        J.setZero();
+        pin::computeFrameJacobian(model, data, x.q, tcp, pin::LOCAL_WORLD_ALIGNED, J);
+        keep(J);
+      });
   }
   return 0;
 }

@@ -1,7 +1,8 @@
 #!/bin/sh
 # Builds panda_bench.cpp against the Pinocchio of the `pin` wheel and runs it.
 #
-#   host/benches/pinocchio/run.sh [REPETITIONS]
+#   host/benches/pinocchio/run.sh [REPETITIONS [ALGO]]
+#   host/benches/pinocchio/run.sh --build   (build only; prints the URDF path)
 #
 # The wheel lives in a virtual environment (default $CARGO_TARGET_DIR/venv-pin,
 # or target/venv-pin; set PIN_VENV to use another), made on first use with
@@ -47,6 +48,10 @@ if [ ! -x "$out/panda_bench_hdr" ] || [ "$src" -nt "$out/panda_bench_hdr" ]; the
     # shellcheck disable=SC2086
     g++ $common "$src" -o "$out/panda_bench_hdr" $libs
 fi
+if [ "${1:-}" = --build ]; then
+    echo "$urdf"
+    exit 0
+fi
 reps=${1:-15}
-"$out/panda_bench_lib" "$urdf" "$here/configs.txt" "$reps" | sed 's/^pinocchio /pinocchio-lib /'
-"$out/panda_bench_hdr" "$urdf" "$here/configs.txt" "$reps" | sed 's/^pinocchio /pinocchio-hdr /'
+"$out/panda_bench_lib" "$urdf" "$here/configs.txt" "$reps" ${2:+"$2"} | sed 's/^pinocchio /pinocchio-lib /'
+"$out/panda_bench_hdr" "$urdf" "$here/configs.txt" "$reps" ${2:+"$2"} | sed 's/^pinocchio /pinocchio-hdr /'

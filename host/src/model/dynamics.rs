@@ -4,10 +4,10 @@
 //!
 //! Both algorithms are Featherstone's ("Rigid Body Dynamics Algorithms",
 //! 2008, ch. 5 and 6) written for this arm: each body's inertia is kept as
-//! its ten parameters about the link origin ([`BodyInertia`]: mass, first
+//! its ten parameters about the link origin (mass, first
 //! moment, rotational inertia), every joint turns about its own z axis, and
 //! the rotations between neighbouring frames are applied as the few products
-//! they need ([`JointFrame`]), with each joint's sine and cosine computed
+//! they need, with each joint's sine and cosine computed
 //! once per call. No allocation, no 6×6 matrices.
 
 use super::joint::{add, cross, scale, sub, BodyInertia, JointFrame};
@@ -40,14 +40,23 @@ macro_rules! each_joint {
 }
 pub(crate) use each_joint;
 
-/// The joint frames at `q`.
-#[inline(always)]
-fn frames(q: &ArmVector) -> [JointFrame; ARM_DOF] {
-    let mut x = [JointFrame::with_sin_cos(&DH[0], 0.0, 1.0); ARM_DOF];
-    each_joint!(i in [0 1 2 3 4 5 6] {
-        x[i] = JointFrame::new(&DH[i], q[i]);
-    });
-    x
+/// The seven joint frames at one arm configuration: each joint's sine and
+/// cosine computed once, for every pass at that configuration to share
+/// ([`ArmDynamics::mass_matrix_at`], [`ArmDynamics::rnea_at`],
+/// [`Kinematics::at`](super::kinematics::Kinematics::at)).
+#[derive(Clone, Copy, Debug)]
+pub struct JointFrames(pub(crate) [JointFrame; ARM_DOF]);
+
+impl JointFrames {
+    /// The frames at `q`.
+    #[inline(always)]
+    pub fn new(q: &ArmVector) -> Self {
+        let mut x = [JointFrame::with_sin_cos(&DH[0], 0.0, 1.0); ARM_DOF];
+        each_joint!(i in [0 1 2 3 4 5 6] {
+            x[i] = JointFrame::new(&DH[i], q[i]);
+        });
+        JointFrames(x)
+    }
 }
 
 impl ArmDynamics {
@@ -65,11 +74,14 @@ impl ArmDynamics {
     /// Recursive Newton–Euler: the torques for `q̈` at `(q, q̇)` under
     /// gravity, `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)`.
     pub fn rnea(&self, q: &ArmVector, qd: &ArmVector, qdd: &ArmVector) -> ArmVector {
-        self.rnea_with_gravity(q, qd, qdd, GRAVITY)
+        self.rnea_at(&JointFrames::new(q), qd, qdd, GRAVITY)
     }
 
-    fn rnea_with_gravity(&self, q: &ArmVector, qd: &ArmVector, qdd: &ArmVector, gravity: f64) -> ArmVector {
-        let x = frames(q);
+    /// RNEA at the configuration of `frames` under `gravity` (m/s², along
+    /// −z): `M q̈ + C q̇ + g` with `gravity` = [`GRAVITY`], `C q̇` with 0.
+    #[inline]
+    pub fn rnea_at(&self, frames: &JointFrames, qd: &ArmVector, qdd: &ArmVector, gravity: f64) -> ArmVector {
+        let x = &frames.0;
         let mut forces = [[0.0; 3]; ARM_DOF];
         let mut moments = [[0.0; 3]; ARM_DOF];
         // Link 0 (fixed): gravity as an upward acceleration of the base.
@@ -111,7 +123,13 @@ impl ArmDynamics {
 
     /// Composite rigid body algorithm: the joint-space mass matrix.
     pub fn mass_matrix(&self, q: &ArmVector) -> ArmMatrix {
-        let x = frames(q);
+        self.mass_matrix_at(&JointFrames::new(q))
+    }
+
+    /// The mass matrix at the configuration of `frames`.
+    #[inline]
+    pub fn mass_matrix_at(&self, frames: &JointFrames) -> ArmMatrix {
+        let x = &frames.0;
         // Composite inertias, each about its own link origin.
         let mut ic = self.bodies;
         each_joint!(i in [6 5 4 3 2 1] {
@@ -147,7 +165,7 @@ impl ArmDynamics {
 
     /// Coriolis and centrifugal torques C(q, q̇) q̇.
     pub fn coriolis(&self, q: &ArmVector, qd: &ArmVector) -> ArmVector {
-        self.rnea_with_gravity(q, qd, &ArmVector::zeros(), 0.0)
+        self.rnea_at(&JointFrames::new(q), qd, &ArmVector::zeros(), 0.0)
     }
 
     /// Forward dynamics: q̈ for the torques `tau` (gravity acting).

@@ -1,8 +1,8 @@
 //! Panda forward kinematics and the geometric Jacobian.
 
-use super::dynamics::each_joint;
-use super::joint::{add, scale, JointFrame};
-use super::panda::{DhRow, DH, FLANGE_D, HAND_TCP_D, HAND_YAW};
+use super::dynamics::{each_joint, JointFrames};
+use super::joint::{add, scale};
+use super::panda::{DhRow, FLANGE_D, HAND_TCP_D, HAND_YAW};
 use super::spatial::{rot_x, rot_z, Pose};
 use super::{ArmJacobian, ArmVector, ARM_DOF};
 use nalgebra::{Matrix3, Vector3};
@@ -51,12 +51,18 @@ pub struct Kinematics {
 impl Kinematics {
     /// Forward kinematics at `q`.
     pub fn new(q: &ArmVector) -> Self {
+        Kinematics::at(&JointFrames::new(q))
+    }
+
+    /// Forward kinematics at the configuration of `frames`.
+    #[inline]
+    pub fn at(frames: &JointFrames) -> Self {
         let mut links = [Pose::identity(); ARM_DOF];
         // The running frame: its axes (columns) and origin in the base.
         let mut r = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
         let mut o = [0.0; 3];
         each_joint!(i in [0 1 2 3 4 5 6] {
-            let f = JointFrame::new(&DH[i], q[i]);
+            let f = &frames.0[i];
             // o += R p.
             o = add(o, add(scale(f.p[0], r[0]), add(scale(f.p[1], r[1]), scale(f.p[2], r[2]))));
             r = f.compose(&r);
@@ -94,6 +100,7 @@ impl Kinematics {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::panda::DH;
 
     #[test]
     fn hand_yaw_sin_cos_is_the_hand_yaw() {

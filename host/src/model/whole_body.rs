@@ -2,7 +2,7 @@
 //! as the paper's virtual mass (eq. 3: `M = diag(M_v, M_A(q_A))`) and the
 //! 6×10 Jacobian of the TCP in the world frame.
 
-use super::dynamics::ArmDynamics;
+use super::dynamics::{ArmDynamics, JointFrames, GRAVITY};
 use super::kinematics::Kinematics;
 use super::spatial::{rot_z, Pose};
 use super::{ArmJacobian, ArmVector, ARM_DOF, BASE_DOF, DOF};
@@ -147,7 +147,9 @@ impl WholeBody {
 
     /// Mass matrix, Jacobians, gravity and Coriolis terms at `state`.
     pub fn terms(&self, state: &BodyState) -> BodyTerms {
-        let kin = Kinematics::new(&state.arm);
+        // One sine and cosine per joint for all four passes.
+        let frames = JointFrames::new(&state.arm);
+        let kin = Kinematics::at(&frames);
         let arm_jacobian = kin.jacobian();
         let arm_base = self.arm_base(&state.base);
         let tcp = arm_base.then(&kin.tcp);
@@ -167,7 +169,7 @@ impl WholeBody {
         jacobian.fixed_view_mut::<3, ARM_DOF>(0, BASE_DOF).copy_from(&jl);
         jacobian.fixed_view_mut::<3, ARM_DOF>(3, BASE_DOF).copy_from(&ja);
 
-        let arm_mass = self.arm.mass_matrix(&state.arm);
+        let arm_mass = self.arm.mass_matrix_at(&frames);
         let mut mass = BodyMatrix::zeros();
         let mut mass_inv = BodyMatrix::zeros();
         for i in 0..BASE_DOF {
@@ -191,8 +193,10 @@ impl WholeBody {
             arm_jacobian,
             tcp,
             arm_base,
-            gravity: self.arm.gravity(&state.arm),
-            coriolis: self.arm.coriolis(&state.arm, &state.arm_velocity),
+            gravity: self
+                .arm
+                .rnea_at(&frames, &ArmVector::zeros(), &ArmVector::zeros(), GRAVITY),
+            coriolis: self.arm.rnea_at(&frames, &state.arm_velocity, &ArmVector::zeros(), 0.0),
         }
     }
 }

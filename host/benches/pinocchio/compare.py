@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""mocas's Panda model against Pinocchio's C++, side by side.
+
+    python3 host/benches/pinocchio/compare.py [--rounds N] [--reps R]
+
+Builds host/examples/model_speed.rs (cargo, --release) and the two builds of
+panda_bench.cpp (run.sh), then runs them in turn, N rounds, the order
+swapped every round (mocas, Pinocchio; Pinocchio, mocas; ...). Each run
+prints, per algorithm and joint-state set, the median ns per call over its R
+batches of 20,000 calls; this script prints, per figure, the median of those
+run medians over the rounds and their range (min-max), as a Markdown table.
+Standard library only.
+"""
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.normpath(os.path.join(HERE, "..", "..", ".."))
+IMPLS = [
+    ("mocas", "mocas (Rust)"),
+    ("pinocchio-lib", "Pinocchio C++, wheel library"),
+    ("pinocchio-hdr", "Pinocchio C++, from headers"),
+]
+ALGOS = [("crba", "CRBA (mass matrix)"), ("rnea", "RNEA (inverse dynamics)"), ("jacobian", "TCP frame Jacobian")]
+SETS = [("ready", "ready pose"), ("random", "64 random states")]
+
+
+def run(cmd):
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit("%s failed (exit %d):\n%s" % (" ".join(cmd), p.returncode, p.stderr[-4000:]))
+    return p.stdout
+
+
+def parse(out, into):
+    for line in out.splitlines():
+        f = line.split()
+        if len(f) != 6:
+            sys.exit("unexpected benchmark line: %r" % line)
+        try:
+            median = float(f[3])
+        except ValueError:
+            sys.exit("unexpected benchmark line: %r" % line)
+        into.setdefault((f[0], f[1], f[2]), []).append(median)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=5, help="runs of each program (default 5)")
+    ap.add_argument("--reps", type=int, default=15, help="timed batches per figure and run (default 15)")
+    args = ap.parse_args()
+    if args.rounds < 1 or args.reps < 1:
+        sys.exit("--rounds and --reps must be positive")
+
+    target = os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target"))
+    run(["cargo", "build", "--release", "-q", "-p", "mocas-host", "--example", "model_speed"])
+    mocas = [os.path.join(target, "release", "examples", "model_speed"), str(args.reps)]
+    pinocchio = ["sh", os.path.join(HERE, "run.sh"), str(args.reps)]
+    run(["sh", os.path.join(HERE, "run.sh"), "--build"])
+
+    figures = {}
+    for r in range(args.rounds):
+        for cmd in (mocas, pinocchio) if r % 2 == 0 else (pinocchio, mocas):
+            parse(run(cmd), figures)
+
+    def cell(impl, algo, s):
+        v = figures.get((impl, algo, s))
+        if not v:
+            return None, "-"
+        m = statistics.median(v)
+        return m, "%.0f ns [%.0f-%.0f]" % (m, min(v), max(v))
+
+    print("| figure | states | " + " | ".join(name for _, name in IMPLS) + " | mocas / fastest Pinocchio |")
+    print("|---|---|" + "---|" * len(IMPLS) + "---|")
+    for algo, aname in ALGOS:
+        for s, sname in SETS:
+            cells = [cell(impl, algo, s) for impl, _ in IMPLS]
+            pins = [m for (m, _), (impl, _) in zip(cells, IMPLS) if impl != "mocas" and m is not None]
+            ratio = "%.2f" % (cells[0][0] / min(pins)) if cells[0][0] is not None and pins else "-"
+            print("| %s | %s | %s | %s |" % (aname, sname, " | ".join(c for _, c in cells), ratio))
+    print()
+    print(
+        "median over %d runs of each program, in turn (order swapped every round), of each run's "
+        "median over %d batches of 20,000 calls; [min-max] over the runs" % (args.rounds, args.reps)
+    )
+
+
+if __name__ == "__main__":
+    main()
