@@ -53,5 +53,12 @@ if [ "${1:-}" = --build ]; then
     exit 0
 fi
 reps=${1:-15}
+case $reps in
+    '' | *[!0-9]* | 0 | 0*) echo "usage: run.sh [REPETITIONS [crba|rnea|jacobian]] | --build" >&2; exit 2 ;;
+esac
+case ${2:-} in
+    '' | crba | rnea | jacobian) ;;
+    *) echo "usage: run.sh [REPETITIONS [crba|rnea|jacobian]] | --build" >&2; exit 2 ;;
+esac
 "$out/panda_bench_lib" "$urdf" "$here/configs.txt" "$reps" ${2:+"$2"} | sed 's/^pinocchio /pinocchio-lib /'
 "$out/panda_bench_hdr" "$urdf" "$here/configs.txt" "$reps" ${2:+"$2"} | sed 's/^pinocchio /pinocchio-hdr /'
