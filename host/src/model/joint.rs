@@ -6,7 +6,7 @@
 //! [`super::panda::DH`]) with α ∈ {0, −π/2, +π/2}. So a rotation between
 //! neighbouring frames is a turn about z (four products) followed by a
 //! signed swap of two axes (no product at all), and the offset has at most
-//! two non-zero coordinates. [`JointFrame`] holds the joint's sine and cosine
+//! two non-zero coordinates. `JointFrame` holds the joint's sine and cosine
 //! (computed once, by [`sin_cos`]) and applies these rotations to vectors
 //! and symmetric inertia tensors without forming a matrix.
 
