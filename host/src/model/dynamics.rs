@@ -78,7 +78,7 @@ impl ArmDynamics {
     }
 
     /// RNEA at the configuration of `frames` under `gravity` (m/s², along
-    /// −z): `M q̈ + C q̇ + g` with `gravity` = [`GRAVITY`], `C q̇` with 0.
+    /// −z): `M q̈ + C q̇ + g` with [`GRAVITY`]; `C q̇` with 0 and `q̈ = 0`.
     #[inline]
     pub fn rnea_at(&self, frames: &JointFrames, qd: &ArmVector, qdd: &ArmVector, gravity: f64) -> ArmVector {
         let x = &frames.0;
