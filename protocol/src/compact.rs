@@ -122,6 +122,7 @@ pub fn encode_device_frame(message: &DeviceMessage, out: &mut [u8; MAX_DEVICE_FR
             for &b in s.cdc.iter().chain(s.cdt.iter()) {
                 w.byte(b);
             }
+            w.varint(u32::from(s.out_of_range));
         }
         DeviceMessage::Sample(sample) => return crate::frame::encode_sample_frame(sample, w.out),
         DeviceMessage::Event(event) => {
@@ -171,6 +172,10 @@ fn write_event(w: &mut FrameWriter<'_>, event: &Event) {
         Event::CommandLinkErrors { total } => {
             w.byte(7);
             w.varint(u32::from(total));
+        }
+        Event::OutOfRange { status } => {
+            w.byte(8);
+            w.varint(u32::from(status));
         }
     }
 }

@@ -85,6 +85,11 @@ pub struct SensorConfig {
     pub cdc: [u8; MAX_ELECTRODES],
     /// Per-electrode charge time CDTx (0x6C..), two electrodes a byte.
     pub cdt: [u8; MAX_ELECTRODES / 2],
+    /// What auto-configuration found: the out-of-range status (0x02, 0x03)
+    /// as [`Event::OutOfRange`] reports it — bits 0–11 the electrodes out
+    /// of range, bit 12 proximity, bit 14 auto-reconfiguration failed,
+    /// bit 15 auto-configuration failed (or did not finish in time).
+    pub out_of_range: u16,
 }
 
 /// Per-sample status bits. Unknown bits are kept, not rejected, so that a
@@ -108,6 +113,10 @@ impl StatusFlags {
     pub const NOT_AT_REST: u16 = 1 << 4;
     /// The low-pass filter is on.
     pub const FILTERED: u16 = 1 << 5;
+    /// Auto-configuration failed or an electrode is out of range (the
+    /// MPR121's out-of-range status was not zero at its last read; see
+    /// [`Event::OutOfRange`]): the counts may sit outside the chip's limits.
+    pub const OUT_OF_RANGE: u16 = 1 << 6;
 
     /// No flag set.
     pub const fn empty() -> Self {
@@ -252,6 +261,15 @@ pub enum Event {
     CommandLinkErrors {
         /// Total damaged or unknown command frames since reset.
         total: u16,
+    },
+    /// The MPR121's out-of-range status changed (sent after each start-up
+    /// that finds it non-zero, and whenever a later status read differs).
+    OutOfRange {
+        /// Registers 0x02 (low byte) and 0x03: bits 0–11 electrodes out of
+        /// range, bit 12 proximity, bit 14 auto-reconfiguration failed, bit
+        /// 15 auto-configuration failed (also set by the firmware when the
+        /// charge search did not finish within the start-up wait).
+        status: u16,
     },
 }
 

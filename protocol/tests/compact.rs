@@ -93,6 +93,8 @@ fn every_event_kind_matches_postcard() {
             reason: CommandError::Busy,
         },
         Event::CommandLinkErrors { total: 127 },
+        Event::OutOfRange { status: 0x8000 },
+        Event::OutOfRange { status: 0x0401 },
     ];
     for event in events {
         let message = DeviceMessage::Event(event);

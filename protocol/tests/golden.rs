@@ -40,6 +40,6 @@ fn command_frame_matches_the_spec() {
 #[test]
 fn schema_hash_is_pinned() {
     // Changing SCHEMA changes this; bump PROTOCOL_VERSION when it does.
-    assert_eq!(PROTOCOL_VERSION, 1);
-    assert_eq!(format!("{SCHEMA_HASH:#010x}"), "0x91ab722e");
+    assert_eq!(PROTOCOL_VERSION, 2);
+    assert_eq!(format!("{SCHEMA_HASH:#010x}"), "0x78596b73");
 }

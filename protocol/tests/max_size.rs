@@ -47,6 +47,7 @@ fn worst_hello() -> DeviceMessage {
             target_level: 255,
             cdc: [255; 12],
             cdt: [255; 6],
+            out_of_range: u16::MAX,
         },
     })
 }

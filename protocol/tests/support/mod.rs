@@ -9,16 +9,19 @@ pub fn firmware_version() -> impl Strategy<Value = FirmwareVersion> {
 }
 
 pub fn sensor_config() -> impl Strategy<Value = SensorConfig> {
-    (any::<[u8; 7]>(), any::<[u8; 12]>(), any::<[u8; 6]>()).prop_map(|(r, cdc, cdt)| SensorConfig {
-        afe1: r[0],
-        afe2: r[1],
-        ecr: r[2],
-        auto_config: r[3],
-        usl: r[4],
-        lsl: r[5],
-        target_level: r[6],
-        cdc,
-        cdt,
+    (any::<[u8; 7]>(), any::<[u8; 12]>(), any::<[u8; 6]>(), any::<u16>()).prop_map(|(r, cdc, cdt, out_of_range)| {
+        SensorConfig {
+            afe1: r[0],
+            afe2: r[1],
+            ecr: r[2],
+            auto_config: r[3],
+            usl: r[4],
+            lsl: r[5],
+            target_level: r[6],
+            cdc,
+            cdt,
+            out_of_range,
+        }
     })
 }
 
@@ -102,6 +105,7 @@ pub fn event() -> impl Strategy<Value = Event> {
         any::<u8>().prop_map(|command| Event::CommandAccepted { command }),
         (any::<u8>(), reason).prop_map(|(command, reason)| Event::CommandRejected { command, reason }),
         any::<u16>().prop_map(|total| Event::CommandLinkErrors { total }),
+        any::<u16>().prop_map(|status| Event::OutOfRange { status }),
     ]
 }
 
