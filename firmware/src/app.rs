@@ -3,14 +3,15 @@
 //! [`App::tick`] from its timer and feeds received bytes to
 //! [`App::on_bytes`]; the simulated board does the same on the host.
 
+use crate::mpr121::registers::OOR_ACFF;
 use crate::mpr121::{Config, Error as SensorError, Mpr121, RawReading, SampleInterval, TOUCH_BOARD_ADDRESS};
-use crate::pipeline::{filter::MAX_SHIFT, Sampler, SamplerConfig};
+use crate::pipeline::{filter::MAX_SHIFT, PhaseLock, PhaseStep, Sampler, SamplerConfig};
 use embedded_hal::i2c::{ErrorKind, I2c, NoAcknowledgeSource};
 use heapless::Deque;
 use mocas_protocol::frame::MAX_COMMAND_BODY_LEN;
 use mocas_protocol::{
     encode_device_frame, encode_sample_frame, BusFault, Command, CommandError, Deframer, DeviceInfo, DeviceMessage,
-    Event, FirmwareVersion, ResetCause, Sample, MAX_DEVICE_FRAME_LEN, PROTOCOL_VERSION, SCHEMA_HASH,
+    Event, FirmwareVersion, ResetCause, Sample, SensorConfig, MAX_DEVICE_FRAME_LEN, PROTOCOL_VERSION, SCHEMA_HASH,
 };
 
 /// This firmware's version, from Cargo.
@@ -58,20 +59,52 @@ const LINK_REPORT_INTERVAL_US: u32 = 1_000_000;
 pub const STATUS_EVERY_TICKS: u8 = 64;
 /// Events waiting for room on the transport.
 const EVENT_QUEUE: usize = 4;
+/// Configuration writes per sample period during a (re)start: about 0.6 ms
+/// of bus time at 400 kHz, so each period still sends its frame.
+const WRITES_PER_TICK: u8 = 8;
+/// Sample periods a (re)start may wait for the first conversion and the
+/// end of the chip's charge search (250 ms at 1 kHz). The data sheet gives
+/// no duration for either; auto-configuration takes tens of ms.
+const START_WAIT_TICKS: u16 = 250;
+
+/// Where the sensor is in its bring-up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum SensorState {
+    /// Failed or not yet started: a (re)start is due after
+    /// [`REINIT_EVERY_TICKS`].
+    Down,
+    /// Soft reset done; this many configuration writes are done.
+    Configuring(u8),
+    /// Configured and running: waiting for the first conversion and, with
+    /// auto-configuration, for the charge search to finish.
+    Starting,
+    /// Delivering data.
+    Up,
+}
 
 /// The firmware's state.
 pub struct App<I2C> {
     sensor: Mpr121<I2C>,
     /// The configuration asked for (auto-configuration on at start-up).
     config: Config,
-    /// After the first successful auto-configuration: the same configuration
-    /// with the charge current and time the chip chose written as fixed
-    /// values, so that a recovery gives the same counts and the baseline
-    /// stays valid.
-    learned: Option<Config>,
+    /// The chip's registers as read back when it last came up: what the
+    /// hello reports (without a bus transaction, so a hello never costs a
+    /// sample period). Zeros until the first start-up.
+    chip: SensorConfig,
+    /// Whether `chip` holds charge settings found by a complete
+    /// auto-configuration: later (re)starts then write them as fixed values
+    /// ([`App::fixed_config`]), so that the counts and the baseline stay
+    /// valid.
+    learned: bool,
     sampler: Sampler,
+    phase: PhaseLock,
     commands: Deframer<Command, MAX_COMMAND_BODY_LEN>,
-    sensor_ok: bool,
+    state: SensorState,
+    /// The sample stream has started (the first start-up ended, well or
+    /// not): from then on every sample period sends a frame or counts one.
+    streaming: bool,
+    /// The out-of-range status last reported.
+    reported_out_of_range: u16,
     consecutive_faults: u16,
     failed_inits: u16,
     ticks_since_init: u16,
@@ -115,10 +148,14 @@ impl<I2C: I2c> App<I2C> {
         App {
             sensor: Mpr121::new(i2c, TOUCH_BOARD_ADDRESS),
             config,
-            learned: None,
+            chip: SensorConfig::default(),
+            learned: false,
             sampler,
+            phase: PhaseLock::new(config.sample_interval.micros() == 1000),
             commands: Deframer::new(),
-            sensor_ok: false,
+            state: SensorState::Down,
+            streaming: false,
+            reported_out_of_range: 0,
             consecutive_faults: 0,
             failed_inits: 0,
             ticks_since_init: 0,
@@ -148,9 +185,25 @@ impl<I2C: I2c> App<I2C> {
         &mut self.sensor
     }
 
-    /// Whether the sensor is configured and answering.
+    /// Whether the sensor is configured and delivering data.
     pub fn sensor_ok(&self) -> bool {
-        self.sensor_ok
+        self.state == SensorState::Up
+    }
+
+    /// Whether the sample stream has started (see [`App::start`]).
+    pub fn streaming(&self) -> bool {
+        self.streaming
+    }
+
+    /// What the board's sample timer must do to stay locked to the chip's
+    /// conversions, once per change (see [`crate::pipeline::phase`]).
+    pub fn take_phase_step(&mut self) -> Option<PhaseStep> {
+        self.phase.take_step()
+    }
+
+    /// The phase lock (read-only), for tests and diagnostics.
+    pub fn phase(&self) -> &PhaseLock {
+        &self.phase
     }
 
     /// The pipeline (read-only), for tests and diagnostics.
@@ -158,7 +211,12 @@ impl<I2C: I2c> App<I2C> {
         &self.sampler
     }
 
-    /// After reset: report the reset cause, bring up the sensor, say hello.
+    /// After reset: report the reset cause and start the sensor. The
+    /// bring-up runs in the following [`App::tick`]s (a sample period each
+    /// step, so nothing blocks): soft reset, the configuration writes, then
+    /// the wait for the first conversion and the end of auto-configuration.
+    /// The hello follows when the sensor delivers data, or when the
+    /// start-up fails; the sample stream (sequence 0) starts with it.
     // Not inlined into the board's main loop (nor the others below): on the
     // AVR the caller's frame would hold every inlined callee's locals at
     // once, and the stack is short.
@@ -167,83 +225,159 @@ impl<I2C: I2c> App<I2C> {
         self.boot_cause = cause;
         self.queue(Event::Boot { cause });
         self.flush_events(tx);
-        self.bring_up(tx);
-        self.send_hello(tx);
+        self.state = SensorState::Down;
+        self.ticks_since_init = REINIT_EVERY_TICKS;
     }
 
     /// For a host that has just opened the port (USB): the Boot event, with
     /// the cause of the last reset, and a hello, so that every session
-    /// starts the way the stream after a reset does.
+    /// starts the way the stream after a reset does. The hello comes from
+    /// the registers cached at the last start-up, so opening a session
+    /// costs no bus transaction and no sample period. Before the stream has
+    /// started the hello is left to the end of the start-up.
     #[inline(never)]
     pub fn announce(&mut self, tx: &mut impl Transport) {
         self.queue(Event::Boot { cause: self.boot_cause });
         self.flush_events(tx);
-        self.send_hello(tx);
+        if self.streaming {
+            self.send_hello(tx);
+        }
     }
 
-    fn bring_up(&mut self, tx: &mut impl Transport) -> bool {
+    /// The configuration a (re)start writes: the one asked for until
+    /// auto-configuration has completed once, then the same with the charge
+    /// current and time it found as fixed values.
+    fn start_config(&self) -> Config {
+        if !self.learned {
+            return self.config;
+        }
+        let mut fixed = self.config;
+        fixed.auto_config = None;
+        for e in 0..12 {
+            fixed.electrode_current_ua[e] = self.chip.cdc[e] & 0x3F;
+            fixed.electrode_charge_time[e] = (self.chip.cdt[e / 2] >> (4 * (e % 2))) & 0x07;
+        }
+        fixed
+    }
+
+    /// A failed step of the bring-up: report it, go down, retry later. The
+    /// first start-up that fails starts the stream (flagged) and says hello
+    /// with what is known.
+    fn start_failed(&mut self, fault: BusFault, tx: &mut impl Transport) {
+        self.state = SensorState::Down;
         self.ticks_since_init = 0;
-        let config = self.learned.unwrap_or(self.config);
-        match self.sensor.init(&config) {
-            Ok(()) => {
-                if self.learned.is_none() && self.config.auto_config.is_some() {
-                    self.learned = self.learn_charge_settings();
-                    if self.learned.is_none() {
-                        // The chip answered init but not the read-back.
-                        self.sensor_ok = false;
-                        self.failed_inits = self.failed_inits.saturating_add(1);
-                        return false;
-                    }
-                }
-                if self.failed_inits > 0 || self.consecutive_faults > 0 {
-                    self.queue(Event::SensorRecovered {
-                        failed_attempts: self.failed_inits,
-                    });
-                }
-                self.sensor_ok = true;
-                self.failed_inits = 0;
-                self.consecutive_faults = 0;
-                self.flush_events(tx);
-                true
-            }
-            Err(e) => {
-                self.sensor_ok = false;
-                self.failed_inits = self.failed_inits.saturating_add(1);
-                self.consecutive_faults = self.consecutive_faults.saturating_add(1);
-                self.queue(Event::BusFault {
-                    fault: classify(&e),
-                    consecutive: self.consecutive_faults,
-                });
-                self.flush_events(tx);
-                false
-            }
+        self.failed_inits = self.failed_inits.saturating_add(1);
+        self.consecutive_faults = self.consecutive_faults.saturating_add(1);
+        self.queue(Event::BusFault {
+            fault,
+            consecutive: self.consecutive_faults,
+        });
+        self.flush_events(tx);
+        self.begin_stream(tx);
+    }
+
+    fn begin_stream(&mut self, tx: &mut impl Transport) {
+        if !self.streaming {
+            self.streaming = true;
+            self.send_hello(tx);
         }
     }
 
-    /// Reads the charge current/time the auto-configuration chose and makes
-    /// them the fixed configuration for later re-initialisations.
-    fn learn_charge_settings(&mut self) -> Option<Config> {
-        let read = self.sensor.read_config().ok()?;
-        let mut learned = self.config;
-        learned.auto_config = None;
-        learned.electrode_current_ua = read.cdc;
-        for (i, t) in learned.electrode_charge_time.iter_mut().enumerate() {
-            *t = (read.cdt[i / 2] >> (4 * (i % 2))) & 0x07;
+    /// One step of the bring-up, in a sample period without a reading.
+    fn restart_step(&mut self, tx: &mut impl Transport) {
+        let step = match self.state {
+            SensorState::Down => {
+                if self.ticks_since_init < REINIT_EVERY_TICKS {
+                    return;
+                }
+                self.phase.gap();
+                self.sensor.soft_reset().map(|()| Some(0))
+            }
+            SensorState::Configuring(done) => {
+                let config = self.start_config();
+                self.sensor
+                    .configure_part(&config, done, WRITES_PER_TICK)
+                    .map(|finished| (!finished).then(|| done.saturating_add(WRITES_PER_TICK)))
+            }
+            _ => return,
+        };
+        match step {
+            Ok(Some(done)) => self.state = SensorState::Configuring(done),
+            Ok(None) => {
+                self.state = SensorState::Starting;
+                self.ticks_since_init = 0;
+            }
+            Err(e) => self.start_failed(classify(&e), tx),
         }
-        Some(learned)
     }
 
-    /// Sends a hello with the configuration read back from the chip. (Not
-    /// inlined: three callers, and flash is short on the AVR.)
-    #[inline(never)]
-    pub fn send_hello(&mut self, tx: &mut impl Transport) {
-        let sensor = match self.sensor.read_config() {
-            Ok(sensor) => sensor,
+    /// While starting: reads status and data. `None` until the chip has
+    /// converted and (with auto-configuration) finished its charge search;
+    /// then the sensor is up and the reading is this period's sample.
+    fn poll_start(&mut self, tx: &mut impl Transport) -> Option<Result<(), SensorError<I2C::Error>>> {
+        let waited_out = self.ticks_since_init >= START_WAIT_TICKS;
+        match self.sensor.read_into(self.config.electrodes, true, &mut self.reading) {
+            // All zero: no conversion yet (after a reset the data registers
+            // read 0 until the first one).
+            Err(SensorError::StuckLow) => {
+                if waited_out {
+                    self.start_failed(BusFault::Timeout, tx);
+                }
+                return None;
+            }
             Err(e) => {
-                self.note_fault(&e);
-                mocas_protocol::SensorConfig::default()
+                self.start_failed(classify(&e), tx);
+                return None;
+            }
+            Ok(()) => {}
+        }
+        let chip = match self.sensor.read_config() {
+            Ok(chip) => chip,
+            Err(e) => {
+                self.start_failed(classify(&e), tx);
+                return None;
             }
         };
+        let searching = self.config.auto_config.is_some() && !self.learned;
+        let n = usize::from(self.config.electrodes.clamp(1, 12));
+        let configured = !searching || chip.cdc[..n].iter().all(|&c| c & 0x3F != 0);
+        let failed = chip.out_of_range & OOR_ACFF != 0;
+        if searching && !configured && !failed && !waited_out {
+            // Converting with the power-on charge settings while the search
+            // runs.
+            return None;
+        }
+        self.chip = chip;
+        if searching && !configured {
+            // Not finished in time: report it as a failed search.
+            self.chip.out_of_range |= OOR_ACFF;
+        }
+        self.reading.out_of_range = self.chip.out_of_range;
+        if searching {
+            // New charge settings (or the chip's defaults after a failure):
+            // the old baseline no longer matches the counts.
+            self.sampler.recapture_baseline();
+            self.learned = self.chip.out_of_range == 0;
+        }
+        if self.failed_inits > 0 || self.consecutive_faults > 0 {
+            self.queue(Event::SensorRecovered {
+                failed_attempts: self.failed_inits,
+            });
+        }
+        self.state = SensorState::Up;
+        self.failed_inits = 0;
+        self.consecutive_faults = 0;
+        self.flush_events(tx);
+        self.begin_stream(tx);
+        Some(Ok(()))
+    }
+
+    /// Sends a hello with the configuration read back from the chip at its
+    /// last start-up. (Not inlined: three callers, and flash is short on
+    /// the AVR.)
+    #[inline(never)]
+    pub fn send_hello(&mut self, tx: &mut impl Transport) {
+        let sensor = self.chip;
         let info = DeviceInfo {
             protocol_version: PROTOCOL_VERSION,
             schema_hash: SCHEMA_HASH,
@@ -257,7 +391,7 @@ impl<I2C: I2c> App<I2C> {
     }
 
     fn note_fault<E: embedded_hal::i2c::Error>(&mut self, error: &SensorError<E>) {
-        self.sensor_ok = false;
+        self.state = SensorState::Down;
         self.consecutive_faults = self.consecutive_faults.saturating_add(1);
         self.queue(Event::BusFault {
             fault: classify(error),
@@ -287,19 +421,23 @@ impl<I2C: I2c> App<I2C> {
     #[inline(never)]
     pub fn tick(&mut self, now_us: u32, tx: &mut impl Transport) {
         self.ticks_since_init = self.ticks_since_init.saturating_add(1);
-        if !self.sensor_ok && self.ticks_since_init >= REINIT_EVERY_TICKS {
-            self.bring_up(tx);
-        }
-        let with_status = self.next_read_has_status();
-        let result = if self.sensor_ok {
-            Some(
-                self.sensor
-                    .read_into(self.config.electrodes, with_status, &mut self.reading),
-            )
-        } else {
-            None
+        let result = match self.state {
+            SensorState::Up => {
+                let with_status = self.next_read_has_status();
+                Some(
+                    self.sensor
+                        .read_into(self.config.electrodes, with_status, &mut self.reading),
+                )
+            }
+            SensorState::Starting => self.poll_start(tx),
+            _ => {
+                self.restart_step(tx);
+                None
+            }
         };
-        self.finish_tick(result, now_us, tx);
+        if self.streaming {
+            self.finish_tick(result, now_us, tx);
+        }
     }
 
     /// Whether the next sample's burst read must include the status
@@ -341,9 +479,14 @@ impl<I2C: I2c> App<I2C> {
     }
 
     /// Counts a sample period whose reading was lost (the board had to
-    /// discard a background read), so the drop shows in the stream.
+    /// discard a background read, or could not run a period's tick in
+    /// time), so the drop shows in the stream. Before the stream has
+    /// started there is nothing to count.
     pub fn count_missed_sample(&mut self) {
-        self.sampler.skip();
+        self.phase.gap();
+        if self.streaming {
+            self.sampler.skip();
+        }
     }
 
     fn finish_tick(
@@ -356,10 +499,17 @@ impl<I2C: I2c> App<I2C> {
             None => false,
             Some(Ok(())) => {
                 self.consecutive_faults = 0;
+                let oor = self.reading.out_of_range;
+                if oor != self.reported_out_of_range {
+                    self.reported_out_of_range = oor;
+                    self.queue(Event::OutOfRange { status: oor });
+                }
+                self.phase.on_reading(self.reading.signature);
                 true
             }
             Some(Err(e)) => {
                 self.note_fault(&e);
+                self.phase.gap();
                 self.ticks_since_init = 0;
                 false
             }
@@ -426,15 +576,18 @@ impl<I2C: I2c> App<I2C> {
             Command::SetFilter { .. } => Err(CommandError::OutOfRange),
             Command::SetSamplePeriod { period_us } => match SampleInterval::at_most(period_us) {
                 None => Err(CommandError::OutOfRange),
-                Some(_) if !self.sensor_ok => Err(CommandError::Busy),
+                Some(_) if !self.sensor_ok() => Err(CommandError::Busy),
                 Some(interval) => {
                     self.config.sample_interval = interval;
-                    if let Some(learned) = self.learned.as_mut() {
-                        learned.sample_interval = interval;
-                    }
-                    let config = self.learned.unwrap_or(self.config);
+                    let config = self.start_config();
                     match self.sensor.configure(&config) {
                         Ok(()) => {
+                            // The chip restarted its conversions (and, if it
+                            // had not completed one, its charge search):
+                            // wait for data again.
+                            self.state = SensorState::Starting;
+                            self.ticks_since_init = 0;
+                            self.phase.reset(interval.micros() == 1000);
                             action = Action::SetSamplePeriod(interval.micros());
                             Ok(())
                         }

@@ -42,7 +42,13 @@ pub fn micros() -> u32 {
 #[avr_device::interrupt(atmega32u4)]
 fn TIMER1_COMPA() {
     let tc = regs::tc1();
-    let next = tc.ocr1a().read().bits().wrapping_add(TICKS_PER_MS);
+    // One millisecond, steered by the phase lock (`schedule::steer`).
+    let next = tc
+        .ocr1a()
+        .read()
+        .bits()
+        .wrapping_add(TICKS_PER_MS)
+        .wrapping_add(crate::schedule::period_adjust() as u16);
     tc.ocr1a().write(|w| unsafe { w.bits(next) });
     crate::twi::on_millisecond();
     crate::schedule::on_millisecond();

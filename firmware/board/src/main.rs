@@ -122,13 +122,22 @@ fn main() -> ! {
             arm_next_burst(app);
             let burst = result.map(|(len, with_status)| (&burst[..len], with_status));
             app.tick_with_burst(burst, at_us, &mut serial);
+            if let Some(step) = app.take_phase_step() {
+                schedule::steer(step.delay_us, step.trim_256ths_us);
+            }
             // More may have arrived meanwhile; look again before sleeping.
             sleep::notify();
             continue;
         }
-        // The sensor is down: sample times still produce frames (flagged
-        // I2C error) and retry the sensor's initialisation.
-        if !app.sensor_ok() && schedule::take_due() {
+        // The sensor is down or starting: sample times still produce frames
+        // (flagged I2C error) and step the sensor's (re)start. A period
+        // that passed while an earlier one was still being handled is
+        // counted, so the sequence still advances once a period.
+        let due = if app.sensor_ok() { 0 } else { schedule::take_due() };
+        if due > 0 {
+            for _ in 1..due {
+                app.count_missed_sample();
+            }
             app.tick(clock::micros(), &mut serial);
             arm_next_burst(app);
             sleep::notify();

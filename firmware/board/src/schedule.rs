@@ -5,6 +5,39 @@
 
 use crate::shared::{SharedBool, SharedU8};
 use crate::{clock, twi};
+use avr_device::interrupt::{self, Mutex};
+use core::cell::Cell;
+
+/// Phase steering from the main loop (see `mocas_firmware::pipeline::phase`):
+/// a one-off delay of the next sample time and a standing trim of every
+/// 1 ms period, both in timer counts (0.5 µs), the trim in 1/256 counts.
+static DELAY_COUNTS: Mutex<Cell<u16>> = Mutex::new(Cell::new(0));
+static TRIM: Mutex<Cell<i16>> = Mutex::new(Cell::new(0));
+/// The trim's fraction carried from period to period (0..=255).
+static TRIM_CARRY: Mutex<Cell<i16>> = Mutex::new(Cell::new(0));
+
+/// Applies a phase step: `delay_us` once, and `trim_256ths_us` on every
+/// period from now on.
+pub fn steer(delay_us: u16, trim_256ths_us: i16) {
+    interrupt::free(|cs| {
+        let delay = DELAY_COUNTS.borrow(cs);
+        delay.set(delay.get().saturating_add(delay_us.saturating_mul(2)));
+        TRIM.borrow(cs).set(trim_256ths_us.saturating_mul(2));
+    });
+}
+
+/// Timer counts to add to the next 1 ms compare interval: the pending delay
+/// and the trim (from the timer interrupt).
+#[inline(always)]
+pub fn period_adjust() -> i16 {
+    interrupt::free(|cs| {
+        let delay = DELAY_COUNTS.borrow(cs).replace(0);
+        let carry = TRIM_CARRY.borrow(cs);
+        let sum = carry.get().wrapping_add(TRIM.borrow(cs).get());
+        carry.set(sum & 0xFF);
+        (sum >> 8).wrapping_add(delay as i16)
+    })
+}
 
 /// Sample period in milliseconds (1..=128).
 static PERIOD_MS: SharedU8 = SharedU8::new(1);
@@ -16,8 +49,9 @@ static NEXT_STATUS: SharedBool = SharedBool::new(false);
 /// Sample times at which no burst could start (main loop behind), not yet
 /// reported.
 static MISSED: SharedU8 = SharedU8::new(0);
-/// A sample time passed (used while bursts are off).
-static DUE: SharedBool = SharedBool::new(false);
+/// Sample times passed while bursts are off, not yet taken (saturating):
+/// the synchronous path runs one tick for the last and counts the others.
+static DUE: SharedU8 = SharedU8::new(0);
 
 /// Sets the sample period.
 pub fn set_period_ms(ms: u8) {
@@ -41,12 +75,12 @@ pub fn take_missed() -> u8 {
     })
 }
 
-/// Whether a sample time passed since the last call (for the synchronous
-/// path while bursts are off).
-pub fn take_due() -> bool {
+/// Sample times passed since the last call (for the synchronous path
+/// while bursts are off).
+pub fn take_due() -> u8 {
     avr_device::interrupt::free(|_| {
         let due = DUE.get();
-        DUE.set(false);
+        DUE.set(0);
         due
     })
 }
@@ -60,7 +94,6 @@ pub fn on_millisecond() {
         return;
     }
     COUNTDOWN.set(PERIOD_MS.get());
-    DUE.set(true);
     crate::sleep::notify();
     let started = twi::start_burst(
         NEXT_POINTER.get(),
@@ -69,9 +102,11 @@ pub fn on_millisecond() {
         clock::micros(),
     );
     if started {
-        DUE.set(false);
-    } else if twi::bursts_enabled() {
+        return;
+    }
+    if twi::bursts_enabled() {
         MISSED.set(MISSED.get().saturating_add(1));
-        DUE.set(false);
+    } else {
+        DUE.set(DUE.get().saturating_add(1));
     }
 }

@@ -57,6 +57,9 @@ pub struct RawReading {
     pub out_of_range: u16,
     /// 10-bit filtered data per electrode; slots past the enabled count are 0.
     pub filtered: [u16; 12],
+    /// A 16-bit digest of `filtered`: two readings with the same digest
+    /// almost surely hold the same conversion (the phase lock's test).
+    pub signature: u16,
 }
 
 /// Where a burst read starts and how many bytes it takes: from 0x00 (status
@@ -93,15 +96,19 @@ pub fn parse_burst<E>(bytes: &[u8], electrodes: u8, status: bool, out: &mut RawR
     let data = if status { &bytes[4..len] } else { &bytes[..len] };
     // One pass: decode and OR everything together for the stuck-bus check.
     let mut any = 0u8;
+    let mut signature = 0u16;
     for e in 0..12 {
         out.filtered[e] = if e < n {
             let (lo, hi) = (data[2 * e], data[2 * e + 1]);
             any |= lo | hi;
-            u16::from_le_bytes([lo, hi & 0x03])
+            let value = u16::from_le_bytes([lo, hi & 0x03]);
+            signature = signature.rotate_left(3) ^ value;
+            value
         } else {
             0
         };
     }
+    out.signature = signature;
     if any == 0 {
         return Err(Error::StuckLow);
     }
@@ -182,7 +189,34 @@ impl<I2C: I2c> Mpr121<I2C> {
     pub fn configure(&mut self, config: &Config) -> Result<(), Error<I2C::Error>> {
         config.validate().map_err(Error::Config)?;
         self.stop()?;
-        config.for_each_write(|r, v| self.write_register(r, v))?;
+        self.configure_part(config, 0, u8::MAX).map(|_| ())
+    }
+
+    /// Part of [`Mpr121::configure`] for callers that spread the ~60 writes
+    /// over several sample periods: writes number `from` up to (not
+    /// including) `from + count` of [`Config::for_each_write`], stop mode
+    /// assumed. Returns `true` once the last write (ECR) is done and the key
+    /// registers read back as written.
+    pub fn configure_part(&mut self, config: &Config, from: u8, count: u8) -> Result<bool, Error<I2C::Error>> {
+        config.validate().map_err(Error::Config)?;
+        let end = from.saturating_add(count);
+        let mut index = 0u8;
+        let mut done = true;
+        config.for_each_write(|r, v| {
+            let at = index;
+            index = index.wrapping_add(1);
+            if at < from {
+                return Ok(());
+            }
+            if at >= end {
+                done = false;
+                return Ok(());
+            }
+            self.write_register(r, v)
+        })?;
+        if !done {
+            return Ok(false);
+        }
         let mut afe_ecr = [0u8; 3];
         self.read_registers(reg::AFE1, &mut afe_ecr)?;
         let expected = [config.afe1(), config.afe2(), config.ecr_run()];
@@ -195,7 +229,7 @@ impl<I2C: I2c> Mpr121<I2C> {
                 });
             }
         }
-        Ok(())
+        Ok(true)
     }
 
     /// Soft reset and configuration: what start-up and recovery do.
@@ -243,6 +277,8 @@ impl<I2C: I2c> Mpr121<I2C> {
         self.read_registers(reg::AFE1, &mut afe)?;
         let mut auto = [0u8; 5];
         self.read_registers(reg::ACCR0, &mut auto)?;
+        let mut oor = [0u8; 2];
+        self.read_registers(reg::OOR_STATUS_L, &mut oor)?;
         let mut cdc = [0u8; 12];
         cdc.copy_from_slice(&afe[3..15]);
         let mut cdt = [0u8; 6];
@@ -258,6 +294,7 @@ impl<I2C: I2c> Mpr121<I2C> {
             target_level: auto[4],
             cdc,
             cdt,
+            out_of_range: u16::from_le_bytes(oor),
         })
     }
 }

@@ -10,6 +10,11 @@ pub const TOUCH_STATUS_H: u8 = 0x01;
 pub const OVCF: u8 = 1 << 7;
 /// Out-of-range status, low byte.
 pub const OOR_STATUS_L: u8 = 0x02;
+/// Out-of-range status bit 15 (register 0x03 bit 7): auto-configuration
+/// failed (ACFF).
+pub const OOR_ACFF: u16 = 1 << 15;
+/// Out-of-range status bit 14: auto-reconfiguration failed (ARFF).
+pub const OOR_ARFF: u16 = 1 << 14;
 /// Electrode filtered data, 10 bits little-endian per electrode, ELE0 first.
 pub const FILTERED_DATA: u8 = 0x04;
 /// Baseline values, upper 8 of 10 bits, one byte per electrode.

@@ -77,8 +77,18 @@ impl BaselineCapture {
         }
         let mut baseline = [0u16; MAX_ELECTRODES];
         let half = u32::from(self.count) / 2;
+        // A power-of-two count (the default 64) divides by shifting: eleven
+        // long divisions would take the AVR about 1.7 ms, and the lock's
+        // sample period would miss its frame.
+        let shift = self.count.trailing_zeros();
+        let by_shift = self.count.is_power_of_two();
         for e in 0..n {
-            baseline[e] = div_u32(self.sum[e] + half, u32::from(self.count)) as u16;
+            let rounded = self.sum[e] + half;
+            baseline[e] = if by_shift {
+                rounded >> shift
+            } else {
+                div_u32(rounded, u32::from(self.count))
+            } as u16;
         }
         self.restart();
         CaptureStep::Locked { baseline, spread }

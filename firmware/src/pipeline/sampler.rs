@@ -131,6 +131,7 @@ impl Sampler {
             }
             Some(reading) => {
                 status.set(StatusFlags::OVER_CURRENT, reading.over_current);
+                status.set(StatusFlags::OUT_OF_RANGE, reading.out_of_range != 0);
                 let n = self.electrodes;
                 let saturated = reading.filtered[..n].iter().any(|&v| v == 0 || v >= DATA_MAX);
                 status.set(StatusFlags::SATURATED, saturated);

@@ -49,7 +49,21 @@ impl Board {
         };
         board.app.start(ResetCause::PowerOn, &mut board.wire);
         board.collect();
+        board.start_up();
         board
+    }
+
+    /// Runs sample periods until the start-up ends with the hello (the
+    /// configuration writes and the wait for data take a few periods), at
+    /// most a second; the Boot event and the hello stay in `messages`.
+    pub fn start_up(&mut self) {
+        for _ in 0..1000 {
+            if self.messages.iter().any(|m| matches!(m, DeviceMessage::Hello(_))) {
+                return;
+            }
+            self.run_ms(1);
+        }
+        panic!("no hello within a second of start-up");
     }
 
     pub fn sensor(&mut self) -> &mut SimSensor {
