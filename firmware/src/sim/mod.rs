@@ -9,7 +9,7 @@ pub mod foam;
 pub mod mpr121;
 
 pub use foam::FoamTaxel;
-pub use mpr121::{BusFaultMode, VirtualMpr121};
+pub use mpr121::{BusFaultMode, ChipBehaviour, VirtualMpr121};
 
 use embedded_hal::i2c::{self, ErrorKind, ErrorType, I2c, NoAcknowledgeSource, Operation};
 
@@ -34,11 +34,17 @@ pub struct SimSensor {
 }
 
 impl SimSensor {
-    /// Twelve default foam taxels, no force, the given noise and seed.
+    /// Twelve default foam taxels, no force, the given noise and seed, a
+    /// chip behaving as [`ChipBehaviour::default`].
     pub fn new(noise_counts: f64, seed: u64) -> Self {
+        Self::with_behaviour(noise_counts, seed, ChipBehaviour::default())
+    }
+
+    /// As [`SimSensor::new`], with the chip's timings and failures given.
+    pub fn with_behaviour(noise_counts: f64, seed: u64, behaviour: ChipBehaviour) -> Self {
         let taxel = FoamTaxel::default();
         SimSensor {
-            chip: VirtualMpr121::new(taxel.capacitance_pf(0.0), noise_counts, seed),
+            chip: VirtualMpr121::with_behaviour(taxel.capacitance_pf(0.0), noise_counts, seed, behaviour),
             taxels: [taxel; 12],
             forces_n: [0.0; 12],
         }
