@@ -293,6 +293,19 @@ impl Config {
     /// last. Stops at the first error. A callback instead of a list keeps the
     /// AVR's stack small.
     pub fn for_each_write<E>(&self, mut put: impl FnMut(u8, u8) -> Result<(), E>) -> Result<(), E> {
+        let mut index = 0;
+        while let Some((register, value)) = self.write_at(index) {
+            put(register, value)?;
+            index += 1;
+        }
+        Ok(())
+    }
+
+    /// Write number `index` of [`Config::for_each_write`], or `None` past
+    /// the last (the ECR write). Computed rather than listed, so that the
+    /// firmware can spread the writes over several sample periods without a
+    /// table in RAM.
+    pub fn write_at(&self, index: u8) -> Option<(u8, u8)> {
         // Baseline filters (0x2B..=0x40): with tracking off they do nothing,
         // so they stay at the values Bare Conductive's library and AN3944 use.
         const FILTERS: [u8; 22] = [
@@ -303,35 +316,56 @@ impl Config {
             0x00, 0x00, 0x00, 0x00, // proximity falling
             0x00, 0x00, 0x00, // proximity touched
         ];
-        for (i, v) in FILTERS.iter().enumerate() {
-            put(reg::MHDR + i as u8, *v)?;
+        const THRESHOLDS: u8 = FILTERS.len() as u8;
+        const DEBOUNCE: u8 = THRESHOLDS + 24;
+        const CHARGE: u8 = DEBOUNCE + 3;
+        let i = index;
+        if i < THRESHOLDS {
+            return Some((reg::MHDR + i, FILTERS[usize::from(i)]));
         }
-        // Touch/release thresholds only matter for the IRQ pin and the touch
-        // bits; the firmware reads raw data, so keep them at a sane default.
-        for e in 0..12u8 {
-            put(reg::TOUCH_THRESHOLD_0 + 2 * e, 40)?;
-            put(reg::TOUCH_THRESHOLD_0 + 2 * e + 1, 20)?;
+        if i < DEBOUNCE {
+            // Touch/release thresholds only matter for the IRQ pin and the
+            // touch bits; the firmware reads raw data, so keep them at a
+            // sane default: touch 40, release 20, per electrode.
+            let k = i - THRESHOLDS;
+            return Some((reg::TOUCH_THRESHOLD_0 + k, if k & 1 == 0 { 40 } else { 20 }));
         }
-        put(reg::DEBOUNCE, 0)?;
-        put(reg::AFE1, self.afe1())?;
-        put(reg::AFE2, self.afe2())?;
-        if self.auto_config.is_none() {
-            for e in 0..12u8 {
-                put(reg::CDC0 + e, self.electrode_current_ua[e as usize])?;
+        match i - DEBOUNCE {
+            0 => return Some((reg::DEBOUNCE, 0)),
+            1 => return Some((reg::AFE1, self.afe1())),
+            2 => return Some((reg::AFE2, self.afe2())),
+            _ => {}
+        }
+        // Then either the fixed charge settings (12 CDC, 6 CDT) or the
+        // auto-configuration limits (USL, LSL, TL); then ACCR0 and ECR.
+        let mut k = i - CHARGE;
+        match self.auto_config {
+            None => {
+                if k < 12 {
+                    return Some((reg::CDC0 + k, self.electrode_current_ua[usize::from(k)]));
+                }
+                if k < 18 {
+                    let pair = usize::from(k - 12);
+                    let lo = self.electrode_charge_time[2 * pair] & 0x07;
+                    let hi = self.electrode_charge_time[2 * pair + 1] & 0x07;
+                    return Some((reg::CDT0 + (k - 12), (hi << 4) | lo));
+                }
+                k -= 18;
             }
-            for pair in 0..6u8 {
-                let lo = self.electrode_charge_time[2 * pair as usize] & 0x07;
-                let hi = self.electrode_charge_time[2 * pair as usize + 1] & 0x07;
-                put(reg::CDT0 + pair, (hi << 4) | lo)?;
+            Some(auto) => {
+                let (usl, lsl, tl) = auto.limits();
+                match k {
+                    0 => return Some((reg::USL, usl)),
+                    1 => return Some((reg::LSL, lsl)),
+                    2 => return Some((reg::TL, tl)),
+                    _ => k -= 3,
+                }
             }
         }
-        if let Some(auto) = self.auto_config {
-            let (usl, lsl, tl) = auto.limits();
-            put(reg::USL, usl)?;
-            put(reg::LSL, lsl)?;
-            put(reg::TL, tl)?;
+        match k {
+            0 => Some((reg::ACCR0, self.accr0())),
+            1 => Some((reg::ECR, self.ecr_run())),
+            _ => None,
         }
-        put(reg::ACCR0, self.accr0())?;
-        put(reg::ECR, self.ecr_run())
     }
 }

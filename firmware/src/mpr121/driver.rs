@@ -199,24 +199,19 @@ impl<I2C: I2c> Mpr121<I2C> {
     /// registers read back as written.
     pub fn configure_part(&mut self, config: &Config, from: u8, count: u8) -> Result<bool, Error<I2C::Error>> {
         config.validate().map_err(Error::Config)?;
-        let end = from.saturating_add(count);
-        let mut index = 0u8;
-        let mut done = true;
-        config.for_each_write(|r, v| {
-            let at = index;
-            index = index.wrapping_add(1);
-            if at < from {
-                return Ok(());
-            }
-            if at >= end {
-                done = false;
-                return Ok(());
-            }
-            self.write_register(r, v)
-        })?;
-        if !done {
-            return Ok(false);
+        let mut index = from;
+        while index < from.saturating_add(count) {
+            let Some((register, value)) = config.write_at(index) else {
+                return self.verify(config).map(|()| true);
+            };
+            self.write_register(register, value)?;
+            index += 1;
         }
+        Ok(false)
+    }
+
+    /// Checks that AFE1, AFE2 and ECR read back as `config` writes them.
+    fn verify(&mut self, config: &Config) -> Result<(), Error<I2C::Error>> {
         let mut afe_ecr = [0u8; 3];
         self.read_registers(reg::AFE1, &mut afe_ecr)?;
         let expected = [config.afe1(), config.afe2(), config.ecr_run()];
@@ -229,7 +224,7 @@ impl<I2C: I2c> Mpr121<I2C> {
                 });
             }
         }
-        Ok(true)
+        Ok(())
     }
 
     /// Soft reset and configuration: what start-up and recovery do.

@@ -1,7 +1,6 @@
 //! Baseline capture: the at-rest level of each electrode, averaged at the full
 //! 10-bit resolution, refused if the cover moved while it was taken.
 
-use super::divide::div_u32;
 use mocas_protocol::MAX_ELECTRODES;
 
 /// Result of adding one reading to a capture.
@@ -37,11 +36,12 @@ pub struct BaselineCapture {
 }
 
 impl BaselineCapture {
-    /// A capture that averages `readings` readings (at least 1) and rejects
+    /// A capture that averages `readings` readings (at least 1, rounded
+    /// down to a power of two so that the average is a shift) and rejects
     /// the result if any electrode spans more than `max_spread` counts.
     pub fn new(readings: u16, max_spread: u16) -> Self {
         BaselineCapture {
-            readings: readings.max(1),
+            readings: 1 << (15 - readings.max(1).leading_zeros()),
             max_spread,
             count: 0,
             sum: [0; MAX_ELECTRODES],
@@ -50,9 +50,12 @@ impl BaselineCapture {
         }
     }
 
-    /// Starts over with no readings.
+    /// Starts over with no readings (in place: no copy of the struct).
     pub fn restart(&mut self) {
-        *self = BaselineCapture::new(self.readings, self.max_spread);
+        self.count = 0;
+        self.sum = [0; MAX_ELECTRODES];
+        self.min = [u16::MAX; MAX_ELECTRODES];
+        self.max = [0; MAX_ELECTRODES];
     }
 
     /// Adds the filtered data of the first `electrodes` electrodes.
@@ -76,19 +79,13 @@ impl BaselineCapture {
             return CaptureStep::InProgress;
         }
         let mut baseline = [0u16; MAX_ELECTRODES];
-        let half = u32::from(self.count) / 2;
-        // A power-of-two count (the default 64) divides by shifting: eleven
-        // long divisions would take the AVR about 1.7 ms, and the lock's
-        // sample period would miss its frame.
+        // The count is a power of two: the average is a shift. (Eleven long
+        // divisions took the AVR about 1.7 ms, and the sample periods of
+        // the lock missed their frames.)
         let shift = self.count.trailing_zeros();
-        let by_shift = self.count.is_power_of_two();
+        let half = u32::from(self.count) >> 1;
         for e in 0..n {
-            let rounded = self.sum[e] + half;
-            baseline[e] = if by_shift {
-                rounded >> shift
-            } else {
-                div_u32(rounded, u32::from(self.count))
-            } as u16;
+            baseline[e] = ((self.sum[e] + half) >> shift) as u16;
         }
         self.restart();
         CaptureStep::Locked { baseline, spread }

@@ -1,13 +1,17 @@
 //! Division by a divisor known only at run time, for the cold paths that
-//! need it (averaging a baseline capture, the auto-configuration limits).
+//! need it (the auto-configuration limits, computed at compile time for the
+//! default configuration).
 //!
 //! The AVR has no divide instruction, and the general `u32` division that
 //! the compiler otherwise links in is over a kilobyte of flash; this
-//! bit-by-bit long division is a few dozen bytes and runs a handful of times
-//! per capture. Division by a constant never comes here: the compiler turns
+//! bit-by-bit long division is a few hundred bytes, and none at all when
+//! only constants use it. (The baseline average divides by a power of two,
+//! a shift; the phase lock steps without dividing.) Division by a constant never comes here: the compiler turns
 //! it into a multiplication.
 
-/// `n / d`, or `u32::MAX` when `d` is 0.
+/// `n / d`, or `u32::MAX` when `d` is 0. Not inlined: a call is smaller
+/// than the loop, and no caller is on the hot path.
+#[inline(never)]
 pub const fn div_u32(n: u32, d: u32) -> u32 {
     if d == 0 {
         return u32::MAX;

@@ -31,17 +31,17 @@
 //!
 //! [`RawReading::signature`]: crate::mpr121::RawReading::signature
 
-use super::divide::div_u32;
-
 /// How far after a conversion the read starts once re-locked, µs. Small
 /// against the period, large against one period's slide.
 pub const RELOCK_DELAY_US: u16 = 160;
 /// The slide the trim aims for: 1 µs a period, in 1/256 µs. One repeat
 /// every 160 periods (0.6 % of the samples are one conversion old).
 pub const SLIDE_TARGET_256THS_US: i32 = 256;
+/// Periods from one repeat to the next at the target slide.
+const EXPECTED_PERIODS: u16 = (RELOCK_DELAY_US as u32 * 256 / SLIDE_TARGET_256THS_US as u32) as u16;
 /// Periods without a repeat after which the timer is taken to be slower
 /// than the chip (four times the expected interval).
-const NO_REPEAT_LIMIT: u16 = 4 * (RELOCK_DELAY_US as u32 * 256 / SLIDE_TARGET_256THS_US as u32) as u16;
+const NO_REPEAT_LIMIT: u16 = 4 * EXPECTED_PERIODS;
 /// Largest trim either way, 1/256 µs a period: ±32 µs, 3.2 % of 1 ms (the
 /// board's timer takes it in 1/256 of its 0.5 µs counts as an i16).
 const TRIM_LIMIT: i32 = 32 * 256;
@@ -112,11 +112,14 @@ impl PhaseLock {
         self.last_signature = Some(signature);
         self.since_repeat = self.since_repeat.saturating_add(1);
         if repeat {
-            // The slide measured over the last cycle: RELOCK_DELAY_US in
-            // `since_repeat` periods. Correct half the error (a gentle loop
-            // that noise in the repeat time cannot swing).
-            let slide = div_u32(u32::from(RELOCK_DELAY_US) * 256, u32::from(self.since_repeat)) as i32;
-            let trim = (i32::from(self.trim) + (slide - SLIDE_TARGET_256THS_US) / 2).clamp(-TRIM_LIMIT, TRIM_LIMIT);
+            // The slide over the last cycle was RELOCK_DELAY_US in
+            // `since_repeat` periods: fewer periods than expected mean a
+            // faster slide (the chip is slower than the trim assumes), so
+            // lengthen the period, by 2/256 µs for each period short, and
+            // the other way round. Without a division: the AVR has none, and
+            // a gentle proportional step settles in a few cycles.
+            let error = (i32::from(EXPECTED_PERIODS) - i32::from(self.since_repeat)).clamp(-128, 128);
+            let trim = (i32::from(self.trim) + 2 * error).clamp(-TRIM_LIMIT, TRIM_LIMIT);
             self.trim = trim as i16;
             self.since_repeat = 0;
             self.search_step = 256;

@@ -39,8 +39,10 @@ impl Default for SamplerConfig {
 pub struct Sampler {
     electrodes: usize,
     baseline: [u16; MAX_ELECTRODES],
-    capture: Option<BaselineCapture>,
-    capture_template: BaselineCapture,
+    /// The capture, reused in place (it is about a hundred bytes: moving
+    /// an `Option` of it costs the AVR RAM and code).
+    capture: BaselineCapture,
+    capturing: bool,
     filter: LowPass,
     sequence: u32,
     dropped: u32,
@@ -51,12 +53,12 @@ pub struct Sampler {
 impl Sampler {
     /// A pipeline that starts with a baseline capture.
     pub fn new(config: SamplerConfig) -> Self {
-        let template = BaselineCapture::new(config.baseline_readings, config.baseline_max_spread);
+        let capture = BaselineCapture::new(config.baseline_readings, config.baseline_max_spread);
         Sampler {
             electrodes: usize::from(config.electrodes.clamp(1, 12)),
             baseline: [0; MAX_ELECTRODES],
-            capture: Some(template.clone()),
-            capture_template: template,
+            capture,
+            capturing: true,
             filter: LowPass::new(config.filter_shift),
             sequence: 0,
             dropped: 0,
@@ -67,14 +69,13 @@ impl Sampler {
 
     /// Starts a new baseline capture; deltas read zero until it locks.
     pub fn recapture_baseline(&mut self) {
-        let mut capture = self.capture_template.clone();
-        capture.restart();
-        self.capture = Some(capture);
+        self.capture.restart();
+        self.capturing = true;
     }
 
     /// Whether a capture is running.
     pub fn capturing(&self) -> bool {
-        self.capture.is_some()
+        self.capturing
     }
 
     /// The locked baseline (zeros before the first capture ends).
@@ -135,8 +136,8 @@ impl Sampler {
                 let n = self.electrodes;
                 let saturated = reading.filtered[..n].iter().any(|&v| v == 0 || v >= DATA_MAX);
                 status.set(StatusFlags::SATURATED, saturated);
-                if let Some(capture) = self.capture.as_mut() {
-                    match capture.add(&reading.filtered, n) {
+                if self.capturing {
+                    match self.capture.add(&reading.filtered, n) {
                         CaptureStep::InProgress => {}
                         CaptureStep::NotAtRest { spread, electrode } => {
                             self.not_at_rest = true;
@@ -144,7 +145,7 @@ impl Sampler {
                         }
                         CaptureStep::Locked { baseline, spread } => {
                             self.baseline = baseline;
-                            self.capture = None;
+                            self.capturing = false;
                             self.not_at_rest = false;
                             self.filter.reset();
                             event = Some(Event::BaselineCaptured { baseline, spread });
@@ -152,7 +153,7 @@ impl Sampler {
                     }
                 }
                 out.deltas = [0; MAX_ELECTRODES];
-                if self.capture.is_none() {
+                if !self.capturing {
                     for e in 0..n {
                         // Both are 10-bit, so the difference fits an i16.
                         out.deltas[e] = self.baseline[e] as i16 - reading.filtered[e] as i16;
@@ -162,7 +163,7 @@ impl Sampler {
                 self.last_deltas = out.deltas;
             }
         }
-        status.set(StatusFlags::BASELINE_CAPTURING, self.capture.is_some());
+        status.set(StatusFlags::BASELINE_CAPTURING, self.capturing);
         status.set(StatusFlags::NOT_AT_REST, self.not_at_rest);
         status.set(StatusFlags::FILTERED, self.filter.shift() > 0);
         out.sequence = self.sequence;
