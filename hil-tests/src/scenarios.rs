@@ -123,6 +123,44 @@ pub struct CpuFigures {
     pub latency_real_bus_us: f64,
     /// Mean time from the start of the burst read to the frame's last byte.
     pub read_to_wire_us: f64,
+    /// Sample age: from the MPR121's conversion of the data to the start of
+    /// the burst read that fetched it, µs, 50th and 99th percentile and the
+    /// largest, over every burst read of the run.
+    pub sample_age_p50_us: f64,
+    /// See `sample_age_p50_us`.
+    pub sample_age_p99_us: f64,
+    /// See `sample_age_p50_us`.
+    pub sample_age_max_us: f64,
+}
+
+/// The `q` quantile (0..=1) of sorted values, NaN for none.
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let at = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[at.min(sorted.len() - 1)]
+}
+
+/// Sample periods lost from reset on: boots `target`'s firmware, follows
+/// the stream from its first sample through the first baseline lock and
+/// `after_lock_ms` beyond, and returns (the first sample's `dropped_frames`
+/// + every sequence gap + every device drop after it, samples received).
+/// Periods before a USB host opened the port are not counted: no session
+/// existed (the first sample's sequence shows them).
+pub fn startup_dropped(target: &mut dyn Target, after_lock_ms: u64) -> (u64, usize) {
+    let seen = settle(target, 2000);
+    target.run_ms(after_lock_ms);
+    let mut samples = stream::samples(&seen);
+    samples.extend(stream::samples(&target.take()));
+    let Some(first) = samples.first() else {
+        return (0, 0);
+    };
+    let gaps = rate_figures(&samples);
+    (
+        u64::from(first.1.dropped_frames) + gaps.dropped + u64::from(gaps.device_dropped),
+        samples.len(),
+    )
 }
 
 /// Runs `seconds` of the simulated board and measures the CPU and the
@@ -158,6 +196,11 @@ pub fn measure_sim(target: &mut SimTarget, seconds: f64) -> (RateFigures, CpuFig
         }
     }
     latencies.sort_by(|a, b| a.total_cmp(b));
+    let mut ages: Vec<f64> = reads
+        .iter()
+        .map(|&(start_us, conversion_us)| start_us - conversion_us)
+        .collect();
+    ages.sort_by(|a, b| a.total_cmp(b));
     let mean = |v: &[f64]| {
         if v.is_empty() {
             f64::NAN
@@ -173,6 +216,9 @@ pub fn measure_sim(target: &mut SimTarget, seconds: f64) -> (RateFigures, CpuFig
         latency_max_us: latencies.last().copied().unwrap_or(f64::NAN),
         latency_real_bus_us: mean(&latencies) + UNCHARGED_BUS_US_PER_READ,
         read_to_wire_us: mean(&read_to_wire),
+        sample_age_p50_us: quantile(&ages, 0.5),
+        sample_age_p99_us: quantile(&ages, 0.99),
+        sample_age_max_us: ages.last().copied().unwrap_or(f64::NAN),
     };
     (rate, cpu)
 }

@@ -39,6 +39,16 @@ pub fn micros() -> u32 {
     })
 }
 
+/// Moves the next compare-A interrupt (the next sample time) `counts` timer
+/// counts later. Called with interrupts off, well inside a period (the main
+/// loop steers after processing a sample, long before the next tick).
+pub fn delay_next_tick(counts: u16) {
+    let tc = regs::tc1();
+    let next = tc.ocr1a().read().bits().wrapping_add(counts);
+    // Safety: any 16-bit value is a valid compare value.
+    tc.ocr1a().write(|w| unsafe { w.bits(next) });
+}
+
 #[avr_device::interrupt(atmega32u4)]
 fn TIMER1_COMPA() {
     let tc = regs::tc1();

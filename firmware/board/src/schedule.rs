@@ -9,33 +9,32 @@ use avr_device::interrupt::{self, Mutex};
 use core::cell::Cell;
 
 /// Phase steering from the main loop (see `mocas_firmware::pipeline::phase`):
-/// a one-off delay of the next sample time and a standing trim of every
-/// 1 ms period, both in timer counts (0.5 µs), the trim in 1/256 counts.
-static DELAY_COUNTS: Mutex<Cell<u16>> = Mutex::new(Cell::new(0));
+/// a standing trim of every 1 ms period in 1/256 timer counts (0.5 µs),
+/// and the trim's fraction carried from period to period (0..=255).
 static TRIM: Mutex<Cell<i16>> = Mutex::new(Cell::new(0));
-/// The trim's fraction carried from period to period (0..=255).
 static TRIM_CARRY: Mutex<Cell<i16>> = Mutex::new(Cell::new(0));
 
-/// Applies a phase step: `delay_us` once, and `trim_256ths_us` on every
-/// period from now on.
+/// Applies a phase step: the next sample time moves `delay_us` later (the
+/// compare already set for it is pushed back, so the very next read is the
+/// re-locked one), and `trim_256ths_us` applies to every period from now on.
 pub fn steer(delay_us: u16, trim_256ths_us: i16) {
     interrupt::free(|cs| {
-        let delay = DELAY_COUNTS.borrow(cs);
-        delay.set(delay.get().saturating_add(delay_us.saturating_mul(2)));
+        if delay_us > 0 {
+            crate::clock::delay_next_tick(delay_us.saturating_mul(2));
+        }
         TRIM.borrow(cs).set(trim_256ths_us.saturating_mul(2));
     });
 }
 
-/// Timer counts to add to the next 1 ms compare interval: the pending delay
-/// and the trim (from the timer interrupt).
+/// Timer counts to add to the next 1 ms compare interval: the trim's whole
+/// counts, its fraction carried (from the timer interrupt).
 #[inline(always)]
 pub fn period_adjust() -> i16 {
     interrupt::free(|cs| {
-        let delay = DELAY_COUNTS.borrow(cs).replace(0);
         let carry = TRIM_CARRY.borrow(cs);
         let sum = carry.get().wrapping_add(TRIM.borrow(cs).get());
         carry.set(sum & 0xFF);
-        (sum >> 8).wrapping_add(delay as i16)
+        sum >> 8
     })
 }
 

@@ -34,9 +34,15 @@
 /// How far after a conversion the read starts once re-locked, µs. Small
 /// against the period, large against one period's slide.
 pub const RELOCK_DELAY_US: u16 = 160;
-/// The slide the trim aims for: 1 µs a period, in 1/256 µs. One repeat
-/// every 160 periods (0.6 % of the samples are one conversion old).
-pub const SLIDE_TARGET_256THS_US: i32 = 256;
+/// The slide the trim aims for: 0.5 µs a period, in 1/256 µs. One repeat
+/// every 320 periods; in simavr each repeat costs two samples one
+/// conversion old (the repeat and the one read before it, whose START
+/// fell within a microsecond of the conversion), 0.6 % of them.
+pub const SLIDE_TARGET_256THS_US: i32 = 128;
+/// The slide while acquiring (from a reset to the first repeat): 8 µs a
+/// period, so that from any phase the first repeat comes within 125
+/// periods, then the target slide takes over.
+const ACQUIRE_TRIM_256THS_US: i16 = -8 * 256;
 /// Periods from one repeat to the next at the target slide.
 const EXPECTED_PERIODS: u16 = (RELOCK_DELAY_US as u32 * 256 / SLIDE_TARGET_256THS_US as u32) as u16;
 /// Periods without a repeat after which the timer is taken to be slower
@@ -68,6 +74,8 @@ pub struct PhaseLock {
     search_step: i16,
     /// Locking is on (1 ms period).
     enabled: bool,
+    /// No repeat seen since the reset: sliding fast to find the phase.
+    acquiring: bool,
     pending: Option<PhaseStep>,
 }
 
@@ -85,10 +93,11 @@ impl PhaseLock {
         self.since_repeat = 0;
         self.search_step = 256;
         self.enabled = enabled;
+        self.acquiring = enabled;
         self.trim = if enabled { -(SLIDE_TARGET_256THS_US as i16) } else { 0 };
         self.pending = Some(PhaseStep {
             delay_us: 0,
-            trim_256ths_us: self.trim,
+            trim_256ths_us: if enabled { ACQUIRE_TRIM_256THS_US } else { 0 },
         });
     }
 
@@ -115,10 +124,18 @@ impl PhaseLock {
             // The slide over the last cycle was RELOCK_DELAY_US in
             // `since_repeat` periods: fewer periods than expected mean a
             // faster slide (the chip is slower than the trim assumes), so
-            // lengthen the period, by 2/256 µs for each period short, and
-            // the other way round. Without a division: the AVR has none, and
-            // a gentle proportional step settles in a few cycles.
-            let error = (i32::from(EXPECTED_PERIODS) - i32::from(self.since_repeat)).clamp(-128, 128);
+            // lengthen the period, by 2/256 µs for each period short (at
+            // most 1/4 µs a cycle, so that a repeat seen early by chance
+            // cannot throw the lock), and the other way round. Without a
+            // division: the AVR has none.
+            // (The first repeat ends the acquisition: the cycle before it
+            // measured the fast slide, not the clocks.)
+            let error = if self.acquiring {
+                0
+            } else {
+                (i32::from(EXPECTED_PERIODS) - i32::from(self.since_repeat)).clamp(-32, 32)
+            };
+            self.acquiring = false;
             let trim = (i32::from(self.trim) + 2 * error).clamp(-TRIM_LIMIT, TRIM_LIMIT);
             self.trim = trim as i16;
             self.since_repeat = 0;
@@ -130,7 +147,7 @@ impl PhaseLock {
                 delay_us: RELOCK_DELAY_US,
                 trim_256ths_us: self.trim,
             });
-        } else if self.since_repeat >= NO_REPEAT_LIMIT {
+        } else if self.since_repeat >= NO_REPEAT_LIMIT && !self.acquiring {
             let trim = (i32::from(self.trim) - i32::from(self.search_step)).clamp(-TRIM_LIMIT, TRIM_LIMIT);
             self.trim = trim as i16;
             self.search_step = self.search_step.saturating_mul(2).min(16 * 256);

@@ -23,6 +23,11 @@ fn main() -> ExitCode {
         }
     };
     eprintln!("firmware {}: flash {flash} B, static RAM {ram} B", elf.display());
+    let (startup_dropped, startup_samples) = scenarios::startup_dropped(&mut SimTarget::boot(43), 200);
+    eprintln!(
+        "start-up: {startup_dropped} sample periods lost from reset to the first baseline lock + 200 ms \
+         ({startup_samples} samples received)"
+    );
     let mut target = SimTarget::boot(42);
     scenarios::settle(&mut target, 2000);
     let (rate, cpu) = scenarios::measure_sim(&mut target, SECONDS);
@@ -70,6 +75,15 @@ fn main() -> ExitCode {
         mocas_hil::simavr::UNCHARGED_BUS_US_PER_READ,
         cpu.latency_real_bus_us,
         cpu.read_to_wire_us
+    );
+    eprintln!(
+        "sample age (conversion → start of its burst read): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; \
+         (+{:.0} µs of bus time simavr does not charge: conversion → host p99 {:.0} µs)",
+        cpu.sample_age_p50_us,
+        cpu.sample_age_p99_us,
+        cpu.sample_age_max_us,
+        mocas_hil::simavr::UNCHARGED_BUS_US_PER_READ,
+        cpu.latency_p99_us + mocas_hil::simavr::UNCHARGED_BUS_US_PER_READ,
     );
     eprintln!("RAM: stack peak {stack_peak} B, {ram_free} B never reached between the statics and the stack");
     let usb_keys = format!(
@@ -119,7 +133,8 @@ fn main() -> ExitCode {
          \"cycles_per_frame\":{:.0},\"cpu_headroom\":{:.3},\"flash_bytes\":{flash},\"ram_bytes\":{ram},\
          \"stack_peak_bytes\":{stack_peak},\"ram_free_bytes\":{ram_free},\
          \"latency_us\":{:.0},\"latency_p99_us\":{:.0},\"latency_max_us\":{:.0},\"latency_real_bus_us\":{:.0},\
-         \"read_to_wire_us\":{:.0}{usb_keys}{usart}{board}}}",
+         \"read_to_wire_us\":{:.0},\"sample_age_us_p99\":{:.0},\"conversion_to_host_us_p99\":{:.0},\
+         \"conversion_to_host_real_bus_us_p99\":{:.0},\"startup_dropped\":{startup_dropped}{usb_keys}{usart}{board}}}",
         rate.frames_per_s,
         rate.dropped,
         rate.max_gap_ms,
@@ -131,6 +146,9 @@ fn main() -> ExitCode {
         cpu.latency_max_us,
         cpu.latency_real_bus_us,
         cpu.read_to_wire_us,
+        cpu.sample_age_p99_us,
+        cpu.latency_p99_us,
+        cpu.latency_p99_us + mocas_hil::simavr::UNCHARGED_BUS_US_PER_READ,
     );
     ExitCode::SUCCESS
 }
@@ -147,10 +165,17 @@ fn usart_run(elf: &Path) -> Result<String, String> {
     scenarios::settle(&mut target, 2000);
     let (rate, cpu) = scenarios::measure_sim(&mut target, SECONDS);
     let (stack_peak, ram_free) = target.sim.stack_figures(ram);
+    let startup = Simulation::new(
+        elf,
+        mocas_firmware::sim::SimSensor::new(mocas_firmware::sim::DEFAULT_NOISE_COUNTS, 43),
+    )
+    .map_err(|e| e.to_string())?;
+    let (startup_dropped, _) = scenarios::startup_dropped(&mut SimTarget::from_simulation(startup), 200);
     eprintln!(
         "USART1 build {}: flash {flash} B, static RAM {ram} B; {:.1} frames/s, {} dropped, max gap {:.3} ms, \
          timestamp error {:+.2e}, {:.0} cycles a frame, headroom {:.3}, latency mean {:.0} µs \
-         (burst start → last byte {:.0} µs); stack peak {stack_peak} B, {ram_free} B untouched",
+         (burst start → last byte {:.0} µs), sample age p99 {:.0} µs; {startup_dropped} periods lost at \
+         start-up; stack peak {stack_peak} B, {ram_free} B untouched",
         elf.display(),
         rate.frames_per_s,
         rate.dropped + u64::from(rate.device_dropped),
@@ -159,18 +184,21 @@ fn usart_run(elf: &Path) -> Result<String, String> {
         cpu.cycles_per_frame,
         cpu.cpu_headroom,
         cpu.latency_us,
-        cpu.read_to_wire_us
+        cpu.read_to_wire_us,
+        cpu.sample_age_p99_us
     );
     Ok(format!(
         ",\"usart_flash_bytes\":{flash},\"usart_ram_bytes\":{ram},\"usart_frames_per_s\":{:.2},\"usart_dropped\":{},\
          \"usart_max_gap_ms\":{:.3},\"usart_cycles_per_frame\":{:.0},\"usart_cpu_headroom\":{:.3},\"usart_latency_us\":{:.0},\
-         \"usart_read_to_wire_us\":{:.0},\"usart_ram_free_bytes\":{ram_free}",
+         \"usart_read_to_wire_us\":{:.0},\"usart_ram_free_bytes\":{ram_free},\"usart_sample_age_us_p99\":{:.0},\
+         \"usart_startup_dropped\":{startup_dropped}",
         rate.frames_per_s,
         rate.dropped + u64::from(rate.device_dropped),
         rate.max_gap_ms,
         cpu.cycles_per_frame,
         cpu.cpu_headroom,
         cpu.latency_us,
-        cpu.read_to_wire_us
+        cpu.read_to_wire_us,
+        cpu.sample_age_p99_us
     ))
 }
