@@ -103,6 +103,8 @@ pub struct App<I2C> {
     /// The sample stream has started (the first start-up ended, well or
     /// not): from then on every sample period sends a frame or counts one.
     streaming: bool,
+    /// The stream started in the last tick (for [`App::take_stream_started`]).
+    stream_started: bool,
     /// The out-of-range status last reported.
     reported_out_of_range: u16,
     consecutive_faults: u16,
@@ -155,6 +157,7 @@ impl<I2C: I2c> App<I2C> {
             commands: Deframer::new(),
             state: SensorState::Down,
             streaming: false,
+            stream_started: false,
             reported_out_of_range: 0,
             consecutive_faults: 0,
             failed_inits: 0,
@@ -241,6 +244,14 @@ impl<I2C: I2c> App<I2C> {
         self.flush_events(tx);
         if self.streaming {
             self.send_hello(tx);
+            if self.reported_out_of_range != 0 {
+                // What the session missed: the start-up found electrodes
+                // out of range, or a failed auto-configuration.
+                self.queue(Event::OutOfRange {
+                    status: self.reported_out_of_range,
+                });
+                self.flush_events(tx);
+            }
         }
     }
 
@@ -276,11 +287,23 @@ impl<I2C: I2c> App<I2C> {
         self.begin_stream(tx);
     }
 
+    /// Starts the sample stream with the hello. Sequence 0 is the next
+    /// sample period: the one in which the start-up ended sends only the
+    /// hello, and periods that pass while it is sent are not yet part of
+    /// the stream.
     fn begin_stream(&mut self, tx: &mut impl Transport) {
         if !self.streaming {
             self.streaming = true;
+            self.stream_started = true;
             self.send_hello(tx);
         }
+    }
+
+    /// Whether the last [`App::tick`] started the sample stream (and says
+    /// so once): the board then drops, rather than counts, the sample times
+    /// that passed during that tick.
+    pub fn take_stream_started(&mut self) -> bool {
+        core::mem::take(&mut self.stream_started)
     }
 
     /// One step of the bring-up, in a sample period without a reading.
@@ -331,14 +354,24 @@ impl<I2C: I2c> App<I2C> {
             }
             Ok(()) => {}
         }
-        let chip = match self.sensor.read_config() {
-            Ok(chip) => chip,
-            Err(e) => {
-                self.start_failed(classify(&e), tx);
-                return None;
+        let searching = self.config.auto_config.is_some() && !self.learned;
+        // With the charge settings learned, the registers are the ones the
+        // cache holds, and the status just read has the out-of-range bits:
+        // no read-back, so the period in which a recovery ends stays short.
+        let chip = if searching {
+            match self.sensor.read_config() {
+                Ok(chip) => chip,
+                Err(e) => {
+                    self.start_failed(classify(&e), tx);
+                    return None;
+                }
+            }
+        } else {
+            SensorConfig {
+                out_of_range: self.reading.out_of_range,
+                ..self.chip
             }
         };
-        let searching = self.config.auto_config.is_some() && !self.learned;
         let n = usize::from(self.config.electrodes.clamp(1, 12));
         let configured = !searching || chip.cdc[..n].iter().all(|&c| c & 0x3F != 0);
         let failed = chip.out_of_range & OOR_ACFF != 0;
@@ -420,6 +453,7 @@ impl<I2C: I2c> App<I2C> {
     /// at the read.
     #[inline(never)]
     pub fn tick(&mut self, now_us: u32, tx: &mut impl Transport) {
+        let streaming = self.streaming;
         self.ticks_since_init = self.ticks_since_init.saturating_add(1);
         let result = match self.state {
             SensorState::Up => {
@@ -435,7 +469,7 @@ impl<I2C: I2c> App<I2C> {
                 None
             }
         };
-        if self.streaming {
+        if streaming {
             self.finish_tick(result, now_us, tx);
         }
     }

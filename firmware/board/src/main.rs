@@ -139,6 +139,17 @@ fn main() -> ! {
                 app.count_missed_sample();
             }
             app.tick(clock::micros(), &mut serial);
+            if app.sensor_ok() {
+                // The sensor came up in this tick: sample times that passed
+                // during it had no reading. Counted, unless the stream only
+                // starts now (sequence 0 is the first burst).
+                let late = schedule::take_due();
+                if !app.take_stream_started() {
+                    for _ in 0..late {
+                        app.count_missed_sample();
+                    }
+                }
+            }
             arm_next_burst(app);
             sleep::notify();
             continue;
