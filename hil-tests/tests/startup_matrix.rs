@@ -67,7 +67,7 @@ fn hello(messages: &[Timed]) -> Option<DeviceInfo> {
 /// late). Returns the drops counted over the run.
 fn check_accounting(samples: &[(f64, Sample)], cell: &str) -> u32 {
     let fresh = |s: &Sample| !s.status.contains(StatusFlags::I2C_ERROR);
-    for pair in samples.windows(2) {
+    for (i, pair) in samples.windows(2).enumerate() {
         let (a, b) = (&pair[0].1, &pair[1].1);
         let periods = b.sequence.wrapping_sub(a.sequence);
         let dropped = b.dropped_frames.wrapping_sub(a.dropped_frames);
@@ -79,18 +79,22 @@ fn check_accounting(samples: &[(f64, Sample)], cell: &str) -> u32 {
             a.sequence,
             b.sequence
         );
-        if fresh(a) && fresh(b) {
-            // (The first reading after a recovery is taken in the period's
-            // handling, not by a burst: its time may be late by up to a
-            // period, so the earlier frame of a pair may be.)
+        // Frame to frame only between readings of the background burst,
+        // stamped at their sample times: not the first reading after a
+        // recovery (the frame after a flagged one), which is taken and
+        // stamped in the period's handling, up to a period late.
+        let after_flagged = i == 0 || !fresh(&samples[i - 1].1);
+        if fresh(a) && fresh(b) && !after_flagged {
             let elapsed = f64::from(b.timestamp_us.wrapping_sub(a.timestamp_us));
             let expected = f64::from(periods) * 1000.0;
-            let slack = 200.0 + 10.0 * f64::from(periods);
             assert!(
-                elapsed <= expected + slack && elapsed >= expected - slack - 1000.0,
-                "{cell}: sequence {} → {} over {elapsed} µs of device time",
+                (elapsed - expected).abs() <= 200.0 + 10.0 * f64::from(periods),
+                "{cell}: sequence {} → {} over {elapsed} µs of device time (before: {:?})",
                 a.sequence,
-                b.sequence
+                b.sequence,
+                samples
+                    .get(i.wrapping_sub(1))
+                    .map(|s| (s.1.sequence, s.1.timestamp_us, s.1.status))
             );
         }
     }

@@ -50,6 +50,15 @@ fn arm_next_burst(app: &mut App<twi::Twi>) {
     twi::enable_bursts(app.sensor_ok());
 }
 
+/// Counts `n` sample periods that produced no reading. (Not inlined: four
+/// callers.)
+#[inline(never)]
+fn count_missed(app: &mut App<twi::Twi>, n: u8) {
+    for _ in 0..n {
+        app.count_missed_sample();
+    }
+}
+
 // The application state and the loop's buffers live in static storage:
 // the AVR reaches a stack slot more than 63 bytes into `main`'s frame only
 // through a frame-pointer adjustment with interrupts off, several
@@ -110,9 +119,10 @@ fn main() -> ! {
             }
             arm_next_burst(app);
         }
-        for _ in 0..schedule::take_missed() {
-            app.count_missed_sample();
-        }
+        // Sample times at which no burst could start (the main loop was
+        // behind): they come after the burst still waiting to be taken, if
+        // there is one, so they are counted after it, in sequence order.
+        let missed = schedule::take_missed();
         if twi::take_discarded() {
             app.count_missed_sample();
         }
@@ -125,19 +135,19 @@ fn main() -> ! {
             if let Some(step) = app.take_phase_step() {
                 schedule::steer(step.delay_us, step.trim_256ths_us);
             }
+            count_missed(app, missed);
             // More may have arrived meanwhile; look again before sleeping.
             sleep::notify();
             continue;
         }
+        count_missed(app, missed);
         // The sensor is down or starting: sample times still produce frames
         // (flagged I2C error) and step the sensor's (re)start. A period
         // that passed while an earlier one was still being handled is
         // counted, so the sequence still advances once a period.
         let due = if app.sensor_ok() { 0 } else { schedule::take_due() };
         if due > 0 {
-            for _ in 1..due {
-                app.count_missed_sample();
-            }
+            count_missed(app, due - 1);
             app.tick(clock::micros(), &mut serial);
             if app.sensor_ok() {
                 // The sensor came up in this tick: sample times that passed
@@ -145,9 +155,7 @@ fn main() -> ! {
                 // starts now (sequence 0 is the first burst).
                 let late = schedule::take_due();
                 if !app.take_stream_started() {
-                    for _ in 0..late {
-                        app.count_missed_sample();
-                    }
+                    count_missed(app, late);
                 }
             }
             arm_next_burst(app);
