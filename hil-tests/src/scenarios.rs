@@ -144,10 +144,10 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 /// Sample periods lost from reset on: boots `target`'s firmware, follows
 /// the stream from its first sample through the first baseline lock and
-/// `after_lock_ms` beyond, and returns (the first sample's `dropped_frames`
-/// + every sequence gap + every device drop after it, samples received).
-/// Periods before a USB host opened the port are not counted: no session
-/// existed (the first sample's sequence shows them).
+/// `after_lock_ms` beyond, and returns (the first sample's `dropped_frames`,
+/// plus every sequence gap and every device drop after it; the samples
+/// received). Periods before a USB host opened the port are not counted:
+/// no session existed (the first sample's sequence shows them).
 pub fn startup_dropped(target: &mut dyn Target, after_lock_ms: u64) -> (u64, usize) {
     let seen = settle(target, 2000);
     target.run_ms(after_lock_ms);
