@@ -21,6 +21,9 @@ fn ten_seconds_at_one_kilohertz() {
         "timestamp error {}",
         rate.timestamp_error
     );
-    assert!(rate.max_gap_ms < 1.5, "max gap {} ms", rate.max_gap_ms);
+    // One period in a few hundred is stretched by the phase lock's re-lock
+    // delay (the sample time moves to just after the chip's conversion).
+    let relock_ms = f64::from(mocas_firmware::pipeline::phase::RELOCK_DELAY_US) / 1000.0;
+    assert!(rate.max_gap_ms < 1.5 + relock_ms, "max gap {} ms", rate.max_gap_ms);
     assert!(cpu.cpu_headroom >= 0.30, "headroom {}", cpu.cpu_headroom);
 }
