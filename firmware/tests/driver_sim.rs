@@ -67,7 +67,10 @@ fn auto_configuration_centres_the_data() {
 
 /// What the chip's own baseline does during a 30 s push: with tracking on it
 /// follows the push (and so would eat a delta computed from it), with our
-/// configuration it stays.
+/// configuration it stays. The push (25 N, about 20 counts at the foam's
+/// ≈1.2 N a count, paper Table I) stays below the
+/// touch threshold (40): above it the chip's touched-state filter (AN3891,
+/// NHDT = 0) holds the baseline, but a light push is the case that matters.
 fn chip_baseline_drift(tracking: bool) -> i32 {
     let config = Config {
         baseline_tracking: tracking,
@@ -82,7 +85,7 @@ fn chip_baseline_drift(tracking: bool) -> i32 {
     step(&mut chip, 100);
     let mut before = [0u8; 12];
     chip.read_baselines(&mut before).unwrap();
-    chip.bus_mut().set_force(5, 100.0);
+    chip.bus_mut().set_force(5, 25.0);
     step(&mut chip, 30_000);
     let mut after = [0u8; 12];
     chip.read_baselines(&mut after).unwrap();
@@ -93,8 +96,8 @@ fn chip_baseline_drift(tracking: bool) -> i32 {
 fn tracking_left_on_would_eat_a_sustained_push() {
     let with_tracking = chip_baseline_drift(true);
     let without = chip_baseline_drift(false);
-    // 84 counts of push = 21 in the 8-bit baseline register.
-    assert!(with_tracking >= 15, "tracking on moved the baseline by {with_tracking}");
+    // About 20 counts of push = 5 in the 8-bit baseline register.
+    assert!(with_tracking >= 3, "tracking on moved the baseline by {with_tracking}");
     assert_eq!(without, 0);
 }
 
