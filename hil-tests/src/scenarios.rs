@@ -144,9 +144,8 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 /// Sample periods lost from reset on: boots `target`'s firmware, follows
 /// the stream from its first sample through the first baseline lock and
-/// `after_lock_ms` beyond, and returns (the first sample's `dropped_frames`,
-/// plus every sequence gap and every device drop after it; the samples
-/// received). Periods before a USB host opened the port are not counted:
+/// `after_lock_ms` beyond, and returns (the first sample's `dropped_frames`
+/// plus every sequence gap after it; the samples received). Periods before a USB host opened the port are not counted:
 /// no session existed (the first sample's sequence shows them).
 pub fn startup_dropped(target: &mut dyn Target, after_lock_ms: u64) -> (u64, usize) {
     let seen = settle(target, 2000);
@@ -158,7 +157,9 @@ pub fn startup_dropped(target: &mut dyn Target, after_lock_ms: u64) -> (u64, usi
     };
     let gaps = rate_figures(&samples);
     (
-        u64::from(first.1.dropped_frames) + gaps.dropped + u64::from(gaps.device_dropped),
+        // Every sequence gap, whether the device counted it or not (its
+        // own drops are gaps too, so they are not added again).
+        u64::from(first.1.dropped_frames) + gaps.dropped,
         samples.len(),
     )
 }
