@@ -382,6 +382,12 @@ pub fn foam_model_readings(trials: u32, seed: u64) -> Vec<Reading> {
         chip.bus_mut().advance_to(*t);
         chip.read(11).map(|r| r.filtered).unwrap_or([0; 12])
     };
+    // The chip converts and auto-configures in its own time after the
+    // run-mode write (the data sheet gives no duration; the virtual chip
+    // takes a few ms): let 200 sample periods pass first.
+    for _ in 0..200 {
+        read(&mut chip, &mut t);
+    }
     // At-rest baseline, averaged.
     let mut baseline = [0.0; 12];
     for _ in 0..64 {
