@@ -1,7 +1,7 @@
 //! The controller feed's fail-safe and the base admittance, with exact times.
 use mocas_host::config::AdmittanceConfig;
 use mocas_host::control::admittance::BaseAdmittance;
-use mocas_host::control::{feed_step, Controller, FeedSettings};
+use mocas_host::control::{feed_step, Controller, FeedSettings, UNSEEN_LINK_LATENCY};
 use mocas_host::tactile::{Health, TactileSample, TactileState, Wrench};
 use std::time::{Duration, Instant};
 
@@ -42,11 +42,13 @@ fn stale_within_the_limit_plus_one_period() {
         out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
     }
     assert!(!out.stale && out.base_velocity[0] < 0.0);
-    // At exactly the limit the sample still counts…
-    let out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(20), 20);
+    // At exactly the limit, the link's unseen latency counted, the sample
+    // still counts…
+    let limit = SETTINGS.staleness - UNSEEN_LINK_LATENCY;
+    let out = feed_step(&mut c, &s, &SETTINGS, t0 + limit, 20);
     assert!(!out.stale);
     // …one period later it does not: stale, zero command, motion forgotten.
-    let out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(21), 21);
+    let out = feed_step(&mut c, &s, &SETTINGS, t0 + limit + SETTINGS.period, 21);
     assert!(out.stale);
     assert_eq!(out.base_velocity, [0.0; 3]);
     assert_eq!(c.velocity(), [0.0; 3]);
@@ -145,7 +147,9 @@ fn age_is_when_the_sample_was_taken_not_when_it_was_read() {
     let out = feed_step(&mut c, &s, &SETTINGS, now, 1);
     assert!(!out.stale, "{out:?}");
     assert_eq!(out.sequence, Some(1));
-    assert!((out.data_age_ms.unwrap() - 5.0).abs() < 1e-9, "{out:?}");
+    // The age reported counts the link's unseen latency too.
+    let unseen_ms = UNSEEN_LINK_LATENCY.as_secs_f64() * 1000.0;
+    assert!((out.data_age_ms.unwrap() - (5.0 + unseen_ms)).abs() < 1e-9, "{out:?}");
     // No known age (the clock map has not settled): stale.
     s.sample.as_mut().unwrap().taken = None;
     assert!(feed_step(&mut c, &s, &SETTINGS, now, 2).stale);

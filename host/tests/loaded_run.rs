@@ -24,10 +24,7 @@ async fn no_fresh_output_on_old_data_under_load() {
         r.reconnects
     );
     assert!(r.outputs > 0, "no output at all");
-    // By the device's clock the bridge is late only by the link's minimum
-    // latency, which no receiver can see: 1 ms covers a pseudo-terminal.
-    assert_eq!(
-        r.fresh_too_old_beyond_link, 0,
-        "fresh outputs on data older than the limit: {r:?}"
-    );
+    // The feed counts the link's unseen minimum latency against every
+    // sample (control::UNSEEN_LINK_LATENCY), so not even that is allowed.
+    assert_eq!(r.fresh_too_old, 0, "fresh outputs on data older than the limit: {r:?}");
 }

@@ -72,6 +72,16 @@ pub struct FeedSettings {
     pub staleness: Duration,
 }
 
+/// Added to every sample's age before it is judged. The clock map places a
+/// sample at its device time plus the smallest delay it has seen from the
+/// board, so the link's own minimum latency is invisible to it and every
+/// age would come out short by it. Counting 1 ms against each sample keeps
+/// the judgement on the safe side for any link whose minimum latency is
+/// below that: USB full speed moves bulk data in 1 ms frames, a
+/// pseudo-terminal in tens of µs, USART1 a 30-byte frame in 0.3 ms at
+/// 1 Mbaud.
+pub const UNSEEN_LINK_LATENCY: Duration = Duration::from_millis(1);
+
 /// One step of the fail-safe logic, separate from the timer so that it can
 /// be tested directly.
 pub fn feed_step(
@@ -83,7 +93,7 @@ pub fn feed_step(
 ) -> ControlOutput {
     let usable = state.health.link_up && !state.health.incompatible && !state.health.awaiting_hello;
     let fresh = state.sample.as_ref().filter(|s| usable && !s.invalid).and_then(|s| {
-        let age = s.age(now)?;
+        let age = s.age(now)? + UNSEEN_LINK_LATENCY;
         (age <= settings.staleness).then_some((s, age))
     });
     let mut out = match fresh {

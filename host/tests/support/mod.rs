@@ -107,10 +107,10 @@ pub fn sample_payload(s: &FakeSample) -> Vec<u8> {
     p
 }
 
-/// Protocol version 1, schema hash 0x91ab722e (docs/protocol.md,
+/// Protocol version 2, schema hash 0x78596b73 (docs/protocol.md,
 /// "Versioning").
-pub const PROTOCOL_VERSION: u16 = 1;
-pub const SCHEMA_HASH: u32 = 0x91ab_722e;
+pub const PROTOCOL_VERSION: u16 = 2;
+pub const SCHEMA_HASH: u32 = 0x7859_6b73;
 
 /// `DeviceMessage::Hello` (variant 0) with the given version and hash.
 pub fn hello_payload(protocol_version: u16, schema_hash: u32) -> Vec<u8> {
@@ -125,6 +125,7 @@ pub fn hello_payload(protocol_version: u16, schema_hash: u32) -> Vec<u8> {
     p.extend_from_slice(&[0x10, 0x24, 0x4C, 0x0B, 200, 130, 180]);
     p.extend_from_slice(&[16; 12]); // cdc
     p.extend_from_slice(&[1; 6]); // cdt
+    varint(&mut p, 0); // out_of_range: every electrode configured
     p
 }
 
