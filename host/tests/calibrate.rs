@@ -45,6 +45,9 @@ fn foam_model_slope_is_recovered_within_two_percent() {
         use mocas_firmware::mpr121::{Config, Mpr121, TOUCH_BOARD_ADDRESS};
         let mut chip = Mpr121::new(mocas_firmware::sim::SimSensor::new(0.0, 1), TOUCH_BOARD_ADDRESS);
         chip.init(&Config::default()).unwrap();
+        // Auto-configuration takes the chip time: let it finish, as the
+        // readings did.
+        chip.bus_mut().advance_to(200_000);
         chip.release()
     };
     for f in &fits {
