@@ -142,3 +142,5 @@ pub fn decode_all(stream: &[u8]) -> (Vec<DeviceMessage>, DeframerStats) {
     let messages = deframer.feed(stream).filter_map(Result::ok).collect();
     (messages, deframer.stats())
 }
+
+pub mod spec_doc;
