@@ -10,7 +10,7 @@ use mocas_protocol::schema::SCHEMA;
 use mocas_protocol::*;
 use proptest::prelude::*;
 use std::collections::HashMap;
-use support::spec_doc::{self, frame_as_specified, hex, hex_bytes};
+use support::spec_doc::{self, frame_as_specified, hex, hex_bytes, split_top};
 use support::*;
 
 type CommandDeframer = Deframer<Command, MAX_COMMAND_BODY_LEN>;
@@ -435,24 +435,6 @@ enum Def {
     Enum(Vec<Vec<Ty>>),
 }
 
-fn split_top(text: &str, separator: char) -> Vec<&str> {
-    let mut parts = Vec::new();
-    let (mut depth, mut start) = (0i32, 0);
-    for (i, c) in text.char_indices() {
-        match c {
-            '[' | '{' | '(' => depth += 1,
-            ']' | '}' | ')' => depth -= 1,
-            c if c == separator && depth == 0 => {
-                parts.push(&text[start..i]);
-                start = i + 1;
-            }
-            _ => {}
-        }
-    }
-    parts.push(&text[start..]);
-    parts
-}
-
 fn parse_ty(text: &str) -> Ty {
     match text {
         "u8" => Ty::U8,
@@ -487,7 +469,8 @@ fn parse_body(text: &str) -> Vec<Ty> {
 }
 
 fn parse_schema(text: &str) -> HashMap<String, Def> {
-    let body = text.strip_prefix("mocas/1;").expect("version prefix");
+    let prefix = format!("mocas/{PROTOCOL_VERSION};");
+    let body = text.strip_prefix(prefix.as_str()).expect("the version prefix");
     let mut defs = HashMap::new();
     for def in split_top(body, ';') {
         if def.starts_with("frame=") {

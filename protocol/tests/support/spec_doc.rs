@@ -130,3 +130,59 @@ pub fn frame_as_specified(payload: &[u8]) -> Vec<u8> {
     frame.push(0);
     frame
 }
+
+/// Splits `text` at `separator` where it is outside brackets and braces.
+pub fn split_top(text: &str, separator: char) -> Vec<&str> {
+    let mut parts = Vec::new();
+    let (mut depth, mut start) = (0i32, 0);
+    for (i, c) in text.char_indices() {
+        match c {
+            '[' | '{' | '(' => depth += 1,
+            ']' | '}' | ')' => depth -= 1,
+            c if c == separator && depth == 0 => {
+                parts.push(&text[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    parts.push(&text[start..]);
+    parts
+}
+
+/// The rows of the first table after the first line that starts with
+/// `anchor`, header and separator left out, each as its trimmed cells.
+pub fn table_after(anchor: &str) -> Vec<Vec<String>> {
+    let mut lines = SPEC.lines().skip_while(|l| !l.trim_start().starts_with(anchor));
+    assert!(
+        lines.next().is_some(),
+        "no line starting with {anchor:?} in docs/protocol.md"
+    );
+    let rows: Vec<Vec<String>> = lines
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| {
+            let inner = l.trim().trim_start_matches('|').trim_end_matches('|');
+            inner.split('|').map(|c| c.trim().to_string()).collect()
+        })
+        .collect();
+    assert!(rows.len() > 2, "no table after {anchor:?}");
+    rows[2..].to_vec()
+}
+
+/// The paragraph (up to the next blank line) that starts with `anchor`,
+/// joined into one line.
+pub fn paragraph(anchor: &str) -> String {
+    let lines: Vec<&str> = SPEC
+        .lines()
+        .skip_while(|l| !l.starts_with(anchor))
+        .take_while(|l| !l.trim().is_empty())
+        .collect();
+    assert!(!lines.is_empty(), "no paragraph starting with {anchor:?}");
+    lines.join(" ")
+}
+
+/// The `backticked` words of `text`, in order.
+pub fn ticked(text: &str) -> Vec<String> {
+    text.split('`').skip(1).step_by(2).map(str::to_string).collect()
+}
