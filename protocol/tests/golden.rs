@@ -20,12 +20,12 @@ fn example_sample() -> DeviceMessage {
     })
 }
 
-/// What the firmware's default configuration reads back from the simulated
-/// MPR121 after auto-configuration (firmware 0.1.0).
+/// The default configuration after an auto-configuration that chose 42 µA
+/// and 8 µs for every electrode (firmware 0.1.0).
 fn example_hello() -> DeviceMessage {
     DeviceMessage::Hello(DeviceInfo {
-        protocol_version: 1,
-        schema_hash: 0x91ab_722e,
+        protocol_version: 2,
+        schema_hash: 0x7859_6b73,
         firmware_version: FirmwareVersion {
             major: 0,
             minor: 1,
@@ -44,6 +44,7 @@ fn example_hello() -> DeviceMessage {
             target_level: 180,
             cdc: [42, 42, 42, 42, 42, 42, 42, 42, 42, 42, 42, 0],
             cdt: [0x55, 0x55, 0x55, 0x55, 0x55, 0x05],
+            out_of_range: 0,
         },
     })
 }
@@ -166,7 +167,7 @@ fn hello_example_carries_this_crates_version_and_hash() {
 #[test]
 fn schema_hash_is_pinned() {
     // Changing SCHEMA changes this; bump PROTOCOL_VERSION when it does.
-    assert_eq!(PROTOCOL_VERSION, 1);
-    assert!(spec_doc::SPEC.starts_with("# mocas wire protocol, version 1\n"));
-    assert_eq!(format!("{SCHEMA_HASH:#010x}"), "0x91ab722e");
+    assert_eq!(PROTOCOL_VERSION, 2);
+    assert!(spec_doc::SPEC.starts_with("# mocas wire protocol, version 2\n"));
+    assert_eq!(format!("{SCHEMA_HASH:#010x}"), "0x78596b73");
 }

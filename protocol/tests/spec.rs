@@ -414,7 +414,7 @@ fn fnv1a_worked_example_in_the_spec() {
     );
     assert_eq!(hash_of(last), SCHEMA_HASH);
     // The varint the spec says the hash is sent as.
-    assert!(spec_doc::SPEC.contains("`0x91ab722e`, sent as the varint `ae e4 ad 8d 09`"));
+    assert!(spec_doc::SPEC.contains("`0x78596b73`, sent as the varint `f3 d6 e5 c2 07`"));
 }
 
 /// A type in the schema text.

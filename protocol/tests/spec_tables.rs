@@ -154,7 +154,7 @@ fn struct_tables() {
     for (anchor, schema) in [
         ("### 4.1 `Sample`", "Sample"),
         ("### 4.2 `DeviceInfo`", "DeviceInfo"),
-        ("`SensorConfig`, all `u8`", "SensorConfig"),
+        ("`SensorConfig`, raw register values", "SensorConfig"),
     ] {
         let doc: Vec<String> = table_after(anchor).iter().flat_map(|row| ticked(&row[0])).collect();
         assert_eq!(
@@ -174,6 +174,7 @@ fn status_bits_table() {
         ("BASELINE_CAPTURING", StatusFlags::BASELINE_CAPTURING),
         ("NOT_AT_REST", StatusFlags::NOT_AT_REST),
         ("FILTERED", StatusFlags::FILTERED),
+        ("OUT_OF_RANGE", StatusFlags::OUT_OF_RANGE),
     ];
     let rows = table_after("**`status`**");
     assert_eq!(rows.len(), known.len() + 1, "one row a bit, and the reserved row");
