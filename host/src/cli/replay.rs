@@ -47,6 +47,20 @@ pub fn replay(file: &Path, config: Option<&Path>, controller: ControllerKind, js
         report.max_base_speed,
         report.topics
     );
+    if report.samples == 0 && report.incompatible {
+        bail!(
+            "the recorded device speaks protocol {} and this mocas protocol {}: none of its samples can be replayed",
+            report.device_protocol.unwrap_or_default(),
+            mocas_protocol::PROTOCOL_VERSION
+        );
+    }
+    if report.samples == 0 && report.no_hello {
+        bail!(
+            "the recording holds no hello this mocas (protocol {}) can decode, so none of its samples is used \
+             (a device of an older protocol, or a recording cut before the hello)",
+            mocas_protocol::PROTOCOL_VERSION
+        );
+    }
     if report.mismatches > 0 {
         bail!(
             "{} replayed wrenches differ from the recording (was it made with another configuration?)",

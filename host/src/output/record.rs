@@ -908,6 +908,15 @@ pub struct ReplayReport {
     pub max_base_speed: f64,
     /// Messages per topic.
     pub topics: BTreeMap<String, usize>,
+    /// The protocol version the recorded device's hello named.
+    pub device_protocol: Option<u16>,
+    /// That protocol is not this build's: the bridge used none of its
+    /// samples live, and replay decodes none either.
+    pub incompatible: bool,
+    /// No hello this build can decode was recorded (a device of an older
+    /// protocol, or a recording cut before it): no sample is used without
+    /// one, live or in replay.
+    pub no_hello: bool,
 }
 
 /// A replay in progress: raw bytes in, samples and a comparison out.
@@ -941,6 +950,11 @@ impl<'a> Replayer<'a> {
     fn raw(&mut self, bytes: &[u8], on_sample: &mut dyn FnMut(&TactileSample)) {
         let mut samples = Vec::new();
         self.decoder.feed(bytes, self.now, |s| samples.push(s), |_| {});
+        self.report.incompatible = self.decoder.health().incompatible;
+        self.report.no_hello = self.decoder.device_info().is_none();
+        if let Some(info) = self.decoder.device_info() {
+            self.report.device_protocol = Some(info.protocol_version);
+        }
         for s in samples {
             self.report.samples += 1;
             self.step(&s);
