@@ -176,12 +176,20 @@ fn caps_on_the_command_line_rotate_into_valid_files() {
     assert!(!base.exists());
     let mut total = 0;
     let mut n = 0;
+    let mut health = 0;
     while dir.path().join(format!("capped_{n}.mcap")).exists() {
         let report = check(&dir.path().join(format!("capped_{n}.mcap"))).unwrap();
-        assert_eq!(report["topics"].as_object().unwrap().len(), 5, "{report}");
+        // Every file carries the data; health is written once a second, so
+        // a file shorter than that may hold none.
+        let topics = report["topics"].as_object().unwrap();
+        for topic in ["/mocas/raw", "/mocas/wrench", "/mocas/taxel_forces", "/mocas/control"] {
+            assert!(topics.contains_key(topic), "{topic} missing: {report}");
+        }
+        health += topics.get("/mocas/health").and_then(|v| v.as_u64()).unwrap_or(0);
         total += report["messages"].as_u64().unwrap();
         n += 1;
     }
+    assert!(health >= 1, "no health message in any file");
     // 0–1 s, 1–2 s, 2–2.6 s, give or take where the board's start falls.
     assert!((2..=4).contains(&n), "{n} files");
     assert!(total > 1000, "{total}");
