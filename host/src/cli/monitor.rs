@@ -19,6 +19,10 @@ pub async fn monitor(session: Session, stop: Stop) -> Result<()> {
     let tactile = bridge.tactile.clone();
     let control = bridge.control.clone();
     let layout = config.geometry.clone();
+    // Set when a task of the bridge fails: the view closes and the command
+    // fails with the cause.
+    let quit = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let quit_ui = quit.clone();
     let ui = tokio::task::spawn_blocking(move || -> Result<()> {
         let mut terminal = ratatui::try_init().map_err(|e| anyhow!("cannot open the terminal: {e}"))?;
         let started = Instant::now();
@@ -28,7 +32,10 @@ pub async fn monitor(session: Session, stop: Stop) -> Result<()> {
             if let Err(e) = terminal.draw(|f| monitor::draw(f, &layout, &state, &out)) {
                 break Err(anyhow!("cannot draw: {e}"));
             }
-            if stop.is_requested() || duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+            if stop.is_requested()
+                || quit_ui.load(std::sync::atomic::Ordering::Relaxed)
+                || duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d)
+            {
                 break Ok(());
             }
             match event::poll(Duration::from_millis(50)) {
@@ -50,7 +57,16 @@ pub async fn monitor(session: Session, stop: Stop) -> Result<()> {
         ratatui::restore();
         result
     });
-    let result = ui.await.map_err(|e| anyhow!("the terminal view failed: {e}"))?;
+    let failed = bridge.failed();
+    tokio::pin!(ui);
+    let result = tokio::select! {
+        r = &mut ui => r.map_err(|e| anyhow!("the terminal view failed: {e}"))?,
+        failure = failed => {
+            quit.store(true, std::sync::atomic::Ordering::Relaxed);
+            let _ = ui.await;
+            Err(anyhow::Error::new(failure))
+        }
+    };
     bridge.shutdown().await;
     result
 }
