@@ -1,12 +1,13 @@
 //! Division by a divisor known only at run time, for the cold paths that
 //! need it (the auto-configuration limits, computed at compile time for the
-//! default configuration).
+//! default configuration, and the phase lock's slide, once every few
+//! hundred periods).
 //!
 //! The AVR has no divide instruction, and the general `u32` division that
 //! the compiler otherwise links in is over a kilobyte of flash; this
 //! bit-by-bit long division is a few hundred bytes, and none at all when
 //! only constants use it. (The baseline average divides by a power of two,
-//! a shift; the phase lock steps without dividing.) Division by a constant never comes here: the compiler turns
+//! a shift.) Division by a constant never comes here: the compiler turns
 //! it into a multiplication.
 
 /// `n / d`, or `u32::MAX` when `d` is 0. Not inlined: a call is smaller

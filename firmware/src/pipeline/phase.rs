@@ -14,16 +14,27 @@
 //!   two: the read has slid to just before a conversion. The timer is then
 //!   held back by [`RELOCK_DELAY_US`] once, so the next read comes that long
 //!   after the conversion, and the sawtooth starts again.
-//! - The number of periods between two repeats measures the slide; the
-//!   period is trimmed so that the slide stays at the target, which
-//!   follows the chip's clock as it drifts. With no repeat for a long time
-//!   (the chip is faster than the timer, reads drift later and conversions
-//!   are skipped unseen), the period is shortened in growing steps until
-//!   repeats come back.
+//! - The number of periods between two repeats measures the slide (the
+//!   re-lock delay travelled in that many periods); the period is trimmed
+//!   by half the difference between the measured and the target slide, so
+//!   that the slide settles at the target and follows the chip's clock as
+//!   it drifts. (Half, not all of it: the read's own start jitters by the
+//!   interrupt latency, which makes a repeat come a few periods early or
+//!   late; half the step halves that noise and still converges in a few
+//!   cycles.)
+//! - The lock always closes in from the fast side. Were the reads drifting
+//!   later instead (the timer slower than the chip), they would step over
+//!   conversions unseen, and the read's jitter at each conversion they pass
+//!   would make false repeats that measure nothing. So a reset starts at
+//!   the fastest trim, and no repeat for twice the expected cycle shortens
+//!   the period in growing steps until real repeats come back.
 //!
 //! A sample is then between 0 and [`RELOCK_DELAY_US`] old when its read
-//! starts, except the one repeat in about every `RELOCK_DELAY_US × 256 /
-//! SLIDE_TARGET_256THS_US` periods, which is one conversion old.
+//! starts (plus the read's start jitter), except the one repeat in about
+//! every `RELOCK_DELAY_US × 256 / SLIDE_TARGET_256THS_US` periods, which is
+//! one conversion old; the conversion after it is stepped over by the
+//! re-lock. Chips whose clock is within the trim's range of the board's
+//! (±3.2 %) are followed.
 //!
 //! Only the 1 ms period is locked (the chip's fastest, and the one where
 //! age matters); at longer periods [`PhaseLock::reset`] leaves the timer
@@ -31,23 +42,29 @@
 //!
 //! [`RawReading::signature`]: crate::mpr121::RawReading::signature
 
+use super::divide::div_u32;
+
 /// How far after a conversion the read starts once re-locked, µs. Small
-/// against the period, large against one period's slide.
-pub const RELOCK_DELAY_US: u16 = 160;
-/// The slide the trim aims for: 0.5 µs a period, in 1/256 µs. One repeat
-/// every 320 periods; in simavr each repeat costs two samples one
+/// against the period (it is the largest age of a locked sample), large
+/// against one period's slide and against the read's start jitter (the
+/// timer interrupt waits for whichever handler runs, tens of µs at most).
+pub const RELOCK_DELAY_US: u16 = 100;
+/// The slide the trim aims for: 0.25 µs a period, in 1/256 µs. One repeat
+/// every 400 periods; in simavr each repeat costs two samples one
 /// conversion old (the repeat and the one read before it, whose START
-/// fell within a microsecond of the conversion), 0.6 % of them.
-pub const SLIDE_TARGET_256THS_US: i32 = 128;
-/// The slide while acquiring (from a reset to the first repeat): 8 µs a
-/// period, so that from any phase the first repeat comes within 125
-/// periods, then the target slide takes over.
-const ACQUIRE_TRIM_256THS_US: i16 = -8 * 256;
+/// fell within a microsecond of the conversion), 0.5 % of them.
+pub const SLIDE_TARGET_256THS_US: i32 = 64;
 /// Periods from one repeat to the next at the target slide.
 const EXPECTED_PERIODS: u16 = (RELOCK_DELAY_US as u32 * 256 / SLIDE_TARGET_256THS_US as u32) as u16;
-/// Periods without a repeat after which the timer is taken to be slower
-/// than the chip (four times the expected interval).
-const NO_REPEAT_LIMIT: u16 = 4 * EXPECTED_PERIODS;
+/// The longest cycle whose repeat is trusted as a measurement; with no
+/// repeat for this long the reads are taken to be drifting later. Three
+/// expected cycles: a cycle that a chance repeat re-locked early runs up
+/// to two.
+const TRUSTED_PERIODS: u16 = 3 * EXPECTED_PERIODS;
+/// Largest trim change in one cycle once locked, 1/256 µs a period
+/// (1/64 µs: 16 ppm in a 0.4 s cycle, far more than a chip's clock drifts
+/// in that time).
+const LOCKED_STEP_LIMIT: i32 = 4;
 /// Largest trim either way, 1/256 µs a period: ±32 µs, 3.2 % of 1 ms (the
 /// board's timer takes it in 1/256 of its 0.5 µs counts as an i16).
 const TRIM_LIMIT: i32 = 32 * 256;
@@ -76,6 +93,10 @@ pub struct PhaseLock {
     enabled: bool,
     /// No repeat seen since the reset: sliding fast to find the phase.
     acquiring: bool,
+    /// The last cycle measured a slide near the target.
+    locked: bool,
+    /// Periods in the last measured cycle (0: none yet).
+    last_cycle: u16,
     pending: Option<PhaseStep>,
 }
 
@@ -94,10 +115,14 @@ impl PhaseLock {
         self.search_step = 256;
         self.enabled = enabled;
         self.acquiring = enabled;
-        self.trim = if enabled { -(SLIDE_TARGET_256THS_US as i16) } else { 0 };
+        self.locked = false;
+        self.last_cycle = 0;
+        // As fast as the trim goes: for any chip in range the reads then
+        // slide earlier, so every repeat is a real one.
+        self.trim = if enabled { -(TRIM_LIMIT as i16) } else { 0 };
         self.pending = Some(PhaseStep {
             delay_us: 0,
-            trim_256ths_us: if enabled { ACQUIRE_TRIM_256THS_US } else { 0 },
+            trim_256ths_us: self.trim,
         });
     }
 
@@ -117,46 +142,79 @@ impl PhaseLock {
         if !self.enabled {
             return false;
         }
+        self.since_repeat = self.since_repeat.saturating_add(1);
+        // Two conversions can also give the same data by chance (a quiet
+        // cover, the chip's filters). Such a repeat cannot be told from a
+        // real one, so it is acted on too: it re-locks early, which costs
+        // one cycle's age (at most one more re-lock delay), and moves the
+        // locked trim by no more than LOCKED_STEP_LIMIT. (Ignoring repeats
+        // that come early would be worse: with the reads sliding fast, the
+        // next repeat after an ignored one comes a whole period later and
+        // measures a slide far too slow.)
         let repeat = self.last_signature == Some(signature);
         self.last_signature = Some(signature);
-        self.since_repeat = self.since_repeat.saturating_add(1);
-        if repeat {
-            // The slide over the last cycle was RELOCK_DELAY_US in
-            // `since_repeat` periods: fewer periods than expected mean a
-            // faster slide (the chip is slower than the trim assumes), so
-            // lengthen the period, by 2/256 µs for each period short (at
-            // most 1/4 µs a cycle, so that a repeat seen early by chance
-            // cannot throw the lock), and the other way round. Without a
-            // division: the AVR has none.
-            // (The first repeat ends the acquisition: the cycle before it
-            // measured the fast slide, not the clocks.)
-            let error = if self.acquiring {
-                0
-            } else {
-                (i32::from(EXPECTED_PERIODS) - i32::from(self.since_repeat)).clamp(-32, 32)
-            };
-            self.acquiring = false;
-            let trim = (i32::from(self.trim) + 2 * error).clamp(-TRIM_LIMIT, TRIM_LIMIT);
-            self.trim = trim as i16;
-            self.since_repeat = 0;
-            self.search_step = 256;
-            // The repeat read sees the conversion about to come; the reading
-            // after the delay is a new one and must not be compared with it.
-            self.last_signature = None;
-            self.pending = Some(PhaseStep {
-                delay_us: RELOCK_DELAY_US,
-                trim_256ths_us: self.trim,
-            });
-        } else if self.since_repeat >= NO_REPEAT_LIMIT && !self.acquiring {
-            let trim = (i32::from(self.trim) - i32::from(self.search_step)).clamp(-TRIM_LIMIT, TRIM_LIMIT);
-            self.trim = trim as i16;
-            self.search_step = self.search_step.saturating_mul(2).min(16 * 256);
-            self.since_repeat = 0;
-            self.pending = Some(PhaseStep {
-                delay_us: 0,
-                trim_256ths_us: self.trim,
-            });
+        let timed_out = self.since_repeat >= TRUSTED_PERIODS;
+        if !repeat && !timed_out {
+            return false;
         }
+        let correction = if repeat && self.acquiring {
+            // The first repeat ends the acquisition: the cycle before it
+            // started from an unknown phase and measured nothing. The trim
+            // stays at its fastest; the cycles that follow measure.
+            0
+        } else if repeat && !timed_out {
+            // The slide over the last cycle was RELOCK_DELAY_US in
+            // `since_repeat` periods. Faster than the target (the reads
+            // come earlier each period than they should): lengthen the
+            // period by half the excess; slower: shorten it.
+            self.search_step = 256;
+            // Of this cycle and the one before, the longer: a chance repeat
+            // shortens one cycle, and a slide measured from it alone would
+            // overshoot (until locked, corrections are not limited).
+            let cycle = self.since_repeat.max(self.last_cycle);
+            self.last_cycle = self.since_repeat;
+            let slide = div_u32(u32::from(RELOCK_DELAY_US) * 256, u32::from(cycle)).min(TRIM_LIMIT as u32) as i32;
+            let correction = (slide - SLIDE_TARGET_256THS_US) / 2;
+            // Locked: small steps only, so that a chance repeat costs one
+            // cycle's age, not the lock.
+            let correction = if self.locked {
+                correction.clamp(-LOCKED_STEP_LIMIT, LOCKED_STEP_LIMIT)
+            } else {
+                correction
+            };
+            // Locked from the first cycle near the target until repeats
+            // stop coming (a chance repeat must not unlock it).
+            self.locked |= slide <= 2 * SLIDE_TARGET_256THS_US;
+            correction
+        } else {
+            // No repeat for three expected cycles, or one that came so
+            // late that it may be the read's jitter at a conversion the
+            // reads are drifting past (later each period: the timer is
+            // slower than the chip, and conversions go unread). Shorten the
+            // period in growing steps until real repeats come back.
+            self.locked = false;
+            self.last_cycle = 0;
+            let step = self.search_step;
+            self.search_step = step.saturating_mul(2).min(16 * 256);
+            -i32::from(step)
+        };
+        // After a step without a re-lock, the cycle that ends at the next
+        // repeat spans the change and measures nothing: it counts as an
+        // acquisition. After a re-lock the next cycle starts at a known
+        // phase and measures.
+        self.acquiring = !repeat;
+        self.trim = (i32::from(self.trim) + correction).clamp(-TRIM_LIMIT, TRIM_LIMIT) as i16;
+        self.since_repeat = 0;
+        if repeat {
+            // The repeat read sees the conversion about to come; the
+            // reading after the delay is a new one and must not be compared
+            // with it.
+            self.last_signature = None;
+        }
+        self.pending = Some(PhaseStep {
+            delay_us: if repeat { RELOCK_DELAY_US } else { 0 },
+            trim_256ths_us: self.trim,
+        });
         repeat
     }
 
