@@ -122,8 +122,12 @@ fn main() -> ! {
         // Sample times at which no burst could start (the main loop was
         // behind): they come after the burst still waiting to be taken, if
         // there is one, so they are counted after it, in sequence order.
-        let missed = schedule::take_missed();
-        if twi::take_discarded() {
+        // A parked burst is older than any missed or discarded sample time,
+        // and than the burst after it: it goes first, and the rest waits
+        // for the next pass.
+        let holding = twi::holding();
+        let missed = if holding { 0 } else { schedule::take_missed() };
+        if !holding && twi::take_discarded() {
             app.count_missed_sample();
         }
         // The normal path: a background burst finished. Arm the next one

@@ -119,6 +119,30 @@ static BURST_TIME_US: Mutex<Cell<u32>> = Mutex::new(Cell::new(0));
 /// Whether the burst in flight starts at the status registers.
 static BURST_STATUS: SharedBool = SharedBool::new(false);
 
+/// A finished burst that the main loop had not taken by the next sample
+/// time, parked so that the next burst still starts on time (one deep: the
+/// main loop is at most this far behind at a baseline lock or a USB
+/// session's set-up). Written by the timer interrupt only while `HELD` is
+/// clear, read by the main loop only while it is set.
+static HELD: SharedBool = SharedBool::new(false);
+/// The parked burst: its bytes, length, whether it starts at the status
+/// registers, and its sample time.
+struct Held {
+    buf: [u8; BUFFER],
+    len: u8,
+    with_status: bool,
+    time_us: u32,
+}
+struct HeldCell(UnsafeCell<Held>);
+// Safety: ownership passes through `HELD`, as above.
+unsafe impl Sync for HeldCell {}
+static PARKED: HeldCell = HeldCell(UnsafeCell::new(Held {
+    buf: [0; BUFFER],
+    len: 0,
+    with_status: false,
+    time_us: 0,
+}));
+
 /// The MPR121's address, set once by the board.
 static ADDRESS: SharedU8 = SharedU8::new(0);
 
@@ -188,6 +212,18 @@ pub fn start_burst(pointer: u8, len: usize, with_status: bool, now_us: u32) -> b
     if !BURSTS_ENABLED.get() || FOREGROUND.get() {
         return false;
     }
+    if OUTCOME.get() == outcome::DONE && BURST.get() && !HELD.get() {
+        // The last burst is finished but not taken: park it.
+        // Safety: in the timer interrupt, with the job ended and HELD clear,
+        // nothing else touches the job or the parked buffer.
+        let (job, parked) = unsafe { (&*JOB.0.get(), &mut *PARKED.0.get()) };
+        parked.buf = job.buf;
+        parked.len = job.read_len;
+        parked.with_status = BURST_STATUS.get();
+        parked.time_us = interrupt::free(|cs| BURST_TIME_US.borrow(cs).get());
+        HELD.set(true);
+        OUTCOME.set(outcome::IDLE);
+    }
     if OUTCOME.get() != outcome::IDLE {
         return false;
     }
@@ -201,7 +237,12 @@ pub fn start_burst(pointer: u8, len: usize, with_status: bool, now_us: u32) -> b
 /// Whether a finished burst is waiting for [`take_burst`] (checked by the
 /// sleep loop).
 pub fn burst_ready() -> bool {
-    BURST.get() && OUTCOME.get() > outcome::RUNNING
+    HELD.get() || (BURST.get() && OUTCOME.get() > outcome::RUNNING)
+}
+
+/// Whether a parked burst waits (it is older than anything else pending).
+pub fn holding() -> bool {
+    HELD.get()
 }
 
 /// What a finished burst gave: the number of bytes and whether they start
@@ -212,6 +253,21 @@ pub type BurstResult = Result<(usize, bool), TwiError>;
 /// free for the next burst as soon as this returns, so processing the sample
 /// overlaps the next transfer.
 pub fn take_burst(out: &mut [u8; BUFFER]) -> Option<(BurstResult, u32)> {
+    if HELD.get() {
+        // Oldest first. Safety: while HELD is set the timer leaves the
+        // parked burst alone.
+        let parked = unsafe { &*PARKED.0.get() };
+        *out = parked.buf;
+        let taken = (Ok((usize::from(parked.len), parked.with_status)), parked.time_us);
+        HELD.set(false);
+        return Some(taken);
+    }
+    // With interrupts off: the timer would otherwise park and restart the
+    // job under the copy.
+    interrupt::free(|_| take_finished(out))
+}
+
+fn take_finished(out: &mut [u8; BUFFER]) -> Option<(BurstResult, u32)> {
     if !burst_ready() {
         return None;
     }

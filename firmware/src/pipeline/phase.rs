@@ -42,8 +42,6 @@
 //!
 //! [`RawReading::signature`]: crate::mpr121::RawReading::signature
 
-use super::divide::div_u32;
-
 /// How far after a conversion the read starts once re-locked, µs. Small
 /// against the period (it is the largest age of a locked sample), large
 /// against one period's slide and against the read's start jitter (the
@@ -54,6 +52,9 @@ pub const RELOCK_DELAY_US: u16 = 100;
 /// conversion old (the repeat and the one read before it, whose START
 /// fell within a microsecond of the conversion), 0.5 % of them.
 pub const SLIDE_TARGET_256THS_US: i32 = 64;
+/// The re-lock delay in 1/256 µs, the distance a cycle's slide covers (a
+/// u16, so that the slide is measured with a 16-bit division).
+const RELOCK_DISTANCE_256THS_US: u16 = RELOCK_DELAY_US * 256;
 /// Periods from one repeat to the next at the target slide.
 const EXPECTED_PERIODS: u16 = (RELOCK_DELAY_US as u32 * 256 / SLIDE_TARGET_256THS_US as u32) as u16;
 /// The longest cycle whose repeat is trusted as a measurement; with no
@@ -173,7 +174,9 @@ impl PhaseLock {
             // overshoot (until locked, corrections are not limited).
             let cycle = self.since_repeat.max(self.last_cycle);
             self.last_cycle = self.since_repeat;
-            let slide = div_u32(u32::from(RELOCK_DELAY_US) * 256, u32::from(cycle)).min(TRIM_LIMIT as u32) as i32;
+            // 16 bits: the AVR's u16 division is a short routine, the
+            // general u32 one several hundred bytes.
+            let slide = i32::from((RELOCK_DISTANCE_256THS_US / cycle.max(1)).min(TRIM_LIMIT as u16));
             let correction = (slide - SLIDE_TARGET_256THS_US) / 2;
             // Locked: small steps only, so that a chance repeat costs one
             // cycle's age, not the lock.
