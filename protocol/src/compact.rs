@@ -49,32 +49,34 @@ impl<'a> FrameWriter<'a> {
     }
 
     /// LEB128 from the little-endian bytes with 8-bit operations only: a
-    /// `u32 >> 7` is a four-register shift loop on the AVR. Not inlined: one
-    /// copy serves every field (the call costs a few cycles a field).
+    /// `u32 >> 7` is a four-register shift loop on the AVR. Each group is
+    /// stored as soon as it is known, and the value's size decides where to
+    /// stop, so a one-byte field costs one comparison and one store. Not
+    /// inlined: one copy serves every field (the call costs a few cycles a
+    /// field).
     #[inline(never)]
     pub(crate) fn varint(&mut self, v: u32) {
         let [b0, b1, b2, b3] = v.to_le_bytes();
-        let groups = [
-            b0 & 0x7F,
-            ((b0 >> 7) | (b1 << 1)) & 0x7F,
-            ((b1 >> 6) | (b2 << 2)) & 0x7F,
-            ((b2 >> 5) | (b3 << 3)) & 0x7F,
-            b3 >> 4,
-        ];
-        let count = if v < 1 << 7 {
-            1
-        } else if v < 1 << 14 {
-            2
-        } else if v < 1 << 21 {
-            3
-        } else if v < 1 << 28 {
-            4
-        } else {
-            5
-        };
-        for (i, &g) in groups.iter().enumerate().take(count) {
-            self.byte(if i + 1 < count { g | 0x80 } else { g });
+        if v < 1 << 7 {
+            return self.put(b0);
         }
+        self.put(b0 | 0x80);
+        let g1 = ((b0 >> 7) | (b1 << 1)) & 0x7F;
+        if v < 1 << 14 {
+            return self.put(g1);
+        }
+        self.put(g1 | 0x80);
+        let g2 = ((b1 >> 6) | (b2 << 2)) & 0x7F;
+        if v < 1 << 21 {
+            return self.put(g2);
+        }
+        self.put(g2 | 0x80);
+        let g3 = ((b2 >> 5) | (b3 << 3)) & 0x7F;
+        if v < 1 << 28 {
+            return self.put(g3);
+        }
+        self.put(g3 | 0x80);
+        self.put(b3 >> 4);
     }
 
     /// postcard's zigzag varint for `i16`; most deltas take one byte.

@@ -24,15 +24,19 @@ pub const CRC_INIT: u16 = 0xFFFF;
 /// one byte fold into shifts and XORs: with `x` the byte XOR the CRC's high
 /// byte, and `x ^= x >> 4` (the feedback the low nibble picks up from the
 /// high one), the new CRC is `crc << 8 ^ x << 12 ^ x << 5 ^ x` — the three
-/// terms are the polynomial's three lower powers. On the AVR this is about
-/// as fast as a lookup and spares a 512-byte table in flash; the test below
-/// checks it against the bit-by-bit definition.
+/// terms are the polynomial's three lower powers. Split into the two bytes
+/// every term is an 8-bit shift: the new high byte is `lo ^ x << 4 ^ x >> 3`
+/// (the old low byte moved up, `x << 12` and the top of `x << 5`), the new
+/// low byte `x << 5 ^ x`. On the AVR that is a few single-register
+/// instructions a byte, where the 16-bit shifts were loops, and it spares a
+/// 512-byte table in flash; the test below checks it against the bit-by-bit
+/// definition.
 #[inline]
 pub fn crc16_update(crc: u16, byte: u8) -> u16 {
-    let mut x = (crc >> 8) as u8 ^ byte;
+    let [hi, lo] = crc.to_be_bytes();
+    let mut x = hi ^ byte;
     x ^= x >> 4;
-    let x = u16::from(x);
-    (crc << 8) ^ (x << 12) ^ (x << 5) ^ x
+    u16::from_be_bytes([lo ^ (x << 4) ^ (x >> 3), (x << 5) ^ x])
 }
 
 /// CRC-16/IBM-3740 of `bytes`.

@@ -94,19 +94,19 @@ pub fn parse_burst<E>(bytes: &[u8], electrodes: u8, status: bool, out: &mut RawR
         });
     }
     let data = if status { &bytes[4..len] } else { &bytes[..len] };
-    // One pass: decode and OR everything together for the stuck-bus check.
+    // One pass: decode, OR everything together for the stuck-bus check,
+    // and digest the values (rotate by three and XOR: successive
+    // electrodes' low bits, where the noise is, land three places apart).
     let mut any = 0u8;
     let mut signature = 0u16;
-    for e in 0..12 {
-        out.filtered[e] = if e < n {
-            let (lo, hi) = (data[2 * e], data[2 * e + 1]);
-            any |= lo | hi;
-            let value = u16::from_le_bytes([lo, hi & 0x03]);
-            signature = signature.rotate_left(3) ^ value;
-            value
-        } else {
-            0
-        };
+    for (slot, pair) in out.filtered.iter_mut().zip(data.chunks_exact(2)) {
+        any |= pair[0] | pair[1];
+        let value = u16::from_le_bytes([pair[0], pair[1] & 0x03]);
+        signature = signature.rotate_left(3) ^ value;
+        *slot = value;
+    }
+    for slot in out.filtered.iter_mut().skip(n) {
+        *slot = 0;
     }
     out.signature = signature;
     if any == 0 {

@@ -164,6 +164,26 @@ impl<'d, 'a> UsbSerial<'d, 'a> {
     /// queue, and any OUT packet, whose bytes land in `received` (which
     /// must hold a whole packet, 64 bytes). Returns how many bytes arrived.
     pub fn receive(&mut self, received: &mut [u8]) -> usize {
+        // The queue first: a frame just queued goes into the IN bank before
+        // the USB stack's poll, which it need not wait for.
+        if !TX.is_empty() {
+            let endpoint = self.class.write_ep().address().index();
+            let bus = self.device.bus();
+            if bus.in_ready(endpoint) {
+                // Straight from the queue, without a copy: the bytes up to
+                // the end of its buffer (a frame that wraps around goes out
+                // as two packets).
+                let waiting = TX.contiguous();
+                let n = waiting.len().min(PACKET);
+                if let Ok(sent) = self.class.write_packet(&waiting[..n]) {
+                    TX.skip(sent);
+                }
+            }
+            if !TX.is_empty() {
+                // More than one packet waits: be woken when the bank frees.
+                bus.wake_when_free(endpoint);
+            }
+        }
         let mut n = 0;
         // Every bus event raises a USB interrupt, which marks that a poll is
         // due; the main loop passes that need none (most of them) skip the
@@ -182,24 +202,6 @@ impl<'d, 'a> UsbSerial<'d, 'a> {
             self.opened |= open && !self.was_open;
             self.was_open = open;
             n = self.class.read_packet(received).unwrap_or(0);
-        }
-        if !TX.is_empty() {
-            let endpoint = self.class.write_ep().address().index();
-            let bus = self.device.bus();
-            if bus.in_ready(endpoint) {
-                // Straight from the queue, without a copy: the bytes up to
-                // the end of its buffer (a frame that wraps around goes out
-                // as two packets).
-                let waiting = TX.contiguous();
-                let n = waiting.len().min(PACKET);
-                if let Ok(sent) = self.class.write_packet(&waiting[..n]) {
-                    TX.skip(sent);
-                }
-            }
-            if !TX.is_empty() {
-                // More than one packet waits: be woken when the bank frees.
-                bus.wake_when_free(endpoint);
-            }
         }
         n
     }
