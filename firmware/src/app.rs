@@ -550,6 +550,12 @@ impl<I2C: I2c> App<I2C> {
         };
         let reading = if read_ok { Some(&self.reading) } else { None };
         if let Some(event) = self.sampler.process_into(reading, now_us, &mut self.sample) {
+            if matches!(event, Event::BaselineCaptured { .. }) {
+                // The start-up's irregular periods (the bring-up's own
+                // ticks, the stream's start) measured nothing the lock can
+                // trust: it acquires anew once the stream runs steadily.
+                self.phase.reset(self.config.sample_interval.micros() == 1000);
+            }
             self.queue(event);
         }
         self.flush_events(tx);

@@ -231,3 +231,35 @@ fn the_trim_follows_a_drifting_chip_clock() {
         lock.trim()
     );
 }
+
+#[test]
+fn frozen_data_leaves_the_timer_alone() {
+    // A chip that stops converting (or a cover quiet to the last count)
+    // repeats every reading. That is no phase to lock to: no re-lock delay
+    // and no trim change may come of it, or the sample rate would fall.
+    let mut lock = PhaseLock::new(true);
+    let mut index = 0u16;
+    // First 20 s of readings whose conversion advances every period but one
+    // in 400 (the lock's cycle at its target slide).
+    for k in 0..20_000u32 {
+        if k % 400 != 0 {
+            index = index.wrapping_add(1);
+        }
+        lock.on_reading(index);
+        let _ = lock.take_step();
+    }
+    // The first frozen reading is a repeat like any other and may re-lock;
+    // from the second on the data is seen not to change.
+    lock.on_reading(index);
+    let _ = lock.take_step();
+    let trim = lock.trim();
+    for _ in 0..5000 {
+        lock.on_reading(index);
+        assert_eq!(lock.take_step(), None, "a frozen reading moved the timer");
+    }
+    assert_eq!(lock.trim(), trim);
+    // When the data moves again, the lock carries on from where it was.
+    index = index.wrapping_add(1);
+    lock.on_reading(index);
+    assert_eq!(lock.take_step(), None);
+}

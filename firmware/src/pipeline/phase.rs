@@ -63,9 +63,9 @@ const EXPECTED_PERIODS: u16 = (RELOCK_DELAY_US as u32 * 256 / SLIDE_TARGET_256TH
 /// to two.
 const TRUSTED_PERIODS: u16 = 3 * EXPECTED_PERIODS;
 /// Largest trim change in one cycle once locked, 1/256 µs a period
-/// (1/64 µs: 16 ppm in a 0.4 s cycle, far more than a chip's clock drifts
+/// (1/32 µs: 31 ppm in a 0.4 s cycle, far more than a chip's clock drifts
 /// in that time).
-const LOCKED_STEP_LIMIT: i32 = 4;
+const LOCKED_STEP_LIMIT: i32 = 8;
 /// Largest trim either way, 1/256 µs a period: ±32 µs, 3.2 % of 1 ms (the
 /// board's timer takes it in 1/256 of its 0.5 µs counts as an i16).
 const TRIM_LIMIT: i32 = 32 * 256;
@@ -96,6 +96,10 @@ pub struct PhaseLock {
     acquiring: bool,
     /// The last cycle measured a slide near the target.
     locked: bool,
+    /// The last reading repeated the one before it.
+    last_same: bool,
+    /// The last reading was a repeat that re-locked.
+    just_relocked: bool,
     /// Periods in the last measured cycle (0: none yet).
     last_cycle: u16,
     pending: Option<PhaseStep>,
@@ -110,8 +114,12 @@ impl PhaseLock {
     }
 
     /// Starts over (after a gap in the readings, or a period change).
+    /// (Not inlined: three callers, none on the hot path.)
+    #[inline(never)]
     pub fn reset(&mut self, enabled: bool) {
         self.last_signature = None;
+        self.last_same = false;
+        self.just_relocked = false;
         self.since_repeat = 0;
         self.search_step = 256;
         self.enabled = enabled;
@@ -135,6 +143,7 @@ impl PhaseLock {
     /// A reading was lost: the next one has nothing to compare with.
     pub fn gap(&mut self) {
         self.last_signature = None;
+        self.last_same = false;
     }
 
     /// One reading, one period after the last. Returns whether it repeated
@@ -143,7 +152,6 @@ impl PhaseLock {
         if !self.enabled {
             return false;
         }
-        self.since_repeat = self.since_repeat.saturating_add(1);
         // Two conversions can also give the same data by chance (a quiet
         // cover, the chip's filters). Such a repeat cannot be told from a
         // real one, so it is acted on too: it re-locks early, which costs
@@ -152,8 +160,22 @@ impl PhaseLock {
         // that come early would be worse: with the reads sliding fast, the
         // next repeat after an ignored one comes a whole period later and
         // measures a slide far too slow.)
-        let repeat = self.last_signature == Some(signature);
+        let same = self.last_signature == Some(signature);
+        // Two repeats in a row: the data is not changing at all (the chip
+        // not converting yet, or a cover quiet to the last count). There is
+        // nothing to lock to; hold everything until it moves again, rather
+        // than take each repeat for a read that slid past a conversion.
+        let frozen = same && self.last_same;
+        self.last_same = same;
         self.last_signature = Some(signature);
+        if frozen {
+            return false;
+        }
+        self.since_repeat = self.since_repeat.saturating_add(1);
+        // The reading just after a re-lock is a new one whatever it holds:
+        // the repeat before it saw the conversion about to come.
+        let after_relock = core::mem::take(&mut self.just_relocked);
+        let repeat = same && !after_relock;
         let timed_out = self.since_repeat >= TRUSTED_PERIODS;
         if !repeat && !timed_out {
             return false;
@@ -185,9 +207,10 @@ impl PhaseLock {
             } else {
                 correction
             };
-            // Locked from the first cycle near the target until repeats
-            // stop coming (a chance repeat must not unlock it).
-            self.locked |= slide <= 2 * SLIDE_TARGET_256THS_US;
+            // Locked from the first cycle within a quarter of the target
+            // (from there the limited steps finish in a few cycles) until
+            // repeats stop coming (a chance repeat must not unlock it).
+            self.locked |= slide <= SLIDE_TARGET_256THS_US + SLIDE_TARGET_256THS_US / 4;
             correction
         } else {
             // No repeat for three expected cycles, or one that came so
@@ -208,12 +231,7 @@ impl PhaseLock {
         self.acquiring = !repeat;
         self.trim = (i32::from(self.trim) + correction).clamp(-TRIM_LIMIT, TRIM_LIMIT) as i16;
         self.since_repeat = 0;
-        if repeat {
-            // The repeat read sees the conversion about to come; the
-            // reading after the delay is a new one and must not be compared
-            // with it.
-            self.last_signature = None;
-        }
+        self.just_relocked = repeat;
         self.pending = Some(PhaseStep {
             delay_us: if repeat { RELOCK_DELAY_US } else { 0 },
             trim_256ths_us: self.trim,
