@@ -13,7 +13,7 @@ use crate::frames::{FrameDecoder, Notice};
 use crate::geometry::WrenchMap;
 use crate::link::{Link, LinkEvent, LinkSettings, PortSpec};
 use crate::output::record::{now_ns, Recorder};
-use crate::tactile::TactileState;
+use crate::tactile::{TactileSample, TactileState};
 use mocas_protocol::Command;
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -146,6 +146,10 @@ fn seconds(s: f64) -> Duration {
     }
 }
 
+/// Samples an output of the whole stream may fall behind by before it
+/// loses any: one second at 1 kHz.
+pub const SAMPLE_QUEUE: usize = 1024;
+
 /// A running bridge.
 pub struct Bridge {
     /// The latest tactile sample and health.
@@ -154,6 +158,8 @@ pub struct Bridge {
     pub control: watch::Receiver<ControlOutput>,
     /// Hellos, events and compatibility notices from the device.
     pub notices: broadcast::Sender<Notice>,
+    /// Every decoded sample, in order (see [`Bridge::every_sample`]).
+    every_sample: broadcast::Sender<TactileSample>,
     link: Link,
     monitors: Vec<JoinHandle<()>>,
     supervisor: Arc<Supervisor>,
@@ -207,6 +213,8 @@ impl Bridge {
         };
         let (state_tx, tactile) = watch::channel(TactileState::default());
         let (notices, _) = broadcast::channel(64);
+        let (every_sample, _) = broadcast::channel(SAMPLE_QUEUE);
+        let every_sample_tx = every_sample.clone();
         let mut decoder = FrameDecoder::new(config.calibration.clone(), WrenchMap::new(&config.geometry));
         decoder.set_staleness(settings.staleness);
         let commands = link.sender();
@@ -288,6 +296,12 @@ impl Bridge {
                                 }
                             }
                         }
+                        // Outputs that carry every sample (ROS 2) get
+                        // them all, backlog included: each has its own
+                        // stamp. (Nobody listening is no error.)
+                        for s in &samples {
+                            let _ = every_sample_tx.send(s.clone());
+                        }
                         // The newest state is the newest sample that is
                         // still fresh by the device's clock: a backlog is
                         // dropped, never acted on.
@@ -351,12 +365,23 @@ impl Bridge {
             tactile,
             control,
             notices,
+            every_sample,
             link,
             monitors,
             supervisor,
             failure,
             recorder,
         }
+    }
+
+    /// Every sample the decoder delivers from now on, in order, through a
+    /// queue of [`SAMPLE_QUEUE`] samples: a receiver that falls further
+    /// behind loses the oldest and is told how many
+    /// (`broadcast::error::RecvError::Lagged`). The controller's input
+    /// (`tactile`) keeps only the newest; this is for outputs that must
+    /// carry the whole stream.
+    pub fn every_sample(&self) -> broadcast::Receiver<TactileSample> {
+        self.every_sample.subscribe()
     }
 
     /// Runs `task` as part of the bridge (an output such as the ROS 2

@@ -82,3 +82,17 @@ fn wrong_type_and_missing_file() {
         .to_string();
     assert!(e.starts_with("/nonexistent/mocas.toml: cannot read:"), "{e}");
 }
+
+#[test]
+fn ros2_stream_reliability_is_chosen_by_name() {
+    use mocas_host::output::ros2::StreamReliability;
+    let c = Config::from_toml_str("", Path::new("empty.toml")).unwrap();
+    assert_eq!(c.ros2.reliability, StreamReliability::BestEffort);
+    let c = Config::from_toml_str("[ros2]\nreliability = \"reliable\"\n", Path::new("r.toml")).unwrap();
+    assert_eq!(c.ros2.reliability, StreamReliability::Reliable);
+    let e = error("[ros2]\nreliability = \"sometimes\"\n");
+    assert!(
+        e.contains("cover.toml") && e.contains("sometimes") && e.contains("best_effort"),
+        "{e}"
+    );
+}

@@ -9,8 +9,9 @@ use std::time::Duration;
 struct Namespace(String);
 
 impl Namespace {
-    fn create() -> Namespace {
-        let name = format!("mocas-ros2-{}", std::process::id());
+    /// A namespace of this process's own, `tag` telling the tests apart.
+    fn create(tag: &str) -> Namespace {
+        let name = format!("mocas-ros2-{}-{tag}", std::process::id());
         let ip = |args: &[&str]| {
             let out = Command::new("ip")
                 .args(args)
@@ -45,7 +46,7 @@ impl Drop for Namespace {
 
 #[test]
 fn topics_reach_a_second_process() {
-    let ns = Namespace::create();
+    let ns = Namespace::create("topics");
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ros2.toml");
     // Its own domain, on loopback.
@@ -86,4 +87,61 @@ fn topics_reach_a_second_process() {
     // Diagnostics at 1 Hz, healthy.
     assert!(report["diagnostics_messages"].as_u64().unwrap() >= 2, "{report}");
     assert_eq!(report["diagnostic_message"], "ok");
+}
+
+#[test]
+fn every_sample_reaches_a_subscriber_with_both_cores_busy() {
+    let ns = Namespace::create("load");
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("ros2.toml");
+    std::fs::write(&config, "[ros2]\ndomain_id = 48\nnetworks = [\"127.0.0.1\"]\n").unwrap();
+    // Busy threads on every core for the whole run.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+    let busy: Vec<_> = (0..cores)
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut x = 0u64;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+            })
+        })
+        .collect();
+    let mocas = env!("CARGO_BIN_EXE_mocas");
+    let mut publisher = ns
+        .command(mocas)
+        .args(["run", "--ros2", "--duration", "9", "--json", "--rate", "1", "--config"])
+        .arg(&config)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The simulated board's start-up and the DDS discovery first.
+    std::thread::sleep(Duration::from_millis(1500));
+    let out = ns
+        .command(mocas)
+        .args(["ros2-listen", "--duration", "6", "--config"])
+        .arg(&config)
+        .output()
+        .unwrap();
+    let _ = publisher.wait();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for t in busy {
+        t.join().unwrap();
+    }
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).unwrap();
+    println!("{report}");
+    let rate = report["wrench_rate_hz"].as_f64().unwrap();
+    assert!(
+        rate >= 990.0,
+        "wrench received at {rate:.1} Hz with {cores} busy threads: {report}"
+    );
+    assert!(report["forces_messages"].as_u64().unwrap() >= 5 * 990, "{report}");
+    assert_eq!(report["wrench_stamps_back"], 0, "{report}");
+    // Nothing lost between the decoder and the publisher, nothing refused.
+    assert_eq!(report["diagnostic_values"]["ros2_dropped"], "0", "{report}");
+    assert_eq!(report["diagnostic_values"]["ros2_publish_errors"], "0", "{report}");
 }

@@ -18,8 +18,9 @@ pub fn start(on: bool, config: &Config, bridge: &mut Bridge) -> Result<()> {
         c.domain_id, c.namespace, c.networks
     );
     let tactile = bridge.tactile.clone();
+    let samples = bridge.every_sample();
     bridge.spawn("ROS 2 publisher", async move {
-        if let Err(e) = mocas_host::output::ros2::publish(c, tactile).await {
+        if let Err(e) = mocas_host::output::ros2::publish(c, tactile, samples).await {
             tracing::error!("ROS 2: {e}");
         }
     });
@@ -47,11 +48,15 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     let spinner = node.spinner().map_err(|e| anyhow!("ROS 2 spinner: {e}"))?;
     tokio::spawn(spinner.spin());
     let topics = ros2::Topics::create(&node, &config).map_err(anyhow::Error::msg)?;
+    // A deep reader queue (a second of samples): this process may be
+    // descheduled for tens of milliseconds on a loaded machine, and a
+    // keep-last reader would then lose what arrived meanwhile.
+    let deep = ros2::stream_qos(config.reliability).history(ros2_client::qos::History::KeepLast { depth: 1000 });
     let ws = node
-        .create_subscription::<WrenchStamped>(&topics.wrench, None)
+        .create_subscription::<WrenchStamped>(&topics.wrench, Some(deep.clone()))
         .map_err(|e| anyhow!("ROS 2 subscription: {e:?}"))?;
     let fs = node
-        .create_subscription::<Float32MultiArray>(&topics.forces, None)
+        .create_subscription::<Float32MultiArray>(&topics.forces, Some(deep))
         .map_err(|e| anyhow!("ROS 2 subscription: {e:?}"))?;
     let ds = node
         .create_subscription::<DiagnosticArray>(&topics.diagnostics, None)
@@ -64,6 +69,7 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     let mut last_w = None;
     let mut layout = None;
     let mut last_diag = None;
+    let (mut last_stamp, mut stamp_gaps, mut stamps_back) = (None, 0u64, 0u64);
     while started.elapsed().as_secs_f64() < duration {
         let mut idle = true;
         while let Ok(Some((w, _))) = ws.take() {
@@ -73,6 +79,18 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
             first_w.get_or_insert(t);
             last_w_at = Some(t);
             min_fy = min_fy.min(w.wrench.force.y);
+            // The stamps are the samples' own times: a step of more than
+            // 1.5 periods is a sample that did not arrive.
+            let stamp = f64::from(w.header.stamp.sec) + f64::from(w.header.stamp.nanosec) * 1e-9;
+            if let Some(previous) = last_stamp {
+                let step = stamp - previous;
+                if step < 0.0 {
+                    stamps_back += 1;
+                } else if step > 0.0015 {
+                    stamp_gaps += 1;
+                }
+            }
+            last_stamp = Some(stamp);
             last_w = Some(w);
         }
         while let Ok(Some((f, _))) = fs.take() {
@@ -97,6 +115,8 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     let report = serde_json::json!({
         "wrench_messages": nw,
         "wrench_rate_hz": wrench_rate,
+        "wrench_stamp_gaps": stamp_gaps,
+        "wrench_stamps_back": stamps_back,
         "forces_messages": nf,
         "diagnostics_messages": nd,
         "min_wrench_fy": min_fy,

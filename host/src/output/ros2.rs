@@ -4,22 +4,35 @@
 //!
 //! | topic (default, under the namespace) | type | rate |
 //! |---|---|---|
-//! | `wrench` | `geometry_msgs/WrenchStamped` (base wrench; frame from config) | every sample, best effort |
-//! | `taxel_forces` | `std_msgs/Float32MultiArray` (layout labelled T1..T11) | every sample, best effort |
+//! | `wrench` | `geometry_msgs/WrenchStamped` (base wrench; frame from config) | every sample, best effort (`reliability`) |
+//! | `taxel_forces` | `std_msgs/Float32MultiArray` (layout labelled T1..T11) | every sample, best effort (`reliability`) |
 //! | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` (link and sensor health) | 1 Hz, reliable |
+//!
+//! Every sample the decoder delivers is published, in order, stamped with
+//! the host time at which the board took it: the publisher reads the
+//! bridge's sample queue ([`crate::bridge::Bridge::every_sample`]), not the
+//! newest-only state the controller reads, so a publisher delayed by a
+//! loaded machine catches up instead of skipping. Samples lost because the
+//! queue overflowed are counted (`ros2_dropped` in the diagnostics).
+//!
+//! A best-effort writer matches only best-effort readers: a subscriber with
+//! rclcpp's default QoS (reliable) receives nothing from it; it needs
+//! `rclcpp::SensorDataQoS()` (docs/integration.md). `reliability =
+//! "reliable"` makes the streams reliable for such subscribers, at the cost
+//! of retransmissions and a writer that waits when its window is full.
 //!
 //! The participant binds to the configured network only: every socket to
 //! its address (the multicast listeners to the DDS group), multicast joined
 //! on its interface alone; loopback by default, so nothing leaves the
 //! machine until an interface is named.
 
-use crate::tactile::{Health, TactileState, TAXELS};
+use crate::tactile::{Health, TactileSample, TactileState, TAXELS};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
 use serde::{Deserialize, Serialize};
 use std::net::IpAddr;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
-use tokio::sync::watch;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tokio::sync::{broadcast, watch};
 
 /// `[ros2]` in the configuration.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, Deserialize)]
@@ -42,6 +55,21 @@ pub struct Ros2Config {
     /// The address of the one interface DDS may use (a list of one;
     /// `0.0.0.0` for all of them).
     pub networks: Vec<IpAddr>,
+    /// Reliability of the 1 kHz streams.
+    pub reliability: StreamReliability,
+}
+
+/// Reliability of the wrench and force streams.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StreamReliability {
+    /// Best effort, as ROS 2 sensor streams are (`SensorDataQoS`): nothing
+    /// is resent, a late sample is simply lost.
+    #[default]
+    BestEffort,
+    /// Reliable: matches subscribers with ROS 2's default QoS; lost
+    /// packets are resent, and a full send window makes the writer wait.
+    Reliable,
 }
 
 impl Default for Ros2Config {
@@ -55,6 +83,7 @@ impl Default for Ros2Config {
             forces_topic: "taxel_forces".into(),
             diagnostics_topic: "/diagnostics".into(),
             networks: vec![IpAddr::from([127, 0, 0, 1])],
+            reliability: StreamReliability::BestEffort,
         }
     }
 }
@@ -189,7 +218,31 @@ pub fn forces_layout() -> MultiArrayLayout {
     }
 }
 
-fn diagnostics(h: &Health) -> DiagnosticArray {
+/// `builtin_interfaces/Time` for an instant on the host's monotonic clock,
+/// placed on the wall clock by how long ago it was.
+fn stamp_of(at: Instant) -> Time {
+    let wall = SystemTime::now()
+        .checked_sub(Instant::now().saturating_duration_since(at))
+        .unwrap_or(UNIX_EPOCH);
+    let since = wall.duration_since(UNIX_EPOCH).unwrap_or_default();
+    Time {
+        sec: since.as_secs() as i32,
+        nanosec: since.subsec_nanos(),
+    }
+}
+
+/// What the publisher did with the samples it was given.
+#[derive(Clone, Copy, Debug, Default)]
+struct PublishCounts {
+    /// Samples published (wrench and forces).
+    published: u64,
+    /// Samples lost because the publisher fell a whole queue behind.
+    dropped: u64,
+    /// Writes the DDS writer refused.
+    errors: u64,
+}
+
+fn diagnostics(h: &Health, counts: PublishCounts) -> DiagnosticArray {
     let level = if !h.link_up || h.incompatible {
         2
     } else if h.lost > 0 || h.errors.total() > 0 {
@@ -228,6 +281,9 @@ fn diagnostics(h: &Health) -> DiagnosticArray {
                 kv("frame_errors", h.errors.total().to_string()),
                 kv("bus_faults", h.bus_faults.to_string()),
                 kv("connects", h.connects.to_string()),
+                kv("ros2_published", counts.published.to_string()),
+                kv("ros2_dropped", counts.dropped.to_string()),
+                kv("ros2_publish_errors", counts.errors.to_string()),
             ],
         }],
     }
@@ -289,8 +345,18 @@ impl Topics {
             .map_err(|e| format!("ROS 2 topic {name}: {e}"))
         };
         Ok(Topics {
-            wrench: topic(&config.wrench_topic, "geometry_msgs", "WrenchStamped", &stream_qos())?,
-            forces: topic(&config.forces_topic, "std_msgs", "Float32MultiArray", &stream_qos())?,
+            wrench: topic(
+                &config.wrench_topic,
+                "geometry_msgs",
+                "WrenchStamped",
+                &stream_qos(config.reliability),
+            )?,
+            forces: topic(
+                &config.forces_topic,
+                "std_msgs",
+                "Float32MultiArray",
+                &stream_qos(config.reliability),
+            )?,
             diagnostics: topic(
                 &config.diagnostics_topic,
                 "diagnostic_msgs",
@@ -301,13 +367,23 @@ impl Topics {
     }
 }
 
-/// The QoS of the 1 kHz streams.
-pub fn stream_qos() -> QosProfile {
-    QosProfile::publisher_default().reliability_best_effort()
+/// The QoS of the 1 kHz streams: keep-last 100 (a tenth of a second), so
+/// that a reader that takes its samples in bursts loses none.
+pub fn stream_qos(reliability: StreamReliability) -> QosProfile {
+    let qos = QosProfile::publisher_default().history(ros2_client::qos::History::KeepLast { depth: 100 });
+    match reliability {
+        StreamReliability::BestEffort => qos.reliability_best_effort(),
+        StreamReliability::Reliable => qos,
+    }
 }
 
-/// Publishes the bridge's state until `tactile` closes.
-pub async fn publish(config: Ros2Config, mut tactile: watch::Receiver<TactileState>) -> Result<(), String> {
+/// Publishes every sample from `samples` and the health from `tactile`
+/// until either closes.
+pub async fn publish(
+    config: Ros2Config,
+    mut tactile: watch::Receiver<TactileState>,
+    mut samples: broadcast::Receiver<TactileSample>,
+) -> Result<(), String> {
     let (_context, mut node) = node(&config, "")?;
     let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
     tokio::spawn(spinner.spin());
@@ -322,35 +398,49 @@ pub async fn publish(config: Ros2Config, mut tactile: watch::Receiver<TactileSta
         .create_publisher::<DiagnosticArray>(&topics.diagnostics, None)
         .map_err(|e| e.to_string())?;
     let layout = forces_layout();
-    let mut last_sequence = None;
+    let mut counts = PublishCounts::default();
     let mut diag_tick = tokio::time::interval(Duration::from_secs(1));
     loop {
         tokio::select! {
-            changed = tactile.changed() => {
-                if changed.is_err() {
-                    return Ok(());
-                }
-                let state = tactile.borrow_and_update().clone();
-                let Some(s) = state.sample else { continue };
-                if last_sequence == Some(s.sequence) || s.invalid {
+            next = samples.recv() => {
+                let s = match next {
+                    Ok(s) => s,
+                    Err(broadcast::error::RecvError::Lagged(n)) => {
+                        if counts.dropped == 0 {
+                            tracing::warn!(
+                                "ROS 2 publisher fell {n} samples behind; they are not published (ros2_dropped)"
+                            );
+                        }
+                        counts.dropped += n;
+                        continue;
+                    }
+                    Err(broadcast::error::RecvError::Closed) => return Ok(()),
+                };
+                if s.invalid {
                     continue;
                 }
-                last_sequence = Some(s.sequence);
-                let stamp = now();
+                let stamp = stamp_of(s.taken.unwrap_or(s.received));
                 let w = WrenchStamped {
-                    header: Header { stamp: stamp.clone(), frame_id: config.frame_id.clone() },
+                    header: Header { stamp, frame_id: config.frame_id.clone() },
                     wrench: Wrench {
                         force: Vector3 { x: s.wrench.fx, y: s.wrench.fy, z: 0.0 },
                         torque: Vector3 { x: 0.0, y: 0.0, z: s.wrench.mz },
                     },
                 };
-                let _ = wrench.publish(w);
                 let f = Float32MultiArray { layout: layout.clone(), data: s.forces_n.iter().map(|v| *v as f32).collect() };
-                let _ = forces.publish(f);
+                let sent = wrench.publish(w).is_ok() & forces.publish(f).is_ok();
+                if sent {
+                    counts.published += 1;
+                } else {
+                    counts.errors += 1;
+                }
             }
             _ = diag_tick.tick() => {
-                let h = tactile.borrow().health.clone();
-                let _ = diag.publish(diagnostics(&h));
+                if tactile.has_changed().is_err() {
+                    return Ok(());
+                }
+                let h = tactile.borrow_and_update().health.clone();
+                let _ = diag.publish(diagnostics(&h, counts));
             }
         }
     }
