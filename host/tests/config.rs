@@ -83,6 +83,7 @@ fn wrong_type_and_missing_file() {
     assert!(e.starts_with("/nonexistent/mocas.toml: cannot read:"), "{e}");
 }
 
+#[cfg(feature = "ros2")]
 #[test]
 fn ros2_stream_reliability_is_chosen_by_name() {
     use mocas_host::output::ros2::StreamReliability;

@@ -7,6 +7,7 @@ pub mod common;
 pub mod config;
 pub mod devices;
 pub mod flash;
+pub mod foxglove;
 pub mod generate;
 pub mod info;
 pub mod monitor;

@@ -38,6 +38,10 @@ pub struct RunArgs {
     /// only unless it names an interface).
     #[arg(long)]
     ros2: bool,
+    /// Serve a live view for Foxglove on ADDR (127.0.0.1:8765 without a
+    /// value): the cover in 3D, the forces, the health.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    foxglove: Option<std::net::SocketAddr>,
 }
 
 fn lines_per_second(text: &str) -> Result<f64, String> {
@@ -59,6 +63,7 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
         record,
         caps,
         ros2,
+        foxglove,
     } = args;
     let (config, port, duration) = setup(session)?;
     let recorder = match &record {
@@ -69,6 +74,10 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
     let law = make_controller(controller, &config);
     let mut bridge = Bridge::start_recording(&config, spec, law, recorder);
     super::ros2::start(ros2, &config, &mut bridge)?;
+    let view = match foxglove {
+        Some(address) => Some(super::foxglove::start(address, &config, &bridge).await?),
+        None => None,
+    };
     let failed = bridge.failed();
     tokio::pin!(failed);
     let started = Instant::now();
@@ -112,6 +121,9 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
     let connects = bridge.tactile.borrow().health.connects;
     let link_error = bridge.link_error();
     let failure = bridge.failure();
+    if let Some(view) = view {
+        super::foxglove::stop(view).await;
+    }
     bridge.shutdown().await;
     if let Some(failure) = failure {
         return Err(anyhow::Error::new(failure).context("the bridge stopped the base"));
