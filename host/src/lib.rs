@@ -24,5 +24,6 @@ pub mod geometry;
 pub mod link;
 pub mod model;
 pub mod output;
+pub mod robot;
 pub mod sim;
 pub mod tactile;

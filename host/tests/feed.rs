@@ -110,9 +110,10 @@ fn admittance_respects_velocity_and_acceleration_limits() {
 }
 
 #[test]
-fn whole_body_controller_stops_the_base_on_stale_data() {
+fn whole_body_controller_ramps_the_base_down_on_stale_data() {
     use mocas_host::control::robot::RobotController;
     use mocas_host::control::whole_body::Gains;
+    use mocas_host::robot::control::BaseLimits;
     let mut c = RobotController::new(Gains::default(), false);
     let t0 = Instant::now();
     let s = state(t0, -40.0, true, false);
@@ -122,12 +123,26 @@ fn whole_body_controller_stops_the_base_on_stale_data() {
     }
     assert!(!out.stale && out.base_velocity[0] < 0.0, "{out:?}");
     assert!(out.arm_torque.is_some());
-    let out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(21), 21);
-    assert!(out.stale);
-    assert_eq!(out.base_velocity, [0.0; 3]);
+    // Stale: the base slows at its deceleration, never faster (a ramp, not
+    // a step), the arm still commanded; it comes to rest.
+    let decel = BaseLimits::default().max_deceleration[0];
+    let mut v = out.base_velocity[0];
+    let mut k = 21u64;
+    loop {
+        let out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
+        assert!(out.stale && out.arm_torque.is_some(), "{out:?}");
+        let dv = out.base_velocity[0] - v;
+        assert!(dv >= 0.0 && dv <= decel * 0.001 + 1e-12, "{v} → {out:?}");
+        v = out.base_velocity[0];
+        k += 1;
+        if v == 0.0 {
+            break;
+        }
+        assert!(k < 1000, "the base did not stop");
+    }
     // Fresh data again starts the base from rest, not from the old speed.
-    let fresh = state(t0 + Duration::from_millis(30), -40.0, true, false);
-    let out = feed_step(&mut c, &fresh, &SETTINGS, t0 + Duration::from_millis(30), 22);
+    let fresh = state(t0 + Duration::from_millis(k), -40.0, true, false);
+    let out = feed_step(&mut c, &fresh, &SETTINGS, t0 + Duration::from_millis(k), k);
     assert!(!out.stale && out.base_velocity[0].abs() < 0.01, "{out:?}");
 }
 

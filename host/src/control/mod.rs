@@ -4,8 +4,9 @@
 //! If the newest sample is older than the staleness limit by the device's
 //! clock (when the board took it, not when the host read it), has no known
 //! age, is flagged invalid, or the link is down or the device unchecked
-//! (no compatible hello), the output is marked stale and the base velocity
-//! command is zero. The controllers themselves (a plain base admittance
+//! (no compatible hello), the output is marked stale and the base is
+//! stopped: a plain controller's command is zero, a robot's base ramps down
+//! at its deceleration (`Controller::stale_step`). The controllers themselves (a plain base admittance
 //! here; the whole-body ones plug in the same way) only ever see fresh data.
 
 pub mod admittance;
@@ -61,6 +62,15 @@ pub trait Controller: Send {
     /// The input went stale: stop the base and forget any motion state, so
     /// that fresh data later starts from rest.
     fn halt(&mut self);
+    /// One control period with stale input. By default [`Controller::halt`]
+    /// and a zero command; a controller driving a robot instead ramps its
+    /// base down at the base's deceleration (a real base cannot stop in one
+    /// step, and must not be told to).
+    fn stale_step(&mut self, dt: f64) -> ControlOutput {
+        let _ = dt;
+        self.halt();
+        ControlOutput::default()
+    }
 }
 
 /// Feed settings.
@@ -111,11 +121,12 @@ pub fn feed_step(
             out
         }
         _ => {
-            controller.halt();
-            ControlOutput {
-                stale: true,
-                ..ControlOutput::default()
-            }
+            let mut out = controller.stale_step(settings.period.as_secs_f64());
+            out.stale = true;
+            out.sequence = None;
+            out.device_time_us = None;
+            out.data_age_ms = None;
+            out
         }
     };
     out.step = step;

@@ -1,49 +1,50 @@
-//! The whole-body controllers as the bridge's controller task: each period
-//! the tactile wrench from the cover goes into the controller together with
-//! the robot's state, and the command goes to the robot. Until a robot
-//! middleware is connected, the robot is the simulated MOCA of
-//! `sim::world` (its arm dynamics and ideal base velocity tracking).
+//! The whole-body controllers as the bridge's controller task, on the
+//! simulated MOCA behind the robot seam (`robot::sim`): each period the
+//! tactile wrench from the cover goes into the controller together with the
+//! robot's state read through the seam, and the command goes back through
+//! it. Every twist passes the base limits; when the input goes stale the
+//! base ramps down at its deceleration (never a step) while the arm keeps
+//! holding its target.
 
-use super::whole_body::{CartesianImpedance, Command, FollowMe, Gains, Target};
 use super::{ControlInput, ControlOutput, Controller};
-use crate::model::kinematics::Kinematics;
-use crate::model::whole_body::{BodyState, Mount, WholeBody};
-use crate::model::ArmVector;
-use crate::sim::world::integrate_robot;
-use nalgebra::{Vector3, Vector6};
-
-enum Law {
-    Impedance(CartesianImpedance),
-    FollowMe(FollowMe),
-}
+use crate::control::whole_body::Gains;
+use crate::model::whole_body::{BodyState, Mount};
+use crate::robot::control::{BaseLimits, BaseShaper, LawKind, WholeBodyController};
+use crate::robot::sim::{SimArm, SimBase};
+use crate::robot::{BaseInterface, PolledArm, RobotState};
+use std::time::Instant;
 
 /// A whole-body controller driving the simulated robot.
 pub struct RobotController {
-    model: WholeBody,
+    controller: WholeBodyController,
+    arm: SimArm,
+    base: SimBase,
+    shaper: BaseShaper,
     state: BodyState,
-    law: Law,
 }
 
 impl RobotController {
     /// The expanded Cartesian impedance (or, with `follow_me`, the expanded
-    /// follow-me) controller on MOCA in Franka's ready pose.
+    /// follow-me) controller on MOCA in Franka's ready pose, the base under
+    /// the SUMMIT-XL STEEL's limits.
     pub fn new(gains: Gains, follow_me: bool) -> Self {
-        let model = WholeBody::new(Mount::default(), Vector3::from(gains.base.mass));
-        let state = BodyState::ready();
-        let law = if follow_me {
-            Law::FollowMe(FollowMe::new(
-                gains,
-                Target::at(&Kinematics::new(&state.arm).tcp),
-                state.arm,
-            ))
+        RobotController::with_limits(gains, follow_me, BaseLimits::default())
+    }
+
+    /// The same with other base limits.
+    pub fn with_limits(gains: Gains, follow_me: bool, limits: BaseLimits) -> Self {
+        let kind = if follow_me {
+            LawKind::FollowMe
         } else {
-            Law::Impedance(CartesianImpedance::new(
-                gains,
-                Target::at(&model.tcp(&state)),
-                state.arm,
-            ))
+            LawKind::Impedance
         };
-        RobotController { model, state, law }
+        RobotController {
+            controller: WholeBodyController::new(gains, Mount::default(), kind),
+            arm: SimArm::ready(),
+            base: SimBase::default(),
+            shaper: BaseShaper::new(limits),
+            state: BodyState::ready(),
+        }
     }
 
     /// The robot's state.
@@ -51,52 +52,52 @@ impl RobotController {
         &self.state
     }
 
-    fn run(&mut self, wrench: &Vector3<f64>, dt: f64) -> Command {
-        let terms = self.model.terms(&self.state);
-        let command = match &mut self.law {
-            Law::Impedance(c) => c.step(&self.state, &terms, wrench, dt),
-            Law::FollowMe(c) => {
-                let m = self.model.mount;
-                c.step(
-                    &self.state,
-                    &terms,
-                    wrench,
-                    &ArmVector::zeros(),
-                    (m.x_m, m.y_m, m.yaw_rad),
-                    dt,
-                )
-            }
+    fn run(&mut self, wrench: &[f64; 3], stale: bool, dt: f64) -> ControlOutput {
+        let now = Instant::now();
+        let state = RobotState {
+            arm: Some(self.arm.read(now)),
+            base: self.base.read(now),
+            stamp: now,
         };
-        integrate_robot(&self.model, &mut self.state, &command, &Vector6::zeros(), dt);
-        command
+        if stale {
+            self.controller.halt();
+        }
+        let command = self.controller.step(&state, wrench, dt);
+        let wanted = if stale { [0.0; 3] } else { command.base_twist };
+        let twist = self.shaper.next(&wanted, dt);
+        self.arm.write(&command.arm_torque, dt);
+        self.base.write(&twist, now, dt);
+        if let Some(body) = WholeBodyController::body_state(&RobotState {
+            arm: Some(self.arm.read(now)),
+            base: self.base.read(now),
+            stamp: now,
+        }) {
+            self.state = body;
+        }
+        ControlOutput {
+            base_velocity: twist,
+            arm_torque: Some(command.arm_torque),
+            ..ControlOutput::default()
+        }
     }
 }
 
 impl Controller for RobotController {
     fn name(&self) -> &'static str {
-        match self.law {
-            Law::Impedance(_) => "whole-body-impedance",
-            Law::FollowMe(_) => "follow-me",
-        }
+        self.controller.name()
     }
 
     fn step(&mut self, input: &ControlInput, dt: f64) -> ControlOutput {
-        let w = Vector3::new(input.wrench.fx, input.wrench.fy, input.wrench.mz);
-        let command = self.run(&w, dt);
-        ControlOutput {
-            base_velocity: command.base_velocity.into(),
-            arm_torque: Some(command.arm_torque.into()),
-            ..ControlOutput::default()
-        }
+        let w = [input.wrench.fx, input.wrench.fy, input.wrench.mz];
+        self.run(&w, false, dt)
     }
 
     fn halt(&mut self) {
-        match &mut self.law {
-            Law::Impedance(c) => c.halt(),
-            Law::FollowMe(c) => c.halt(),
-        }
-        // The base stands still; the arm keeps holding its target.
-        let _ = self.run(&Vector3::zeros(), 0.0);
-        self.state.base_velocity = Vector3::zeros();
+        self.controller.halt();
+    }
+
+    /// The base ramps down at its deceleration; the arm keeps holding.
+    fn stale_step(&mut self, dt: f64) -> ControlOutput {
+        self.run(&[0.0; 3], true, dt)
     }
 }

@@ -60,8 +60,11 @@ impl Default for Gains {
             base: AdmittanceConfig {
                 mass: [20.0, 20.0, 5.0],
                 damping: [60.0, 60.0, 20.0],
-                max_velocity: [1.5, 1.5, 3.0],
-                max_acceleration: [3.0, 3.0, 3.0],
+                // The SUMMIT-XL STEEL driver's limits (Robotnik's
+                // rbsummit_steel_ros2_control.yaml, robotnik_simulation):
+                // ±1.0 m/s, ±1.5 rad/s, 1.5 m/s² and 7.5 rad/s² speeding up.
+                max_velocity: [1.0, 1.0, 1.5],
+                max_acceleration: [1.5, 1.5, 7.5],
             },
         }
     }

@@ -145,36 +145,59 @@ pub fn integrate_robot(
     wrench_arm: &Vector6<f64>,
     dt: f64,
 ) {
+    integrate_arm(
+        model,
+        &mut state.arm,
+        &mut state.arm_velocity,
+        &command.arm_torque,
+        wrench_arm,
+        dt,
+    );
+    integrate_base(&mut state.base, &mut state.base_velocity, &command.base_velocity, dt);
+}
+
+/// The arm part of [`integrate_robot`]: forward dynamics under `torque`
+/// (gravity excluded) and an external TCP wrench, four sub-steps, the
+/// Panda's velocity limits and its position limits as hard stops.
+pub fn integrate_arm(
+    model: &WholeBody,
+    q: &mut ArmVector,
+    qd: &mut ArmVector,
+    torque: &ArmVector,
+    wrench_arm: &Vector6<f64>,
+    dt: f64,
+) {
     let h = dt / SUBSTEPS as f64;
     for _ in 0..SUBSTEPS {
-        let m = model.arm.mass_matrix(&state.arm);
-        let jt_f = crate::model::kinematics::Kinematics::new(&state.arm)
-            .jacobian()
-            .transpose()
-            * wrench_arm;
-        let bias = model.arm.coriolis(&state.arm, &state.arm_velocity);
+        let m = model.arm.mass_matrix(q);
+        let jt_f = crate::model::kinematics::Kinematics::new(q).jacobian().transpose() * wrench_arm;
+        let bias = model.arm.coriolis(q, qd);
         let qdd = m
             .cholesky()
-            .map(|c| c.solve(&(command.arm_torque + jt_f - bias)))
+            .map(|c| c.solve(&(torque + jt_f - bias)))
             .unwrap_or_else(ArmVector::zeros);
-        state.arm_velocity += qdd * h;
+        *qd += qdd * h;
         // The Panda's velocity limits, and its position limits as hard
         // stops.
         for i in 0..crate::model::ARM_DOF {
-            state.arm_velocity[i] = state.arm_velocity[i].clamp(-QD_MAX[i], QD_MAX[i]);
+            qd[i] = qd[i].clamp(-QD_MAX[i], QD_MAX[i]);
         }
-        state.arm += state.arm_velocity * h;
+        *q += *qd * h;
         for i in 0..crate::model::ARM_DOF {
-            if state.arm[i] < Q_MIN[i] || state.arm[i] > Q_MAX[i] {
-                state.arm[i] = state.arm[i].clamp(Q_MIN[i], Q_MAX[i]);
-                state.arm_velocity[i] = 0.0;
+            if q[i] < Q_MIN[i] || q[i] > Q_MAX[i] {
+                q[i] = q[i].clamp(Q_MIN[i], Q_MAX[i]);
+                qd[i] = 0.0;
             }
         }
     }
-    let (s, c) = state.base.z.sin_cos();
-    let v = command.base_velocity;
-    state.base_velocity = Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
-    state.base += state.base_velocity * dt;
+}
+
+/// The base part of [`integrate_robot`]: ideal tracking of the base-frame
+/// velocity `v`; `velocity` becomes its world-frame value.
+pub fn integrate_base(pose: &mut Vector3<f64>, velocity: &mut Vector3<f64>, v: &Vector3<f64>, dt: f64) {
+    let (s, c) = pose.z.sin_cos();
+    *velocity = Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
+    *pose += *velocity * dt;
 }
 
 /// Which controller runs.

@@ -1,0 +1,286 @@
+//! The whole-body controllers over the seam: [`WholeBodyController`] turns
+//! a [`RobotState`] and the taxel wrench into a [`RobotCommand`] without
+//! allocating, locking or blocking, so it runs inside an arm's 1 ms
+//! callback as well as under the feed's timer. [`BaseLimits`] shapes every
+//! twist the base is sent: velocity limits, acceleration and (separately)
+//! deceleration limits, so a stop is always a ramp.
+
+use super::{RobotCommand, RobotState};
+use crate::control::whole_body::{CartesianImpedance, FollowMe, Gains, Target};
+use crate::model::kinematics::Kinematics;
+use crate::model::whole_body::{BodyState, Mount, WholeBody};
+use crate::model::ArmVector;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+enum Law {
+    Impedance(CartesianImpedance),
+    FollowMe(FollowMe),
+}
+
+/// Which of the paper's whole-body controllers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LawKind {
+    /// The expanded whole-body Cartesian impedance.
+    Impedance,
+    /// The expanded follow-me.
+    FollowMe,
+}
+
+/// A whole-body controller on a robot it reads through the seam. Its end
+/// effector target is the pose the arm is in at the first step (the
+/// robot's measured pose, not an assumed one).
+pub struct WholeBodyController {
+    model: WholeBody,
+    gains: Gains,
+    kind: LawKind,
+    law: Option<Law>,
+}
+
+impl WholeBodyController {
+    /// `kind` with `gains`, the arm mounted at `mount` on the base.
+    pub fn new(gains: Gains, mount: Mount, kind: LawKind) -> Self {
+        let model = WholeBody::new(mount, Vector3::from(gains.base.mass));
+        WholeBodyController {
+            model,
+            gains,
+            kind,
+            law: None,
+        }
+    }
+
+    /// Its name in logs.
+    pub fn name(&self) -> &'static str {
+        match self.kind {
+            LawKind::Impedance => "whole-body-impedance",
+            LawKind::FollowMe => "follow-me",
+        }
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &WholeBody {
+        &self.model
+    }
+
+    /// The whole-body state of `state` (`None` without an arm state).
+    pub fn body_state(state: &RobotState) -> Option<BodyState> {
+        let arm = state.arm.as_ref()?;
+        let b = &state.base;
+        let (s, c) = b.pose[2].sin_cos();
+        let v = b.velocity;
+        Some(BodyState {
+            base: Vector3::from(b.pose),
+            base_velocity: Vector3::new(c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]),
+            arm: ArmVector::from(arm.q),
+            arm_velocity: ArmVector::from(arm.dq),
+        })
+    }
+
+    /// One period: the command for `state` under the taxel wrench
+    /// (Fx, Fy, Mz in the base frame). Without an arm state there is no
+    /// command to compute: zero torque and zero twist.
+    pub fn step(&mut self, state: &RobotState, wrench: &[f64; 3], dt: f64) -> RobotCommand {
+        let Some(body) = Self::body_state(state) else {
+            return RobotCommand::default();
+        };
+        let tau_ext = state.arm.map(|a| ArmVector::from(a.tau_ext)).unwrap_or_default();
+        let law = match &mut self.law {
+            Some(law) => law,
+            None => {
+                let law = match self.kind {
+                    LawKind::Impedance => Law::Impedance(CartesianImpedance::new(
+                        self.gains.clone(),
+                        Target::at(&self.model.tcp(&body)),
+                        body.arm,
+                    )),
+                    LawKind::FollowMe => Law::FollowMe(FollowMe::new(
+                        self.gains.clone(),
+                        Target::at(&Kinematics::new(&body.arm).tcp),
+                        body.arm,
+                    )),
+                };
+                self.law.insert(law)
+            }
+        };
+        let terms = self.model.terms(&body);
+        let w = Vector3::from(*wrench);
+        let command = match law {
+            Law::Impedance(c) => c.step(&body, &terms, &w, dt),
+            Law::FollowMe(c) => {
+                let m = self.model.mount;
+                c.step(&body, &terms, &w, &tau_ext, (m.x_m, m.y_m, m.yaw_rad), dt)
+            }
+        };
+        RobotCommand {
+            arm_torque: command.arm_torque.into(),
+            base_twist: command.base_velocity.into(),
+        }
+    }
+
+    /// Forgets the base's motion (its admittance starts from rest again);
+    /// the arm keeps its target.
+    pub fn halt(&mut self) {
+        match &mut self.law {
+            Some(Law::Impedance(c)) => c.halt(),
+            Some(Law::FollowMe(c)) => c.halt(),
+            None => {}
+        }
+    }
+}
+
+/// What the base may be commanded. Defaults: Robotnik's controller
+/// configuration for the SUMMIT-XL STEEL,
+/// RobotnikAutomation/robotnik_simulation,
+/// common/robotnik_simulation_robots/rbsummit_steel/control/rbsummit_steel_ros2_control.yaml
+/// (`robotnik_base_control.base`: linear x and y velocity ±1.0 m/s,
+/// acceleration max 1.5 / min −3.0 m/s²; angular z velocity ±1.5 rad/s,
+/// acceleration ±7.5 rad/s²).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaseLimits {
+    /// |vx|, |vy| (m/s), |wz| (rad/s).
+    pub max_velocity: [f64; 3],
+    /// Speeding up: m/s², m/s², rad/s².
+    pub max_acceleration: [f64; 3],
+    /// Slowing down (the stop ramp): m/s², m/s², rad/s².
+    pub max_deceleration: [f64; 3],
+}
+
+impl Default for BaseLimits {
+    fn default() -> Self {
+        BaseLimits {
+            max_velocity: [1.0, 1.0, 1.5],
+            max_acceleration: [1.5, 1.5, 7.5],
+            max_deceleration: [3.0, 3.0, 7.5],
+        }
+    }
+}
+
+/// Shapes the twists sent to the base by [`BaseLimits`].
+#[derive(Clone, Debug)]
+pub struct BaseShaper {
+    limits: BaseLimits,
+    twist: [f64; 3],
+}
+
+impl BaseShaper {
+    /// At rest.
+    pub fn new(limits: BaseLimits) -> Self {
+        BaseShaper {
+            limits,
+            twist: [0.0; 3],
+        }
+    }
+
+    /// The limits.
+    pub fn limits(&self) -> &BaseLimits {
+        &self.limits
+    }
+
+    /// The twist sent last.
+    pub fn twist(&self) -> [f64; 3] {
+        self.twist
+    }
+
+    /// Starts from `twist` (what the base is doing now).
+    pub fn reset(&mut self, twist: [f64; 3]) {
+        self.twist = twist;
+    }
+
+    /// The next twist towards `wanted` after `dt` seconds: clamped to the
+    /// velocity limits, then moved from the last twist by at most the
+    /// acceleration limit (speeding up) or the deceleration limit (slowing
+    /// down) per axis, and the planar part of the change by at most the
+    /// smaller of the x and y limits as a vector, so a diagonal stop does
+    /// not brake harder than the configured deceleration. A non-finite
+    /// `wanted` counts as zero.
+    pub fn next(&mut self, wanted: &[f64; 3], dt: f64) -> [f64; 3] {
+        let dt = if dt.is_finite() { dt.max(0.0) } else { 0.0 };
+        let l = &self.limits;
+        let mut target = [0.0; 3];
+        for i in 0..3 {
+            let w = if wanted[i].is_finite() { wanted[i] } else { 0.0 };
+            target[i] = w.clamp(-l.max_velocity[i], l.max_velocity[i]);
+        }
+        let slowing = |i: usize, t: &[f64; 3], v: &[f64; 3]| t[i].abs() < v[i].abs() || t[i] * v[i] < 0.0;
+        let mut delta = [0.0; 3];
+        let v = self.twist;
+        for i in 0..3 {
+            let rate = if slowing(i, &target, &v) {
+                l.max_deceleration[i]
+            } else {
+                l.max_acceleration[i]
+            };
+            delta[i] = (target[i] - v[i]).clamp(-rate * dt, rate * dt);
+        }
+        let planar_slowing = slowing(0, &target, &v) || slowing(1, &target, &v);
+        let planar_rate = if planar_slowing {
+            l.max_deceleration[0].min(l.max_deceleration[1])
+        } else {
+            l.max_acceleration[0].min(l.max_acceleration[1])
+        };
+        let norm = delta[0].hypot(delta[1]);
+        let cap = planar_rate * dt;
+        if norm > cap && norm > 0.0 {
+            delta[0] *= cap / norm;
+            delta[1] *= cap / norm;
+        }
+        for i in 0..3 {
+            self.twist[i] = v[i] + delta[i];
+        }
+        self.twist
+    }
+
+    /// Whether the last twist is zero.
+    pub fn at_rest(&self) -> bool {
+        self.twist == [0.0; 3]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_is_a_ramp_at_the_deceleration() {
+        let mut s = BaseShaper::new(BaseLimits::default());
+        s.reset([0.8, 0.0, 1.0]);
+        let dt = 0.001;
+        let mut v = s.twist();
+        let mut steps = 0;
+        while !s.at_rest() {
+            let n = s.next(&[0.0; 3], dt);
+            assert!(((v[0] - n[0]) / dt) <= 3.0 + 1e-9, "{v:?} → {n:?}");
+            assert!(((v[2] - n[2]) / dt) <= 7.5 + 1e-9, "{v:?} → {n:?}");
+            v = n;
+            steps += 1;
+            assert!(steps < 10_000);
+        }
+        // 0.8 m/s at 3 m/s² is 267 ms.
+        assert!((266..=268).contains(&steps), "{steps}");
+    }
+
+    #[test]
+    fn a_diagonal_stop_brakes_at_the_deceleration_as_a_vector() {
+        let mut s = BaseShaper::new(BaseLimits::default());
+        s.reset([0.6, -0.6, 0.0]);
+        let v = s.twist();
+        let n = s.next(&[0.0; 3], 0.001);
+        let decel = (v[0] - n[0]).hypot(v[1] - n[1]) / 0.001;
+        assert!((decel - 3.0).abs() < 1e-9, "{decel}");
+    }
+
+    #[test]
+    fn speeds_up_at_the_acceleration_and_keeps_to_the_velocity_limits() {
+        let mut s = BaseShaper::new(BaseLimits::default());
+        let n = s.next(&[5.0, 0.0, -5.0], 0.01);
+        assert!((n[0] - 0.015).abs() < 1e-12 && (n[2] + 0.075).abs() < 1e-12, "{n:?}");
+        for _ in 0..2000 {
+            s.next(&[5.0, 0.0, -5.0], 0.01);
+        }
+        assert_eq!(s.twist(), [1.0, 0.0, -1.5]);
+        // Nonsense in: treated as a stop.
+        s.next(&[f64::NAN, f64::INFINITY, 0.0], 0.01);
+        assert!(s.twist()[0] < 1.0);
+    }
+}

@@ -1,0 +1,100 @@
+//! The simulated MOCA behind the seam: the Panda's forward dynamics
+//! (`sim::world::integrate_arm`: the robot adds its own gravity, as the
+//! Panda does) and a base that tracks its twist exactly
+//! (`sim::world::integrate_base`), with odometry that is always fresh.
+
+use super::{ArmState, BaseInterface, BaseState, PolledArm};
+use crate::model::whole_body::{Mount, WholeBody};
+use crate::model::{ArmVector, ARM_DOF};
+use crate::sim::world::{integrate_arm, integrate_base};
+use nalgebra::{Vector3, Vector6};
+use std::time::Instant;
+
+/// The simulated Panda.
+pub struct SimArm {
+    model: WholeBody,
+    q: ArmVector,
+    qd: ArmVector,
+    last_torque: ArmVector,
+    /// External wrench at the TCP in the arm base frame `[f; m]`.
+    pub tcp_wrench: Vector6<f64>,
+}
+
+impl SimArm {
+    /// At rest in Franka's ready pose.
+    pub fn ready() -> Self {
+        SimArm::at(ArmVector::from_column_slice(&crate::model::panda::Q_READY))
+    }
+
+    /// At rest in `q`.
+    pub fn at(q: ArmVector) -> Self {
+        SimArm {
+            model: WholeBody::new(Mount::default(), Vector3::from([20.0, 20.0, 5.0])),
+            q,
+            qd: ArmVector::zeros(),
+            last_torque: ArmVector::zeros(),
+            tcp_wrench: Vector6::zeros(),
+        }
+    }
+
+    /// Joint positions and velocities.
+    pub fn joints(&self) -> (ArmVector, ArmVector) {
+        (self.q, self.qd)
+    }
+}
+
+impl PolledArm for SimArm {
+    fn read(&mut self, now: Instant) -> ArmState {
+        let jacobian = crate::model::kinematics::Kinematics::new(&self.q).jacobian();
+        let tau_ext = jacobian.transpose() * self.tcp_wrench;
+        let mut s = ArmState::at_rest(self.q.into(), now);
+        s.dq = self.qd.into();
+        s.tau_measured = (self.last_torque + tau_ext).into();
+        s.tau_ext = tau_ext.into();
+        s
+    }
+
+    fn write(&mut self, torque: &[f64; ARM_DOF], dt: f64) {
+        let torque = ArmVector::from(*torque);
+        integrate_arm(&self.model, &mut self.q, &mut self.qd, &torque, &self.tcp_wrench, dt);
+        self.last_torque = torque;
+    }
+}
+
+/// The simulated base: ideal velocity tracking from the origin.
+#[derive(Default)]
+pub struct SimBase {
+    pose: Vector3<f64>,
+    velocity_world: Vector3<f64>,
+    twist: [f64; 3],
+}
+
+impl SimBase {
+    /// At `pose` (x, y, yaw).
+    pub fn at(pose: [f64; 3]) -> Self {
+        SimBase {
+            pose: Vector3::from(pose),
+            ..SimBase::default()
+        }
+    }
+}
+
+impl BaseInterface for SimBase {
+    fn name(&self) -> &str {
+        "simulated base"
+    }
+
+    fn read(&mut self, now: Instant) -> BaseState {
+        BaseState {
+            pose: self.pose.into(),
+            velocity: self.twist,
+            stamp: Some(now),
+            valid: true,
+        }
+    }
+
+    fn write(&mut self, twist: &[f64; 3], _now: Instant, dt: f64) {
+        self.twist = *twist;
+        integrate_base(&mut self.pose, &mut self.velocity_world, &Vector3::from(*twist), dt);
+    }
+}
