@@ -51,6 +51,7 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
     use cli::*;
     match command {
         Cmd::Run(args) => run::run(args, stop).await,
+        Cmd::Drive(args) => drive::drive(args, stop).await,
         Cmd::Ros2Listen { config, duration } => ros2::listen(config.as_deref(), duration).await,
         Cmd::Record(args) => record::record(args, stop).await,
         Cmd::Replay {

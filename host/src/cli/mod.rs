@@ -6,6 +6,7 @@ pub mod calibrate;
 pub mod common;
 pub mod config;
 pub mod devices;
+pub mod drive;
 pub mod flash;
 pub mod generate;
 pub mod info;
@@ -127,6 +128,9 @@ pub enum Cmd {
     /// Run the bridge: read the cover, compute forces and the base wrench,
     /// run the controller. Without --port, on a simulated Touch Board.
     Run(run::RunArgs),
+    /// Drive a robot (robot.toml): the whole-body controller on the arm and
+    /// the base, with the safety state machine; in hold until enabled.
+    Drive(drive::DriveArgs),
     /// Subscribe to the bridge's ROS 2 topics and report what arrives (one
     /// JSON object at the end): a check that needs no ROS installation.
     #[command(name = "ros2-listen")]

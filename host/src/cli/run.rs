@@ -40,7 +40,8 @@ pub struct RunArgs {
     ros2: bool,
 }
 
-fn lines_per_second(text: &str) -> Result<f64, String> {
+/// `--rate`: lines a second.
+pub fn lines_per_second(text: &str) -> Result<f64, String> {
     let v: f64 = text.trim().parse().map_err(|_| format!("`{text}` is not a number"))?;
     if v.is_finite() && (0.01..=1000.0).contains(&v) {
         Ok(v)

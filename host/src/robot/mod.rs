@@ -19,7 +19,12 @@
 //! takes no lock and never awaits. The latest tactile input reaches it the
 //! same way ([`tactile::TactileInput`] in a seqlock, written by the bridge).
 
+pub mod config;
 pub mod control;
+pub mod driver;
+#[cfg(feature = "ros2")]
+pub mod ros2;
+pub mod safety;
 pub mod seqlock;
 pub mod sim;
 pub mod tactile;

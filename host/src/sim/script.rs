@@ -17,6 +17,16 @@ pub enum TouchScript {
         /// Forces on ELE0..ELE11, N.
         forces: [f64; 12],
     },
+    /// Nothing, then constant forces from `from_s` until `to_s`, then
+    /// nothing again: a push and its release.
+    Pulse {
+        /// When the push starts, s.
+        from_s: f64,
+        /// When it ends, s.
+        to_s: f64,
+        /// Forces on ELE0..ELE11, N.
+        forces: [f64; 12],
+    },
 }
 
 /// Smooth 0 → 1 → 0 bump over `[start, end)`.
@@ -36,6 +46,11 @@ impl TouchScript {
             TouchScript::Idle => {}
             TouchScript::Step { at_s, forces } => {
                 if t >= *at_s {
+                    f = *forces;
+                }
+            }
+            TouchScript::Pulse { from_s, to_s, forces } => {
+                if t >= *from_s && t < *to_s {
                     f = *forces;
                 }
             }
@@ -65,5 +80,19 @@ mod tests {
         let yaw = s.forces(5.25);
         assert!(yaw[3] > 29.0 && (yaw[3] - yaw[7]).abs() < 1e-12);
         assert!(s.forces(9.25)[0] > 39.0, "repeats");
+    }
+
+    #[test]
+    fn a_pulse_pushes_then_releases() {
+        let mut forces = [0.0; 12];
+        forces[2] = 30.0;
+        let s = TouchScript::Pulse {
+            from_s: 1.0,
+            to_s: 2.0,
+            forces,
+        };
+        assert_eq!(s.forces(0.99), [0.0; 12]);
+        assert_eq!(s.forces(1.0)[2], 30.0);
+        assert_eq!(s.forces(2.0), [0.0; 12]);
     }
 }

@@ -1,0 +1,354 @@
+//! `mocas drive --robot robot.toml`: the whole-body controller on a robot
+//! through the seam, with the safety state machine, until a signal or
+//! `--duration`. Without `[arm]` the arm is simulated and the base is the
+//! real one over ROS 2.
+
+use super::common::{open_target, round, setup};
+use super::stop::Stop;
+use super::Session;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use mocas_host::bridge::Bridge;
+use mocas_host::config::Config;
+use mocas_host::control::admittance::BaseAdmittance;
+use mocas_host::robot::config::RobotConfig;
+use mocas_host::robot::control::WholeBodyController;
+use mocas_host::robot::driver::{self, LoopControls, LoopSettings, RobotLoop, RobotReport};
+use mocas_host::robot::safety::SafetyState;
+use mocas_host::robot::seqlock::SeqReader;
+use mocas_host::robot::sim::SimArm;
+use mocas_host::robot::{tactile, Timed};
+use mocas_host::sim::SimulatedBoard;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// `mocas drive`'s arguments.
+#[derive(Args)]
+pub struct DriveArgs {
+    #[command(flatten)]
+    session: Session,
+    /// The robot: arm, mount, base topics, limits, safety (TOML).
+    #[arg(long)]
+    robot: PathBuf,
+    /// Start enabled (else in hold until the enable service is called).
+    #[arg(long)]
+    enable: bool,
+    /// One JSON document per line on stdout instead of the text view.
+    #[arg(long)]
+    json: bool,
+    /// Output lines per second (0.01 to 1000).
+    #[arg(long, default_value = "10", value_parser = super::run::lines_per_second, allow_negative_numbers = true)]
+    rate: f64,
+}
+
+/// A running robot loop and what feeds it.
+pub struct Drive {
+    bridge: Bridge,
+    /// The loop's reports.
+    pub reports: SeqReader<RobotReport>,
+    controls: Arc<LoopControls>,
+    robot: Option<std::thread::JoinHandle<Result<(), String>>>,
+    done: Arc<AtomicBool>,
+    base_task: Option<tokio::task::JoinHandle<Result<(), String>>>,
+    _board: Option<Arc<SimulatedBoard>>,
+}
+
+impl Drive {
+    /// Starts the bridge, the base's ROS 2 side and the robot loop.
+    pub fn start(config: &Config, robot: &RobotConfig, port: Option<String>, enable: bool) -> Result<Drive> {
+        if let Some(arm) = &robot.arm {
+            bail!(
+                "[arm] {} ({:?}): the FCI arm is not available in this build; remove [arm] to drive the simulated arm",
+                arm.address,
+                arm.protocol
+            );
+        }
+        #[cfg(not(feature = "ros2"))]
+        bail!("this build has no ROS 2 support (cargo feature `ros2`): the base cannot be driven");
+        #[cfg(feature = "ros2")]
+        {
+            let simulated = port.is_none();
+            let (spec, board) = match (&port, &robot.simulation.push) {
+                (None, Some(push)) => {
+                    let options = mocas_host::sim::SimOptions {
+                        script: push.script(),
+                        ..Default::default()
+                    };
+                    let board = SimulatedBoard::start(options).context("cannot start the simulated Touch Board")?;
+                    (mocas_host::link::PortSpec::Path(board.path().to_string()), Some(board))
+                }
+                _ => open_target(port)?,
+            };
+            let board = board.map(Arc::new);
+            if let (Some(board), Some([from, to])) = (&board, robot.simulation.tactile_pause_s) {
+                if !simulated {
+                    bail!("[simulation] needs the simulated board");
+                }
+                let board = board.clone();
+                tokio::spawn(async move {
+                    tokio::time::sleep(Duration::from_secs_f64(from)).await;
+                    tracing::warn!("simulated board paused ([simulation] tactile_pause_s)");
+                    board.set_paused(true);
+                    tokio::time::sleep(Duration::from_secs_f64(to - from)).await;
+                    board.set_paused(false);
+                    tracing::warn!("simulated board running again");
+                });
+            }
+            // The bridge's own feed runs the plain admittance: its output
+            // goes nowhere, the robot loop below reads the cover itself.
+            let mut bridge = Bridge::start_with(
+                config,
+                spec,
+                Box::new(BaseAdmittance::new(config.controller.admittance.clone())),
+            );
+            let (writer, reader) = tactile::channel();
+            let tactile_state = bridge.tactile.clone();
+            bridge.spawn("tactile cell", tactile::forward(tactile_state, writer));
+            let controls = Arc::new(LoopControls::default());
+            controls.enabled.store(enable, Ordering::Release);
+            let (base, link) = mocas_host::robot::ros2::base();
+            let done = Arc::new(AtomicBool::new(false));
+            eprintln!(
+                "base over ROS 2: twist {} ({}), odometry {}, domain {}, networks {:?}",
+                robot.base.twist_topic,
+                if robot.base.stamped { "TwistStamped" } else { "Twist" },
+                robot.base.odometry_topic,
+                config.ros2.domain_id,
+                config.ros2.networks
+            );
+            let base_task = tokio::spawn(mocas_host::robot::ros2::run(
+                config.ros2.clone(),
+                robot.base.clone(),
+                link,
+                controls.clone(),
+                done.clone(),
+            ));
+            let controller = WholeBodyController::new(
+                config.whole_body.clone(),
+                robot.mount.mount(),
+                robot.controller.law.kind(),
+            );
+            let settings = LoopSettings {
+                staleness: Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
+                safety: robot.safety.clone(),
+                limits: robot.limits.clone(),
+            };
+            let (mut robot_loop, reports) =
+                RobotLoop::new(controller, Box::new(base), reader, controls.clone(), settings);
+            let period = Duration::from_secs_f64(1.0 / robot.controller.rate_hz);
+            eprintln!(
+                "arm: simulated, loop at {} Hz; {}",
+                robot.controller.rate_hz,
+                if enable { "enabled" } else { "in hold until enabled" }
+            );
+            let done_robot = done.clone();
+            let robot_thread = std::thread::Builder::new()
+                .name("robot loop".into())
+                .spawn(move || {
+                    let mut arm = Timed {
+                        arm: SimArm::ready(),
+                        period,
+                    };
+                    let r = driver::run(&mut arm, &mut robot_loop, period);
+                    done_robot.store(true, Ordering::Release);
+                    r
+                })
+                .context("cannot start the robot loop's thread")?;
+            Ok(Drive {
+                bridge,
+                reports,
+                controls,
+                robot: Some(robot_thread),
+                done,
+                base_task: Some(base_task),
+                _board: board,
+            })
+        }
+    }
+
+    /// The bridge.
+    pub fn bridge(&self) -> &Bridge {
+        &self.bridge
+    }
+
+    /// Whether the loop has ended.
+    pub fn finished(&self) -> bool {
+        self.done.load(Ordering::Acquire)
+    }
+
+    /// Ramps the base down, sends zero twists for the configured time,
+    /// releases the arm and stops everything.
+    pub async fn stop(mut self) -> Result<()> {
+        self.controls.shutdown.store(true, Ordering::Release);
+        let mut result = Ok(());
+        if let Some(t) = self.robot.take() {
+            let joined = tokio::task::spawn_blocking(move || t.join()).await;
+            match joined {
+                Ok(Ok(Ok(()))) => {}
+                Ok(Ok(Err(e))) => result = Err(anyhow::anyhow!("robot loop: {e}")),
+                _ => result = Err(anyhow::anyhow!("the robot loop's thread failed")),
+            }
+        }
+        if let Some(t) = self.base_task.take() {
+            match tokio::time::timeout(Duration::from_secs(2), t).await {
+                Ok(Ok(Ok(()))) => {}
+                Ok(Ok(Err(e))) => result = result.and(Err(anyhow::anyhow!("ROS 2 base: {e}"))),
+                _ => result = result.and(Err(anyhow::anyhow!("the ROS 2 base task did not end"))),
+            }
+        }
+        self.bridge.shutdown().await;
+        result
+    }
+}
+
+/// Loads robot.toml.
+pub fn load_robot(path: &Path) -> Result<RobotConfig> {
+    Ok(RobotConfig::load(path)?)
+}
+
+#[derive(Serialize)]
+struct JsonLine {
+    t_s: f64,
+    safety: SafetyState,
+    cycles: u64,
+    twist: [f64; 3],
+    base_pose: [f64; 3],
+    base_velocity: [f64; 3],
+    odometry_fresh: bool,
+    tactile_fresh: bool,
+    wrench: [f64; 3],
+    q: [f64; 7],
+    arm_torque: [f64; 7],
+    tau_ext: [f64; 7],
+    recoveries: u32,
+}
+
+/// One `--json` line.
+pub fn json_line(t: f64, r: &RobotReport) -> String {
+    let r4 = |v: [f64; 3]| v.map(|x| round(x, 4));
+    let r3 = |v: [f64; 7]| v.map(|x| round(x, 3));
+    let line = JsonLine {
+        t_s: round(t, 3),
+        safety: r.safety,
+        cycles: r.cycles,
+        twist: r4(r.twist),
+        base_pose: r4(r.base_pose),
+        base_velocity: r4(r.base_velocity),
+        odometry_fresh: r.odometry_fresh,
+        tactile_fresh: r.tactile_fresh,
+        wrench: r4(r.wrench),
+        q: r3(r.q),
+        arm_torque: r3(r.torque),
+        tau_ext: r3(r.tau_ext),
+        recoveries: r.recoveries,
+    };
+    serde_json::to_string(&line).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
+}
+
+/// The robot's lines of a text view.
+pub fn text_view(r: &RobotReport) -> String {
+    format!(
+        "safety    {}{}\n\
+         twist     vx {:6.3} m/s  vy {:6.3} m/s  wz {:6.3} rad/s\n\
+         odometry  x {:7.3} m  y {:7.3} m  yaw {:6.3} rad  {}\n\
+         cover     Fx {:7.2} N  Fy {:7.2} N  Mz {:6.2} N·m  {}\n\
+         arm q     {}\n\
+         arm τ     {}\n",
+        r.safety.describe(),
+        if r.recoveries > 0 {
+            format!("  ({} arm recoveries)", r.recoveries)
+        } else {
+            String::new()
+        },
+        r.twist[0],
+        r.twist[1],
+        r.twist[2],
+        r.base_pose[0],
+        r.base_pose[1],
+        r.base_pose[2],
+        if r.odometry_fresh { "fresh" } else { "STALE" },
+        r.wrench[0],
+        r.wrench[1],
+        r.wrench[2],
+        if r.tactile_fresh { "fresh" } else { "STALE" },
+        r.q.map(|v| format!("{v:6.3}")).join(" "),
+        r.torque.map(|v| format!("{v:6.2}")).join(" "),
+    )
+}
+
+/// Runs `mocas drive`.
+pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
+    let DriveArgs {
+        session,
+        robot,
+        enable,
+        json,
+        rate,
+    } = args;
+    let (config, port, duration) = setup(session)?;
+    let robot_config = load_robot(&robot)?;
+    let mut drive = Drive::start(&config, &robot_config, port, enable)?;
+    let failed = drive.bridge().failed();
+    tokio::pin!(failed);
+    let started = Instant::now();
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate));
+    let deadline = async {
+        match duration {
+            Some(d) => tokio::time::sleep(Duration::from_secs_f64(d)).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::pin!(deadline);
+    let mut stdout = std::io::stdout().lock();
+    let mut last_state = None;
+    let mut print = |drive: &mut Drive, stdout: &mut std::io::StdoutLock| -> bool {
+        let Some(r) = drive.reports.read() else {
+            return true;
+        };
+        if last_state != Some(r.safety) {
+            tracing::info!("safety: {}", r.safety.describe());
+            last_state = Some(r.safety);
+        }
+        let t = started.elapsed().as_secs_f64();
+        let text = if json {
+            format!("{}\n", json_line(t, &r))
+        } else {
+            format!("t {t:7.2} s\n{}", text_view(&r))
+        };
+        stdout.write_all(text.as_bytes()).and_then(|_| stdout.flush()).is_ok()
+    };
+    let mut failure = None;
+    loop {
+        tokio::select! {
+            _ = ticker.tick() => {}
+            _ = &mut deadline => break,
+            name = stop.requested() => {
+                eprintln!("mocas: {name}: stopping the base");
+                break;
+            }
+            f = &mut failed => {
+                failure = Some(f);
+                break;
+            }
+        }
+        if !print(&mut drive, &mut stdout) || drive.finished() {
+            break;
+        }
+    }
+    // The clean stop: ramp, zero twists, arm released; keep reporting.
+    drive.controls.shutdown.store(true, Ordering::Release);
+    while !drive.finished() {
+        ticker.tick().await;
+        print(&mut drive, &mut stdout);
+    }
+    print(&mut drive, &mut stdout);
+    let result = drive.stop().await;
+    if let Some(f) = failure {
+        return Err(anyhow::Error::new(f).context("the bridge failed: the base was stopped"));
+    }
+    result
+}

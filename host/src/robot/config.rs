@@ -1,0 +1,361 @@
+//! robot.toml: which arm, the mount of the arm on the base, the base's
+//! topics and limits, the safety settings and the controller, each value
+//! checked against a range.
+//!
+//! ```toml
+//! [arm]                 # absent: the simulated arm
+//! address = "172.16.0.2"
+//! protocol = "fr3"      # or "panda"
+//! [mount]               # the arm base in the base frame
+//! x_m = 0.2
+//! y_m = 0.0
+//! z_m = 0.4
+//! yaw_rad = 0.0
+//! [base]                # topics (robot::ros2::Ros2BaseConfig)
+//! [limits]              # robot::control::BaseLimits
+//! [safety]              # robot::safety::SafetyConfig
+//! [controller]
+//! law = "impedance"     # or "follow-me"
+//! rate_hz = 1000.0
+//! ```
+
+use super::control::{BaseLimits, LawKind};
+#[cfg(feature = "ros2")]
+use super::ros2::Ros2BaseConfig;
+use super::safety::SafetyConfig;
+use crate::config::ConfigError;
+use crate::model::whole_body::Mount;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The arm's protocol.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ArmProtocol {
+    /// Franka Research 3 (FCI protocol version 10).
+    Fr3,
+    /// Panda / FER (FCI protocol version 5).
+    Panda,
+}
+
+/// `[arm]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    /// The arm's control address (FCI).
+    pub address: String,
+    /// Its protocol.
+    pub protocol: ArmProtocol,
+}
+
+/// `[mount]`: the arm base in the base frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MountConfig {
+    /// m.
+    pub x_m: f64,
+    /// m.
+    pub y_m: f64,
+    /// m.
+    pub z_m: f64,
+    /// rad about z.
+    pub yaw_rad: f64,
+}
+
+impl Default for MountConfig {
+    fn default() -> Self {
+        let m = Mount::default();
+        MountConfig {
+            x_m: m.x_m,
+            y_m: m.y_m,
+            z_m: m.z_m,
+            yaw_rad: m.yaw_rad,
+        }
+    }
+}
+
+impl MountConfig {
+    /// As the model's mount.
+    pub fn mount(&self) -> Mount {
+        Mount {
+            x_m: self.x_m,
+            y_m: self.y_m,
+            z_m: self.z_m,
+            yaw_rad: self.yaw_rad,
+        }
+    }
+}
+
+/// The controller's law.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Law {
+    /// The expanded whole-body Cartesian impedance.
+    Impedance,
+    /// The expanded follow-me.
+    FollowMe,
+}
+
+impl Law {
+    /// As the controller's kind.
+    pub fn kind(self) -> LawKind {
+        match self {
+            Law::Impedance => LawKind::Impedance,
+            Law::FollowMe => LawKind::FollowMe,
+        }
+    }
+}
+
+/// `[controller]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopConfig {
+    /// Which law.
+    pub law: Law,
+    /// The loop's rate when the arm is simulated (an FCI arm sets its own:
+    /// 1 kHz).
+    pub rate_hz: f64,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        LoopConfig {
+            law: Law::Impedance,
+            rate_hz: 1000.0,
+        }
+    }
+}
+
+/// `[simulation]`: what the simulated Touch Board does (only without a
+/// real board).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationConfig {
+    /// Freeze the simulated board from the first to the second time (s
+    /// after start): its data goes stale, as with a hung firmware.
+    pub tactile_pause_s: Option<[f64; 2]>,
+    /// A push on one taxel instead of the demo script.
+    pub push: Option<PushConfig>,
+}
+
+/// `[simulation.push]`: one taxel pushed with a constant force for a while.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushConfig {
+    /// The taxel, 1 to 11.
+    pub taxel: u32,
+    /// Its force, N.
+    pub force_n: f64,
+    /// From and to, s after start.
+    pub during_s: [f64; 2],
+}
+
+impl PushConfig {
+    /// As a touch script.
+    pub fn script(&self) -> crate::sim::TouchScript {
+        let mut forces = [0.0; 12];
+        forces[(self.taxel as usize).clamp(1, crate::tactile::TAXELS) - 1] = self.force_n;
+        crate::sim::TouchScript::Pulse {
+            from_s: self.during_s[0],
+            to_s: self.during_s[1],
+            forces,
+        }
+    }
+}
+
+/// robot.toml.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// The arm (`None`: simulated).
+    pub arm: Option<ArmConfig>,
+    /// Where the arm sits on the base.
+    pub mount: MountConfig,
+    /// The base's topics.
+    #[cfg(feature = "ros2")]
+    pub base: Ros2BaseConfig,
+    /// The base's limits.
+    pub limits: BaseLimits,
+    /// The safety machine.
+    pub safety: SafetyConfig,
+    /// The loop.
+    pub controller: LoopConfig,
+    /// The simulated board.
+    pub simulation: SimulationConfig,
+}
+
+struct Check<'a> {
+    file: &'a Path,
+}
+
+impl Check<'_> {
+    fn range(&self, key: &str, v: f64, min: f64, max: f64, unit: &str) -> Result<(), ConfigError> {
+        if v.is_finite() && (min..=max).contains(&v) {
+            Ok(())
+        } else {
+            Err(ConfigError {
+                file: self.file.to_path_buf(),
+                key: key.into(),
+                problem: format!("{v} is out of range: must be {min} to {max} {unit}")
+                    .trim_end()
+                    .into(),
+            })
+        }
+    }
+
+    fn fail(&self, key: &str, problem: String) -> ConfigError {
+        ConfigError {
+            file: self.file.to_path_buf(),
+            key: key.into(),
+            problem,
+        }
+    }
+}
+
+impl RobotConfig {
+    /// Reads and checks a file.
+    pub fn load(path: &Path) -> Result<RobotConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            key: String::new(),
+            problem: format!("cannot read: {e}"),
+        })?;
+        RobotConfig::from_toml_str(&text, path)
+    }
+
+    /// Parses and checks TOML text; `file` names it in errors.
+    pub fn from_toml_str(text: &str, file: &Path) -> Result<RobotConfig, ConfigError> {
+        let c: RobotConfig = toml::from_str(text).map_err(|e| ConfigError {
+            file: PathBuf::from(file),
+            key: String::new(),
+            problem: e.message().to_string(),
+        })?;
+        c.check(file)?;
+        Ok(c)
+    }
+
+    fn check(&self, file: &Path) -> Result<(), ConfigError> {
+        let k = Check { file };
+        let m = &self.mount;
+        // A mobile manipulator's arm sits on its base: within 2 m.
+        k.range("mount.x_m", m.x_m, -2.0, 2.0, "m")?;
+        k.range("mount.y_m", m.y_m, -2.0, 2.0, "m")?;
+        k.range("mount.z_m", m.z_m, 0.0, 2.0, "m")?;
+        k.range(
+            "mount.yaw_rad",
+            m.yaw_rad,
+            -std::f64::consts::PI,
+            std::f64::consts::PI,
+            "rad",
+        )?;
+        let l = &self.limits;
+        for i in 0..3 {
+            // Up to 10 m/s (rad/s) and 50 m/s² as for [controller.admittance].
+            k.range(
+                &format!("limits.max_velocity[{i}]"),
+                l.max_velocity[i],
+                0.001,
+                10.0,
+                "m/s or rad/s",
+            )?;
+            k.range(
+                &format!("limits.max_acceleration[{i}]"),
+                l.max_acceleration[i],
+                0.001,
+                50.0,
+                "m/s² or rad/s²",
+            )?;
+            k.range(
+                &format!("limits.max_deceleration[{i}]"),
+                l.max_deceleration[i],
+                0.001,
+                50.0,
+                "m/s² or rad/s²",
+            )?;
+        }
+        let s = &self.safety;
+        k.range("safety.fresh_for_s", s.fresh_for_s, 0.0, 60.0, "s")?;
+        k.range("safety.odometry_timeout_s", s.odometry_timeout_s, 0.005, 10.0, "s")?;
+        k.range("safety.recovery_interval_s", s.recovery_interval_s, 0.0, 3600.0, "s")?;
+        k.range("safety.shutdown_zero_s", s.shutdown_zero_s, 0.0, 4.0, "s")?;
+        if s.max_recoveries > 1000 {
+            return Err(k.fail(
+                "safety.max_recoveries",
+                format!("{} is out of range: must be 0 to 1000", s.max_recoveries),
+            ));
+        }
+        k.range("controller.rate_hz", self.controller.rate_hz, 10.0, 2000.0, "Hz")?;
+        #[cfg(feature = "ros2")]
+        {
+            let b = &self.base;
+            k.range("base.twist_rate_hz", b.twist_rate_hz, 1.0, 1000.0, "Hz")?;
+            for (key, topic) in [
+                ("base.twist_topic", &b.twist_topic),
+                ("base.odometry_topic", &b.odometry_topic),
+            ] {
+                super::ros2::name(topic, "/mocas").map_err(|e| k.fail(key, e))?;
+            }
+            if !b.enable_service.is_empty() {
+                super::ros2::name(&b.enable_service, "/mocas").map_err(|e| k.fail("base.enable_service", e))?;
+            }
+        }
+        if let Some([a, b]) = self.simulation.tactile_pause_s {
+            k.range("simulation.tactile_pause_s[0]", a, 0.0, 86_400.0, "s")?;
+            k.range("simulation.tactile_pause_s[1]", b, a, 86_400.0, "s")?;
+        }
+        if let Some(p) = &self.simulation.push {
+            if !(1..=crate::tactile::TAXELS as u32).contains(&p.taxel) {
+                return Err(k.fail(
+                    "simulation.push.taxel",
+                    format!("{} is out of range: must be 1 to {}", p.taxel, crate::tactile::TAXELS),
+                ));
+            }
+            // The cover's rated range (paper Table I: 100 N over 11.4 mm).
+            k.range("simulation.push.force_n", p.force_n, 0.0, 100.0, "N")?;
+            k.range("simulation.push.during_s[0]", p.during_s[0], 0.0, 86_400.0, "s")?;
+            k.range(
+                "simulation.push.during_s[1]",
+                p.during_s[1],
+                p.during_s[0],
+                86_400.0,
+                "s",
+            )?;
+        }
+        if let Some(arm) = &self.arm {
+            if arm.address.trim().is_empty() {
+                return Err(k.fail("arm.address", "empty: give the arm's FCI address".into()));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_is_the_defaults_and_ranges_name_the_key() {
+        let c = RobotConfig::from_toml_str("", Path::new("robot.toml")).unwrap();
+        assert_eq!(c, RobotConfig::default());
+        assert_eq!(c.limits.max_deceleration, [3.0, 3.0, 7.5]);
+        let e =
+            RobotConfig::from_toml_str("[limits]\nmax_deceleration = [3, 1e9, 1]\n", Path::new("r.toml")).unwrap_err();
+        assert_eq!(e.key, "limits.max_deceleration[1]", "{e}");
+        let e = RobotConfig::from_toml_str("[mount]\nz_m = nan\n", Path::new("r.toml")).unwrap_err();
+        assert_eq!(e.key, "mount.z_m", "{e}");
+        let e =
+            RobotConfig::from_toml_str("[arm]\naddress = \"\"\nprotocol = \"fr3\"\n", Path::new("r.toml")).unwrap_err();
+        assert_eq!(e.key, "arm.address", "{e}");
+        let e = RobotConfig::from_toml_str("[base]\ntwist_topic = \"no spaces\"\n", Path::new("r.toml")).unwrap_err();
+        assert_eq!(e.key, "base.twist_topic", "{e}");
+        let e = RobotConfig::from_toml_str("[arm]\nprotocol = \"kuka\"\naddress = \"x\"\n", Path::new("r.toml"))
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("kuka") || e.to_string().contains("variant"),
+            "{e}"
+        );
+        let e = RobotConfig::from_toml_str("[safety]\nbogus = 1\n", Path::new("r.toml")).unwrap_err();
+        assert!(e.to_string().contains("bogus"), "{e}");
+    }
+}

@@ -1,0 +1,337 @@
+//! The robot loop: the whole-body controller, the safety state machine and
+//! the base shaping joined over the seam, one period at a time, and the
+//! thread that runs it with the arm as the clock.
+//!
+//! [`RobotLoop::cycle`] is what runs inside the arm's control callback: it
+//! reads the tactile cell and the base (both lock-free), steps the safety
+//! machine and the controller, writes the base twist and a report, and
+//! returns the arm torques. It allocates nothing and takes no lock.
+
+use super::control::{BaseLimits, BaseShaper, WholeBodyController};
+use super::safety::{ArmHealth, Decision, Safety, SafetyConfig, SafetyState};
+use super::seqlock::{self, get_f64, put_f64, SeqReader, SeqWriter, Words};
+use super::tactile::{TactileInput, TactileReader};
+use super::{ArmCycle, ArmFaultKind, ArmReply, ArmState, BaseInterface, ClockedArm, RobotCommand, RobotState};
+use crate::model::ARM_DOF;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Flags the rest of the process sets for the loop (atomics: no lock).
+#[derive(Debug, Default)]
+pub struct LoopControls {
+    /// Enabled (`--enable`, the enable service).
+    pub enabled: AtomicBool,
+    /// A signal asked for a clean stop.
+    pub shutdown: AtomicBool,
+    /// The arm's health as its driver last saw it ([`ArmHealth`] as 0 ok,
+    /// 1 fault, 2 lost).
+    arm: AtomicU8,
+}
+
+impl LoopControls {
+    /// Sets the arm's health.
+    pub fn set_arm(&self, health: ArmHealth) {
+        let v = match health {
+            ArmHealth::Ok => 0,
+            ArmHealth::Fault => 1,
+            ArmHealth::Lost => 2,
+        };
+        self.arm.store(v, Ordering::Release);
+    }
+
+    /// The arm's health.
+    pub fn arm(&self) -> ArmHealth {
+        match self.arm.load(Ordering::Acquire) {
+            0 => ArmHealth::Ok,
+            1 => ArmHealth::Fault,
+            _ => ArmHealth::Lost,
+        }
+    }
+}
+
+/// What the loop reports each period (for the view, the log and tests).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotReport {
+    /// When.
+    pub stamp: Instant,
+    /// The safety state.
+    pub safety: SafetyState,
+    /// Periods so far.
+    pub cycles: u64,
+    /// The twist sent to the base.
+    pub twist: [f64; 3],
+    /// Base pose from odometry.
+    pub base_pose: [f64; 3],
+    /// Base velocity from odometry.
+    pub base_velocity: [f64; 3],
+    /// Odometry fresh.
+    pub odometry_fresh: bool,
+    /// Tactile data fresh.
+    pub tactile_fresh: bool,
+    /// The cover's wrench as read.
+    pub wrench: [f64; 3],
+    /// Arm joints.
+    pub q: [f64; ARM_DOF],
+    /// Arm torques commanded.
+    pub torque: [f64; ARM_DOF],
+    /// Arm external torques measured.
+    pub tau_ext: [f64; ARM_DOF],
+    /// Automatic arm recoveries so far.
+    pub recoveries: u32,
+}
+
+const R_FLAGS: usize = 0;
+const R_STAMP: usize = 1;
+const R_CYCLES: usize = 2;
+const R_TWIST: usize = 3;
+const R_POSE: usize = 6;
+const R_VEL: usize = 9;
+const R_WRENCH: usize = 12;
+const R_Q: usize = 15;
+const R_TORQUE: usize = R_Q + ARM_DOF;
+const R_EXT: usize = R_TORQUE + ARM_DOF;
+
+impl Words for RobotReport {
+    const WORDS: usize = R_EXT + ARM_DOF;
+
+    fn store(&self, w: &mut [u64]) {
+        w[R_FLAGS] = self.safety.code()
+            | (self.odometry_fresh as u64) << 8
+            | (self.tactile_fresh as u64) << 9
+            | (self.recoveries as u64) << 32;
+        w[R_STAMP] = super::instant_to_ns(Some(self.stamp));
+        w[R_CYCLES] = self.cycles;
+        put_f64(w, R_TWIST, &self.twist);
+        put_f64(w, R_POSE, &self.base_pose);
+        put_f64(w, R_VEL, &self.base_velocity);
+        put_f64(w, R_WRENCH, &self.wrench);
+        put_f64(w, R_Q, &self.q);
+        put_f64(w, R_TORQUE, &self.torque);
+        put_f64(w, R_EXT, &self.tau_ext);
+    }
+
+    fn load(w: &[u64]) -> Self {
+        RobotReport {
+            stamp: super::ns_to_instant(w[R_STAMP]).unwrap_or_else(super::epoch),
+            safety: SafetyState::from_code(w[R_FLAGS] & 0xff),
+            cycles: w[R_CYCLES],
+            twist: get_f64(w, R_TWIST),
+            base_pose: get_f64(w, R_POSE),
+            base_velocity: get_f64(w, R_VEL),
+            odometry_fresh: w[R_FLAGS] & 1 << 8 != 0,
+            tactile_fresh: w[R_FLAGS] & 1 << 9 != 0,
+            wrench: get_f64(w, R_WRENCH),
+            q: get_f64(w, R_Q),
+            torque: get_f64(w, R_TORQUE),
+            tau_ext: get_f64(w, R_EXT),
+            recoveries: (w[R_FLAGS] >> 32) as u32,
+        }
+    }
+}
+
+/// Loop settings.
+#[derive(Clone, Debug)]
+pub struct LoopSettings {
+    /// Tactile samples older than this are stale.
+    pub staleness: Duration,
+    /// The safety machine's settings.
+    pub safety: SafetyConfig,
+    /// The base's limits.
+    pub limits: BaseLimits,
+}
+
+/// The controller, the safety machine and the base, one period at a time.
+pub struct RobotLoop {
+    controller: WholeBodyController,
+    base: Box<dyn BaseInterface>,
+    tactile: TactileReader,
+    safety: Safety,
+    shaper: BaseShaper,
+    controls: Arc<LoopControls>,
+    report: SeqWriter<RobotReport>,
+    staleness: Duration,
+    odometry_timeout: Duration,
+    cycles: u64,
+    last: Decision,
+}
+
+impl RobotLoop {
+    /// A loop in hold; returns it and a reader of its reports.
+    pub fn new(
+        controller: WholeBodyController,
+        base: Box<dyn BaseInterface>,
+        tactile: TactileReader,
+        controls: Arc<LoopControls>,
+        settings: LoopSettings,
+    ) -> (RobotLoop, SeqReader<RobotReport>) {
+        let (report, reader) = seqlock::channel();
+        let odometry_timeout = Duration::from_secs_f64(settings.safety.odometry_timeout_s);
+        let safety = Safety::new(settings.safety);
+        let last = Decision {
+            state: safety.state(),
+            base_follows: false,
+            use_tactile: false,
+            recover_arm: false,
+            finished: false,
+        };
+        (
+            RobotLoop {
+                controller,
+                base,
+                tactile,
+                safety,
+                shaper: BaseShaper::new(settings.limits),
+                controls,
+                report,
+                staleness: settings.staleness,
+                odometry_timeout,
+                cycles: 0,
+                last,
+            },
+            reader,
+        )
+    }
+
+    /// The last decision.
+    pub fn decision(&self) -> Decision {
+        self.last
+    }
+
+    /// One period at `now`, `dt` after the last, with the arm's state
+    /// (`None`: no arm state this period, the arm faulted or lost, as
+    /// `arm_health` says). Returns the command and the decision.
+    pub fn cycle_at(
+        &mut self,
+        arm: Option<&ArmState>,
+        arm_health: ArmHealth,
+        now: Instant,
+        dt: f64,
+    ) -> (RobotCommand, Decision) {
+        let tactile = self.tactile.read();
+        let tactile_fresh = tactile.is_some_and(|t: TactileInput| t.fresh_age(now, self.staleness).is_some());
+        let base = self.base.read(now);
+        let odometry_fresh = base.fresh(now, self.odometry_timeout);
+        let arm_health = match arm {
+            Some(a) if !a.valid => ArmHealth::Fault,
+            _ => arm_health,
+        };
+        let decision = self.safety.update(&super::safety::Inputs {
+            now,
+            enabled: self.controls.enabled.load(Ordering::Acquire),
+            shutdown: self.controls.shutdown.load(Ordering::Acquire),
+            tactile_fresh,
+            odometry_fresh,
+            arm: arm_health,
+            base_at_rest: self.shaper.at_rest(),
+        });
+        let wrench = match (decision.use_tactile, tactile) {
+            (true, Some(t)) => t.wrench,
+            _ => [0.0; 3],
+        };
+        let state = RobotState {
+            arm: arm.copied(),
+            base,
+            stamp: now,
+        };
+        if !decision.base_follows {
+            // The admittance starts from rest when the base may move again.
+            self.controller.halt();
+        }
+        let command = self.controller.step(&state, &wrench, dt);
+        let wanted = if decision.base_follows {
+            command.base_twist
+        } else {
+            [0.0; 3]
+        };
+        let twist = self.shaper.next(&wanted, dt);
+        self.base.write(&twist, now, dt);
+        self.cycles += 1;
+        self.report.write(&RobotReport {
+            stamp: now,
+            safety: decision.state,
+            cycles: self.cycles,
+            twist,
+            base_pose: base.pose,
+            base_velocity: base.velocity,
+            odometry_fresh,
+            tactile_fresh,
+            wrench: tactile.map(|t| t.wrench).unwrap_or_default(),
+            q: arm.map(|a| a.q).unwrap_or_default(),
+            torque: command.arm_torque,
+            tau_ext: arm.map(|a| a.tau_ext).unwrap_or_default(),
+            recoveries: self.safety.recoveries(),
+        });
+        self.last = decision;
+        (
+            RobotCommand {
+                arm_torque: command.arm_torque,
+                base_twist: twist,
+            },
+            decision,
+        )
+    }
+}
+
+impl ArmCycle for RobotLoop {
+    fn cycle(&mut self, arm: &ArmState, dt: f64) -> ArmReply {
+        let (command, decision) = self.cycle_at(Some(arm), ArmHealth::Ok, Instant::now(), dt);
+        ArmReply {
+            torque: command.arm_torque,
+            finished: decision.finished,
+        }
+    }
+}
+
+/// Runs `robot_loop` with `arm` as the clock until the loop is done: on an
+/// arm fault the base is run on `period` by this thread (ramping down)
+/// while the safety machine allows recoveries. Returns the reason the run
+/// ended when it was not a clean finish.
+pub fn run(arm: &mut dyn ClockedArm, robot_loop: &mut RobotLoop, period: Duration) -> Result<(), String> {
+    loop {
+        robot_loop.controls.set_arm(ArmHealth::Ok);
+        let fault = match arm.control(robot_loop) {
+            Ok(()) if robot_loop.decision().finished => return Ok(()),
+            Ok(()) => super::ArmFault {
+                kind: ArmFaultKind::ConnectionLost,
+                message: format!("{} ended its control loop", arm.name()),
+            },
+            Err(fault) => fault,
+        };
+        let health = match fault.kind {
+            ArmFaultKind::Reflex => ArmHealth::Fault,
+            ArmFaultKind::ConnectionLost | ArmFaultKind::Unavailable => ArmHealth::Lost,
+        };
+        tracing::error!("{}: {fault}; base stopping", arm.name());
+        robot_loop.controls.set_arm(health);
+        // The base alone, on this thread's clock, until a recovery works
+        // or the loop is done.
+        let mut next = Instant::now();
+        let mut last = next;
+        loop {
+            let now = Instant::now();
+            let dt = (now - last).as_secs_f64();
+            last = now;
+            let (_, decision) = robot_loop.cycle_at(None, health, now, dt);
+            if decision.finished {
+                return Err(format!("{}: {fault}", arm.name()));
+            }
+            if decision.recover_arm {
+                match arm.recover() {
+                    Ok(()) => {
+                        tracing::info!("{}: recovered", arm.name());
+                        break;
+                    }
+                    Err(e) => tracing::warn!("{}: recovery failed: {e}", arm.name()),
+                }
+            }
+            next += period;
+            let now = Instant::now();
+            if next > now {
+                std::thread::sleep(next - now);
+            } else {
+                next = now;
+            }
+        }
+    }
+}

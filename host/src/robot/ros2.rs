@@ -1,0 +1,534 @@
+//! The base over ROS 2, on the bridge's ros2-client participant: the twist
+//! out (`geometry_msgs/Twist`, or `TwistStamped`), the driver's odometry in
+//! (`nav_msgs/Odometry`), and an enable service (`std_srvs/SetBool`).
+//!
+//! [`Ros2Base`] is the [`BaseInterface`] the robot loop holds: it reads the
+//! newest odometry from a lock-free cell and writes the twist into another;
+//! [`run`] is the DDS side, a task that fills the first from the
+//! subscription and publishes the second at a fixed rate.
+//!
+//! Defaults are the SUMMIT-XL STEEL driver's topics, from Robotnik's
+//! controller configuration for this base (RobotnikAutomation/robotnik_simulation,
+//! common/robotnik_simulation_robots/rbsummit_steel/control/rbsummit_steel_ros2_control.yaml):
+//! the controller `robotnik_base_control` (namespace `robot`) takes
+//! `cmd_vel_topic: ~/cmd_vel_unstamped` and publishes `odom_topic: ~/odom`,
+//! i.e. `/robot/robotnik_base_control/cmd_vel_unstamped` and
+//! `/robot/robotnik_base_control/odom`.
+
+use super::driver::LoopControls;
+use super::seqlock::{self, get_f64, put_f64, SeqReader, SeqWriter, Words};
+use super::{instant_to_ns, ns_to_instant, BaseInterface, BaseState};
+use crate::output::ros2::{Header, Ros2Config, Time, Vector3};
+use ros2_client::{MessageTypeName, Name, QosProfile, ServiceMapping, ServiceTypeName};
+use serde::de::{SeqAccess, Visitor};
+use serde::ser::SerializeTuple;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// `[base]` of robot.toml.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ros2BaseConfig {
+    /// The twist topic.
+    pub twist_topic: String,
+    /// Publish `geometry_msgs/TwistStamped` instead of `Twist`.
+    pub stamped: bool,
+    /// `frame_id` of a stamped twist.
+    pub frame_id: String,
+    /// The odometry topic.
+    pub odometry_topic: String,
+    /// Twists a second (the driver's controller runs at 50 Hz:
+    /// `update_rate: 50` in rbsummit_steel_ros2_control.yaml).
+    pub twist_rate_hz: f64,
+    /// The enable service (`std_srvs/SetBool`; empty: none).
+    pub enable_service: String,
+}
+
+impl Default for Ros2BaseConfig {
+    fn default() -> Self {
+        Ros2BaseConfig {
+            twist_topic: "/robot/robotnik_base_control/cmd_vel_unstamped".into(),
+            stamped: false,
+            frame_id: "robot_base_footprint".into(),
+            odometry_topic: "/robot/robotnik_base_control/odom".into(),
+            twist_rate_hz: 50.0,
+            enable_service: "enable".into(),
+        }
+    }
+}
+
+/// geometry_msgs/Twist.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Twist {
+    /// m/s.
+    pub linear: Vector3,
+    /// rad/s.
+    pub angular: Vector3,
+}
+
+/// geometry_msgs/TwistStamped.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TwistStamped {
+    /// Header.
+    pub header: Header,
+    /// Twist.
+    pub twist: Twist,
+}
+
+/// geometry_msgs/Point.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// geometry_msgs/Quaternion.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+    /// w.
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+/// geometry_msgs/Pose.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Position.
+    pub position: Point,
+    /// Orientation.
+    pub orientation: Quaternion,
+}
+
+/// A row-major 6×6 covariance (`float64[36]`: a fixed array, no length on
+/// the wire).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Covariance(pub [f64; 36]);
+
+impl Default for Covariance {
+    fn default() -> Self {
+        Covariance([0.0; 36])
+    }
+}
+
+impl Serialize for Covariance {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(36)?;
+        for v in &self.0 {
+            t.serialize_element(v)?;
+        }
+        t.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Covariance {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Covariance;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("36 numbers")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Covariance, A::Error> {
+                let mut out = [0.0; 36];
+                for (i, v) in out.iter_mut().enumerate() {
+                    *v = seq
+                        .next_element()?
+                        .ok_or_else(|| serde::de::Error::invalid_length(i, &self))?;
+                }
+                Ok(Covariance(out))
+            }
+        }
+        d.deserialize_tuple(36, V)
+    }
+}
+
+/// geometry_msgs/PoseWithCovariance.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseWithCovariance {
+    /// Pose.
+    pub pose: Pose,
+    /// Covariance.
+    pub covariance: Covariance,
+}
+
+/// geometry_msgs/TwistWithCovariance.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TwistWithCovariance {
+    /// Twist.
+    pub twist: Twist,
+    /// Covariance.
+    pub covariance: Covariance,
+}
+
+/// nav_msgs/Odometry.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Odometry {
+    /// Header (frame: the odometry frame).
+    pub header: Header,
+    /// The base frame.
+    pub child_frame_id: String,
+    /// Pose in the odometry frame.
+    pub pose: PoseWithCovariance,
+    /// Twist in the base frame.
+    pub twist: TwistWithCovariance,
+}
+
+/// std_srvs/SetBool request.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SetBoolRequest {
+    /// Enable (true) or disable.
+    pub data: bool,
+}
+impl ros2_client::Message for SetBoolRequest {}
+
+/// std_srvs/SetBool response.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SetBoolResponse {
+    /// Done.
+    pub success: bool,
+    /// What happened.
+    pub message: String,
+}
+impl ros2_client::Message for SetBoolResponse {}
+
+impl Odometry {
+    /// The planar state in it (`None` if any number is not finite).
+    pub fn planar(&self) -> Option<([f64; 3], [f64; 3])> {
+        let p = &self.pose.pose;
+        let q = &p.orientation;
+        let yaw = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+        let t = &self.twist.twist;
+        let pose = [p.position.x, p.position.y, yaw];
+        let vel = [t.linear.x, t.linear.y, t.angular.z];
+        (pose.iter().chain(&vel).all(|v| v.is_finite())).then_some((pose, vel))
+    }
+
+    /// A planar odometry message.
+    pub fn from_planar(pose: [f64; 3], velocity: [f64; 3], stamp: Time) -> Self {
+        let (s, c) = (pose[2] / 2.0).sin_cos();
+        Odometry {
+            header: Header {
+                stamp,
+                frame_id: "robot_odom".into(),
+            },
+            child_frame_id: "robot_base_footprint".into(),
+            pose: PoseWithCovariance {
+                pose: Pose {
+                    position: Point {
+                        x: pose[0],
+                        y: pose[1],
+                        z: 0.0,
+                    },
+                    orientation: Quaternion {
+                        x: 0.0,
+                        y: 0.0,
+                        z: s,
+                        w: c,
+                    },
+                },
+                covariance: Covariance::default(),
+            },
+            twist: TwistWithCovariance {
+                twist: Twist {
+                    linear: Vector3 {
+                        x: velocity[0],
+                        y: velocity[1],
+                        z: 0.0,
+                    },
+                    angular: Vector3 {
+                        x: 0.0,
+                        y: 0.0,
+                        z: velocity[2],
+                    },
+                },
+                covariance: Covariance::default(),
+            },
+        }
+    }
+}
+
+impl Words for BaseState {
+    const WORDS: usize = 8;
+    fn store(&self, w: &mut [u64]) {
+        w[0] = self.valid as u64;
+        w[1] = instant_to_ns(self.stamp);
+        put_f64(w, 2, &self.pose);
+        put_f64(w, 5, &self.velocity);
+    }
+    fn load(w: &[u64]) -> Self {
+        BaseState {
+            valid: w[0] == 1,
+            stamp: ns_to_instant(w[1]),
+            pose: get_f64(w, 2),
+            velocity: get_f64(w, 5),
+        }
+    }
+}
+
+/// A twist and when the loop commanded it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimedTwist {
+    /// vx, vy, wz.
+    pub twist: [f64; 3],
+    /// When.
+    pub at: Instant,
+}
+
+impl Words for TimedTwist {
+    const WORDS: usize = 4;
+    fn store(&self, w: &mut [u64]) {
+        put_f64(w, 0, &self.twist);
+        w[3] = instant_to_ns(Some(self.at));
+    }
+    fn load(w: &[u64]) -> Self {
+        TimedTwist {
+            twist: get_f64(w, 0),
+            at: ns_to_instant(w[3]).unwrap_or_else(super::epoch),
+        }
+    }
+}
+
+/// The loop's end of the ROS 2 base.
+pub struct Ros2Base {
+    odometry: SeqReader<BaseState>,
+    twist: SeqWriter<TimedTwist>,
+}
+
+/// The DDS task's end.
+pub struct Ros2BaseLink {
+    odometry: SeqWriter<BaseState>,
+    twist: SeqReader<TimedTwist>,
+}
+
+/// A ROS 2 base and the link its DDS task runs.
+pub fn base() -> (Ros2Base, Ros2BaseLink) {
+    let _ = super::epoch();
+    let (ow, or) = seqlock::channel();
+    let (tw, tr) = seqlock::channel();
+    (
+        Ros2Base {
+            odometry: or,
+            twist: tw,
+        },
+        Ros2BaseLink {
+            odometry: ow,
+            twist: tr,
+        },
+    )
+}
+
+impl BaseInterface for Ros2Base {
+    fn name(&self) -> &str {
+        "ROS 2 base"
+    }
+
+    fn read(&mut self, _now: Instant) -> BaseState {
+        self.odometry.read().unwrap_or_default()
+    }
+
+    fn write(&mut self, twist: &[f64; 3], now: Instant, _dt: f64) {
+        self.twist.write(&TimedTwist { twist: *twist, at: now });
+    }
+}
+
+fn wall(at: Instant) -> Time {
+    // The instant on the wall clock: now minus how long ago it was.
+    let ago = Instant::now().saturating_duration_since(at);
+    let d = SystemTime::now()
+        .checked_sub(ago)
+        .unwrap_or(SystemTime::now())
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default();
+    Time {
+        sec: d.as_secs() as i32,
+        nanosec: d.subsec_nanos(),
+    }
+}
+
+fn twist_msg(t: &[f64; 3]) -> Twist {
+    Twist {
+        linear: Vector3 {
+            x: t[0],
+            y: t[1],
+            z: 0.0,
+        },
+        angular: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: t[2],
+        },
+    }
+}
+
+/// A topic or service name (relative names go under the namespace).
+pub fn name(name: &str, namespace: &str) -> Result<Name, String> {
+    let (ns, base) = if let Some(rest) = name.strip_prefix('/') {
+        match rest.rsplit_once('/') {
+            Some((ns, base)) => (format!("/{ns}"), base.to_string()),
+            None => ("/".to_string(), rest.to_string()),
+        }
+    } else {
+        (namespace.to_string(), name.to_string())
+    };
+    Name::new(&ns, &base).map_err(|e| format!("ROS 2 name {name}: {e}"))
+}
+
+/// The QoS of the twist and odometry: ROS 2's default (reliable, keep
+/// last 10), what the driver's subscriber and publisher use.
+pub fn base_qos() -> QosProfile {
+    QosProfile::publisher_default()
+}
+
+/// Runs the base's DDS side on a node of `ros2` until `done` is set by the
+/// loop (it then publishes the last twist once more and returns).
+pub async fn run(
+    ros2: Ros2Config,
+    config: Ros2BaseConfig,
+    mut link: Ros2BaseLink,
+    controls: Arc<LoopControls>,
+    done: Arc<std::sync::atomic::AtomicBool>,
+) -> Result<(), String> {
+    let (_context, mut node) = crate::output::ros2::node(&ros2, "_base")?;
+    let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
+    tokio::spawn(spinner.spin());
+    let ns = ros2.namespace.clone();
+    let twist_type = if config.stamped { "TwistStamped" } else { "Twist" };
+    let twist_topic = node
+        .create_topic(
+            &name(&config.twist_topic, &ns)?,
+            MessageTypeName::new("geometry_msgs", twist_type),
+            &base_qos(),
+        )
+        .map_err(|e| format!("ROS 2 topic {}: {e}", config.twist_topic))?;
+    let odom_topic = node
+        .create_topic(
+            &name(&config.odometry_topic, &ns)?,
+            MessageTypeName::new("nav_msgs", "Odometry"),
+            &base_qos(),
+        )
+        .map_err(|e| format!("ROS 2 topic {}: {e}", config.odometry_topic))?;
+    let plain = if config.stamped {
+        None
+    } else {
+        Some(
+            node.create_publisher::<Twist>(&twist_topic, None)
+                .map_err(|e| e.to_string())?,
+        )
+    };
+    let stamped = if config.stamped {
+        Some(
+            node.create_publisher::<TwistStamped>(&twist_topic, None)
+                .map_err(|e| e.to_string())?,
+        )
+    } else {
+        None
+    };
+    let odometry = node
+        .create_subscription::<Odometry>(&odom_topic, None)
+        .map_err(|e| format!("ROS 2 subscription: {e:?}"))?;
+    let server = if config.enable_service.is_empty() {
+        None
+    } else {
+        Some(
+            node.create_server::<SetBoolRequest, SetBoolResponse>(
+                ServiceMapping::Enhanced,
+                &name(&config.enable_service, &ns)?,
+                &ServiceTypeName::new("std_srvs", "SetBool"),
+                QosProfile::publisher_default(),
+                QosProfile::publisher_default(),
+            )
+            .map_err(|e| format!("ROS 2 service {}: {e}", config.enable_service))?,
+        )
+    };
+    let publish = |t: &TimedTwist| {
+        if let Some(p) = &plain {
+            let _ = p.publish(twist_msg(&t.twist));
+        }
+        if let Some(p) = &stamped {
+            let _ = p.publish(TwistStamped {
+                header: Header {
+                    stamp: wall(t.at),
+                    frame_id: config.frame_id.clone(),
+                },
+                twist: twist_msg(&t.twist),
+            });
+        }
+    };
+    let rate = if config.twist_rate_hz.is_finite() {
+        config.twist_rate_hz.clamp(1.0, 1000.0)
+    } else {
+        50.0
+    };
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / rate));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    if let Some(server) = server {
+        let controls = controls.clone();
+        tokio::spawn(async move {
+            loop {
+                match server.async_receive_request().await {
+                    Ok((id, req)) => {
+                        controls.enabled.store(req.data, Ordering::Release);
+                        tracing::info!("enable service: {}", if req.data { "enabled" } else { "disabled" });
+                        let message = if req.data { "enabled" } else { "disabled: hold" };
+                        let _ = server.send_response(
+                            id,
+                            SetBoolResponse {
+                                success: true,
+                                message: message.into(),
+                            },
+                        );
+                    }
+                    Err(e) => tracing::warn!("enable service: {e:?}"),
+                }
+            }
+        });
+    }
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {
+                if let Some(t) = link.twist.read() {
+                    publish(&t);
+                }
+                if done.load(Ordering::Acquire) {
+                    return Ok(());
+                }
+            }
+            m = odometry.async_take() => {
+                let now = Instant::now();
+                let state = match m {
+                    Ok((odom, _)) => match odom.planar() {
+                        Some((pose, velocity)) => BaseState { pose, velocity, stamp: Some(now), valid: true },
+                        None => BaseState { stamp: Some(now), valid: false, ..BaseState::default() },
+                    },
+                    Err(e) => {
+                        tracing::warn!("odometry: {e:?}");
+                        continue;
+                    }
+                };
+                link.odometry.write(&state);
+            }
+        }
+    }
+}

@@ -1,0 +1,426 @@
+//! `mocas drive` against a base double: a second process (this test
+//! binary, re-run as the double) in a network namespace the test makes
+//! (loopback only, multicast on), so no traffic reaches a real interface.
+//! The double subscribes to the twist and publishes the odometry of a
+//! kinematic base. Needs root and iproute2.
+#![cfg(feature = "ros2")]
+
+use mocas_host::output::ros2::Time;
+use mocas_host::robot::ros2::{base_qos, name, Odometry, Twist, TwistStamped};
+use ros2_client::MessageTypeName;
+use std::io::Write;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+struct Namespace(String);
+
+impl Namespace {
+    fn create(tag: &str) -> Namespace {
+        let name = format!("mocas-base-{tag}-{}", std::process::id());
+        let ip = |args: &[&str]| {
+            let out = Command::new("ip")
+                .args(args)
+                .output()
+                .expect("iproute2's `ip` must be installed");
+            assert!(
+                out.status.success(),
+                "ip {args:?}: {} (this test needs root)",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        };
+        ip(&["netns", "add", &name]);
+        let ns = Namespace(name.clone());
+        ip(&["netns", "exec", &name, "ip", "link", "set", "lo", "up"]);
+        ip(&["netns", "exec", &name, "ip", "link", "set", "lo", "multicast", "on"]);
+        ip(&["netns", "exec", &name, "ip", "route", "add", "224.0.0.0/4", "dev", "lo"]);
+        ns
+    }
+
+    fn command(&self, program: &Path) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &self.0]).arg(program);
+        c
+    }
+}
+
+impl Drop for Namespace {
+    fn drop(&mut self) {
+        let _ = Command::new("ip").args(["netns", "del", &self.0]).status();
+    }
+}
+
+/// One twist as the double received it.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct Received {
+    /// Received, s after the double started.
+    t: f64,
+    /// The header stamp (TwistStamped), s since the Unix epoch.
+    stamp: Option<f64>,
+    /// vx, vy, wz.
+    v: [f64; 3],
+}
+
+fn seconds(t: &Time) -> f64 {
+    t.sec as f64 + t.nanosec as f64 * 1e-9
+}
+
+/// The double itself: runs only when the test re-runs this binary with
+/// MOCAS_BASE_DOUBLE set (`config;stamped;duration_s;odometry_for_s;out`).
+#[test]
+fn base_double_process() {
+    let Ok(spec) = std::env::var("MOCAS_BASE_DOUBLE") else {
+        return;
+    };
+    let parts: Vec<&str> = spec.split(';').collect();
+    let config = mocas_host::config::Config::load(Path::new(parts[0])).unwrap().ros2;
+    let stamped = parts[1] == "stamped";
+    let duration: f64 = parts[2].parse().unwrap();
+    let odometry_for: f64 = parts[3].parse().unwrap();
+    let out = parts[4].to_string();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async move {
+        let (_context, mut node) = mocas_host::output::ros2::node(&config, "_base_double").unwrap();
+        let spinner = node.spinner().unwrap();
+        tokio::spawn(spinner.spin());
+        let defaults = mocas_host::robot::ros2::Ros2BaseConfig::default();
+        let twist_topic = node
+            .create_topic(
+                &name(&defaults.twist_topic, "/").unwrap(),
+                MessageTypeName::new("geometry_msgs", if stamped { "TwistStamped" } else { "Twist" }),
+                &base_qos(),
+            )
+            .unwrap();
+        let odom_topic = node
+            .create_topic(
+                &name(&defaults.odometry_topic, "/").unwrap(),
+                MessageTypeName::new("nav_msgs", "Odometry"),
+                &base_qos(),
+            )
+            .unwrap();
+        let odom = node.create_publisher::<Odometry>(&odom_topic, None).unwrap();
+        let plain = (!stamped).then(|| node.create_subscription::<Twist>(&twist_topic, None).unwrap());
+        let timed = stamped.then(|| node.create_subscription::<TwistStamped>(&twist_topic, None).unwrap());
+        let started = Instant::now();
+        let mut pose = [0.0f64; 3];
+        let mut v = [0.0f64; 3];
+        let mut last = Instant::now();
+        let mut received = Vec::new();
+        let mut tick = tokio::time::interval(Duration::from_millis(20));
+        while started.elapsed().as_secs_f64() < duration {
+            tokio::select! {
+                _ = tick.tick() => {
+                    // The kinematic base: it does what it was told last.
+                    let dt = last.elapsed().as_secs_f64();
+                    last = Instant::now();
+                    let (s, c) = pose[2].sin_cos();
+                    pose[0] += (c * v[0] - s * v[1]) * dt;
+                    pose[1] += (s * v[0] + c * v[1]) * dt;
+                    pose[2] += v[2] * dt;
+                    if started.elapsed().as_secs_f64() < odometry_for {
+                        let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap();
+                        let stamp = Time { sec: d.as_secs() as i32, nanosec: d.subsec_nanos() };
+                        let _ = odom.publish(Odometry::from_planar(pose, v, stamp));
+                    }
+                }
+                m = async { plain.as_ref().unwrap().async_take().await }, if plain.is_some() => {
+                    if let Ok((t, _)) = m {
+                        v = [t.linear.x, t.linear.y, t.angular.z];
+                        received.push(Received { t: started.elapsed().as_secs_f64(), stamp: None, v });
+                    }
+                }
+                m = async { timed.as_ref().unwrap().async_take().await }, if timed.is_some() => {
+                    if let Ok((t, _)) = m {
+                        v = [t.twist.linear.x, t.twist.linear.y, t.twist.angular.z];
+                        received.push(Received {
+                            t: started.elapsed().as_secs_f64(),
+                            stamp: Some(seconds(&t.header.stamp)),
+                            v,
+                        });
+                    }
+                }
+            }
+        }
+        let mut f = std::fs::File::create(&out).unwrap();
+        for r in &received {
+            writeln!(f, "{}", serde_json::to_string(r).unwrap()).unwrap();
+        }
+    });
+}
+
+struct Run {
+    twists: Vec<Received>,
+    drive_lines: Vec<serde_json::Value>,
+    drive_status: std::process::ExitStatus,
+    drive_stderr: String,
+}
+
+/// Runs the double and `mocas drive` in a fresh namespace. `robot` is the
+/// robot.toml text; `sigterm_at` sends SIGTERM to the drive then (s after
+/// its start) instead of letting `--duration` end it.
+fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, sigterm_at: Option<f64>) -> Run {
+    let ns = Namespace::create(tag);
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("mocas.toml");
+    let domain = 60 + (std::process::id() % 100) as u16 + tag.len() as u16;
+    std::fs::write(
+        &config,
+        format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\n"),
+    )
+    .unwrap();
+    let robot_toml = dir.path().join("robot.toml");
+    std::fs::write(&robot_toml, robot).unwrap();
+    let out = dir.path().join("twists.jsonl");
+    let me = std::env::current_exe().unwrap();
+    let double_s = drive_s + 3.0;
+    let mut double = ns
+        .command(&me)
+        .args(["--exact", "base_double_process", "--nocapture", "--test-threads=1"])
+        .env(
+            "MOCAS_BASE_DOUBLE",
+            format!(
+                "{};{};{double_s};{odometry_for};{}",
+                config.display(),
+                if stamped { "stamped" } else { "plain" },
+                out.display()
+            ),
+        )
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let mut args = vec![
+        "drive".to_string(),
+        "--enable".into(),
+        "--json".into(),
+        "--rate".into(),
+        "50".into(),
+    ];
+    if sigterm_at.is_none() {
+        args.extend(["--duration".into(), format!("{drive_s}")]);
+    }
+    let mut drive = ns
+        .command(Path::new(env!("CARGO_BIN_EXE_mocas")))
+        .args(&args)
+        .arg("--config")
+        .arg(&config)
+        .arg("--robot")
+        .arg(&robot_toml)
+        .env("MOCAS_LOG", "warn,mocas=info,mocas_host=info")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = drive.stdout.take().unwrap();
+    let mut stderr = drive.stderr.take().unwrap();
+    let out_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut stdout, &mut s);
+        s
+    });
+    let err_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
+        s
+    });
+    if let Some(at) = sigterm_at {
+        std::thread::sleep(Duration::from_secs_f64(at));
+        // `ip netns exec` runs the program in its own process (exec), so
+        // this pid is mocas's.
+        let status = Command::new("kill")
+            .args(["-TERM", &drive.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success());
+    }
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = drive.try_wait().unwrap() {
+            break status;
+        }
+        if started.elapsed() > Duration::from_secs_f64(drive_s + 10.0) {
+            let _ = drive.kill();
+            let _ = double.kill();
+            panic!("mocas drive did not end: {}", err_reader.join().unwrap());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let output = std::process::Output {
+        status,
+        stdout: out_reader.join().unwrap().into_bytes(),
+        stderr: err_reader.join().unwrap().into_bytes(),
+    };
+    let double_status = double.wait().unwrap();
+    assert!(double_status.success(), "the base double failed");
+    let twists = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let drive_lines = String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    Run {
+        twists,
+        drive_lines,
+        drive_status: output.status,
+        drive_stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
+    }
+}
+
+fn robot_toml(push: &str, extra: &str, stamped: bool) -> String {
+    format!("[base]\nstamped = {stamped}\n[simulation]\n{extra}\n[simulation.push]\n{push}\n")
+}
+
+/// The largest deceleration between consecutive stamped twists (by the
+/// loop's own stamps), m/s² of the planar speed.
+fn max_decel(twists: &[Received]) -> f64 {
+    let mut worst = 0.0f64;
+    for w in twists.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let (Some(ta), Some(tb)) = (a.stamp, b.stamp) else {
+            continue;
+        };
+        let dt = tb - ta;
+        if dt <= 0.0 {
+            continue;
+        }
+        let sa = a.v[0].hypot(a.v[1]);
+        let sb = b.v[0].hypot(b.v[1]);
+        if sb < sa {
+            worst = worst.max((sa - sb) / dt);
+        }
+    }
+    worst
+}
+
+fn speed(r: &Received) -> f64 {
+    r.v[0].hypot(r.v[1])
+}
+
+#[test]
+fn a_push_moves_the_base_away_and_release_brings_it_to_rest() {
+    // T1 is on the base's left (+y): pushed, the base yields to −y. The
+    // follow-me law: its base admittance alone carries the push, so the
+    // release lets it come to rest (under the whole-body impedance the base
+    // also creeps back towards the end-effector's world target).
+    let robot = format!(
+        "[controller]\nlaw = \"follow-me\"\n{}",
+        robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "", false)
+    );
+    let r = run("push", &robot, false, 100.0, 5.5, None);
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let t = &r.twists;
+    assert!(t.len() > 100, "{} twists; {}", t.len(), r.drive_stderr);
+    // Twists at the configured rate (50 Hz) while it ran.
+    let span = t.last().unwrap().t - t[0].t;
+    let rate = t.len() as f64 / span;
+    println!("{} twists over {span:.2} s: {rate:.1} Hz", t.len());
+    assert!(rate > 35.0 && rate < 60.0, "{rate}");
+    let min_vy = t.iter().map(|r| r.v[1]).fold(f64::INFINITY, f64::min);
+    let max_vy = t.iter().map(|r| r.v[1]).fold(f64::NEG_INFINITY, f64::max);
+    println!("vy from {min_vy:.3} to {max_vy:.3} m/s");
+    assert!(min_vy < -0.05, "the base did not yield: {min_vy}");
+    // After the release the whole-body impedance brings the base back
+    // towards its end-effector target a little; it never goes the push's
+    // way with anything like the yield.
+    assert!(max_vy < 0.25 * -min_vy, "the base moved towards the push: {max_vy}");
+    // Limits hold: ±1.0 m/s.
+    assert!(t
+        .iter()
+        .all(|r| r.v[0].abs() <= 1.0 && r.v[1].abs() <= 1.0 && r.v[2].abs() <= 1.5));
+    // Released at 3.0 s (board time): at rest well before the end.
+    let moving_last = t.iter().filter(|r| speed(r) > 0.005).map(|r| r.t).fold(0.0, f64::max);
+    let first_moving = t.iter().find(|r| speed(r) > 0.005).map(|r| r.t).unwrap();
+    println!("moving from {first_moving:.2} s to {moving_last:.2} s (double's clock)");
+    assert!(moving_last - first_moving < 3.2, "still moving long after the release");
+    // The last twists are zeros, and the drive said it was active.
+    assert!(
+        t.iter().rev().take(10).all(|r| r.v == [0.0; 3]),
+        "{:?}",
+        &t[t.len() - 10..]
+    );
+    assert!(r.drive_lines.iter().any(|l| l["safety"]["state"] == "active"));
+    // The arm's state went through the loop: the simulated Panda holds its
+    // ready pose (q4 = −3π/4) while the base moves.
+    let q4: Vec<f64> = r.drive_lines.iter().map(|l| l["q"][3].as_f64().unwrap()).collect();
+    assert!(q4.iter().all(|q| (q + 2.356).abs() < 0.01), "{q4:?}");
+}
+
+#[test]
+fn stale_tactile_data_ramps_the_base_down() {
+    // Pushed from 1.5 s; the board freezes at 3.0 s for 1.5 s.
+    let robot = robot_toml(
+        "taxel = 1\nforce_n = 60.0\nduring_s = [1.5, 6.0]",
+        "tactile_pause_s = [3.0, 4.5]",
+        true,
+    );
+    let r = run("stale", &robot, true, 100.0, 5.0, None);
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let t = &r.twists;
+    let peak = t.iter().map(speed).fold(0.0, f64::max);
+    let decel = max_decel(t);
+    println!("peak speed {peak:.3} m/s; largest deceleration between twists {decel:.3} m/s² (configured 3.0)");
+    assert!(peak > 0.1, "the base never moved: {peak}");
+    assert!(decel <= 3.0 * 1.05, "{decel}");
+    // A ramp, not a step: twists strictly between the peak and zero on
+    // the way down after the freeze.
+    let peak_i = t.iter().position(|r| speed(r) == peak).unwrap();
+    let down: Vec<f64> = t[peak_i..].iter().map(speed).take_while(|s| *s > 0.0).collect();
+    assert!(down.len() >= 3, "{down:?}");
+    assert!(
+        r.drive_lines
+            .iter()
+            .any(|l| l["safety"]["state"] == "stopped" && l["safety"]["cause"] == "tactile_stale"),
+        "the drive never reported stale tactile data"
+    );
+}
+
+#[test]
+fn stale_odometry_stops_the_base() {
+    // Pushed from 1.5 s; the double's odometry ends at 2.8 s of its clock.
+    let robot = robot_toml("taxel = 1\nforce_n = 60.0\nduring_s = [1.5, 6.0]", "", true);
+    let r = run("odom", &robot, true, 2.8, 5.0, None);
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let t = &r.twists;
+    let moving: Vec<&Received> = t.iter().filter(|r| speed(r) > 0.01).collect();
+    assert!(!moving.is_empty(), "the base never moved");
+    let last_moving = moving.last().unwrap().t;
+    println!(
+        "last moving twist at {last_moving:.2} s (odometry ended at 2.8 s); decel {:.3}",
+        max_decel(t)
+    );
+    // Odometry times out after 0.2 s, the ramp takes at most 1.0/3.0 s.
+    assert!(last_moving < 2.8 + 0.2 + 0.34 + 0.3, "{last_moving}");
+    assert!(max_decel(t) <= 3.0 * 1.05);
+    assert!(t.iter().filter(|r| r.t > last_moving).all(|r| speed(r) == 0.0));
+    assert!(r
+        .drive_lines
+        .iter()
+        .any(|l| l["safety"]["state"] == "stopped" && l["safety"]["cause"] == "odometry_stale"));
+}
+
+#[test]
+fn sigterm_gives_a_clean_stop_with_zero_twists() {
+    let robot = robot_toml("taxel = 1\nforce_n = 60.0\nduring_s = [1.5, 8.0]", "", true);
+    let r = run("term", &robot, true, 100.0, 4.0, Some(3.0));
+    assert!(r.drive_status.success(), "{:?}: {}", r.drive_status, r.drive_stderr);
+    assert!(r.drive_stderr.contains("SIGTERM"), "{}", r.drive_stderr);
+    let t = &r.twists;
+    let peak = t.iter().map(speed).fold(0.0, f64::max);
+    assert!(peak > 0.1, "the base never moved: {peak}");
+    assert!(max_decel(t) <= 3.0 * 1.05, "{}", max_decel(t));
+    // After the last moving twist: zeros, for the configured 0.5 s (25 at
+    // 50 Hz; some may be lost, none is non-zero).
+    let last_moving = t.iter().rposition(|r| speed(r) > 0.0).unwrap();
+    let zeros = &t[last_moving + 1..];
+    println!("{} zero twists after the stop; peak {peak:.3} m/s", zeros.len());
+    assert!(zeros.len() >= 10, "{}", zeros.len());
+    assert!(zeros.iter().all(|r| r.v == [0.0; 3]));
+    assert!(r.drive_lines.iter().any(|l| l["safety"]["state"] == "shutting_down"));
+}
