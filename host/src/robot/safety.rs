@@ -185,6 +185,7 @@ pub struct Safety {
     tactile_since: Option<Instant>,
     odometry_since: Option<Instant>,
     arm_since: Option<Instant>,
+    arm_faulted: bool,
     rest_since: Option<Instant>,
     recoveries: u32,
     last_recovery: Option<Instant>,
@@ -208,6 +209,7 @@ impl Safety {
             tactile_since: None,
             odometry_since: None,
             arm_since: None,
+            arm_faulted: false,
             rest_since: None,
             recoveries: 0,
             last_recovery: None,
@@ -229,7 +231,15 @@ impl Safety {
         let settle = Duration::from_secs_f64(self.config.fresh_for_s);
         let tactile_ok = healthy_since(&mut self.tactile_since, i.tactile_fresh, i.now) >= settle;
         let odometry_ok = healthy_since(&mut self.odometry_since, i.odometry_fresh, i.now) >= settle;
-        let arm_ok = healthy_since(&mut self.arm_since, i.arm == ArmHealth::Ok, i.now) >= settle;
+        // The arm must settle after a fault, not at the start.
+        if i.arm != ArmHealth::Ok {
+            self.arm_faulted = true;
+        }
+        let arm_settled = healthy_since(&mut self.arm_since, i.arm == ArmHealth::Ok, i.now) >= settle;
+        if arm_settled {
+            self.arm_faulted = false;
+        }
+        let arm_ok = i.arm == ArmHealth::Ok && !self.arm_faulted;
         let mut recover_arm = false;
         let state = if matches!(self.state, SafetyState::Done) {
             SafetyState::Done
