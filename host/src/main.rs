@@ -62,7 +62,7 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
         } => replay::replay(&file, config.as_deref(), controller, json),
         Cmd::Devices { json } => devices::devices(json),
         Cmd::Flash { port, file } => flash::flash(port.as_deref(), file),
-        Cmd::Monitor { session } => monitor::monitor(session, stop).await,
+        Cmd::Monitor { session, robot, enable } => monitor::monitor(session, robot, enable, stop).await,
         Cmd::Info { port, json } => info::info(port, json).await,
         Cmd::Rebaseline { port } => rebaseline::rebaseline(port).await,
         Cmd::Sim {

@@ -166,7 +166,7 @@ fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, s
     let ns = Namespace::create(tag);
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("mocas.toml");
-    let domain = 60 + (std::process::id() % 100) as u16 + tag.len() as u16;
+    let domain = 60 + (std::process::id() % 100) as u16 + tag.bytes().map(u16::from).sum::<u16>() % 64;
     std::fs::write(
         &config,
         format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\n"),

@@ -164,6 +164,13 @@ pub enum Cmd {
     Monitor {
         #[command(flatten)]
         session: Session,
+        /// Drive this robot (robot.toml, as `mocas drive`) and show its
+        /// state and the safety state too.
+        #[arg(long)]
+        robot: Option<PathBuf>,
+        /// With --robot: start enabled (else in hold).
+        #[arg(long, requires = "robot")]
+        enable: bool,
     },
     /// Flash the firmware: reset the board into its bootloader and run
     /// avrdude.

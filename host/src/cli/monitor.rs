@@ -7,17 +7,39 @@ use anyhow::{anyhow, Result};
 use mocas_host::bridge::Bridge;
 use mocas_host::output::monitor;
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
+use ratatui::layout::{Constraint, Direction, Layout as Split};
+use ratatui::widgets::{Block, Borders, Paragraph};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Draws until q, Esc, Ctrl-C (keys: the terminal is in raw mode),
-/// `--duration` or a stop by signal.
-pub async fn monitor(session: Session, stop: Stop) -> Result<()> {
+/// `--duration` or a stop by signal. With `robot`, drives it as `mocas
+/// drive` does and shows the robot's state and the safety state below the
+/// cover.
+pub async fn monitor(session: Session, robot: Option<PathBuf>, enable: bool, stop: Stop) -> Result<()> {
     let (config, port, duration) = setup(session)?;
-    let (spec, _board) = open_target(port)?;
-    let law = make_controller(ControllerKind::Impedance, &config);
-    let bridge = Bridge::start_recording(&config, spec, law, None);
+    let mut _board = None;
+    let (drive, own) = match &robot {
+        Some(path) => {
+            let robot = super::drive::load_robot(path)?;
+            (Some(super::drive::Drive::start(&config, &robot, port, enable)?), None)
+        }
+        None => {
+            let (spec, board) = open_target(port)?;
+            _board = board;
+            let law = make_controller(ControllerKind::Impedance, &config);
+            (None, Some(Bridge::start_recording(&config, spec, law, None)))
+        }
+    };
+    let bridge = match (&drive, &own) {
+        (Some(d), _) => d.bridge(),
+        (None, Some(b)) => b,
+        (None, None) => unreachable!("one of the two is started"),
+    };
     let tactile = bridge.tactile.clone();
     let control = bridge.control.clone();
+    let failed = bridge.failed();
+    let mut reports = drive.as_ref().map(|d| d.reports.clone());
     let layout = config.geometry.clone();
     // Set when a task of the bridge fails: the view closes and the command
     // fails with the cause.
@@ -29,7 +51,23 @@ pub async fn monitor(session: Session, stop: Stop) -> Result<()> {
         let result = loop {
             let state = tactile.borrow().clone();
             let out = control.borrow().clone();
-            if let Err(e) = terminal.draw(|f| monitor::draw(f, &layout, &state, &out)) {
+            let report = reports.as_mut().and_then(|r| r.read());
+            let drawn = terminal.draw(|f| match &report {
+                None => monitor::draw(f, &layout, &state, &out),
+                Some(r) => {
+                    let rows = Split::default()
+                        .direction(Direction::Vertical)
+                        .constraints([Constraint::Min(12), Constraint::Length(8)])
+                        .split(f.area());
+                    monitor::draw_in(f, rows[0], &layout, &state, &out);
+                    let text = super::drive::text_view(r);
+                    f.render_widget(
+                        Paragraph::new(text).block(Block::default().borders(Borders::ALL).title(" robot ")),
+                        rows[1],
+                    );
+                }
+            });
+            if let Err(e) = drawn {
                 break Err(anyhow!("cannot draw: {e}"));
             }
             if stop.is_requested()
@@ -57,7 +95,6 @@ pub async fn monitor(session: Session, stop: Stop) -> Result<()> {
         ratatui::restore();
         result
     });
-    let failed = bridge.failed();
     tokio::pin!(ui);
     let result = tokio::select! {
         r = &mut ui => r.map_err(|e| anyhow!("the terminal view failed: {e}"))?,
@@ -67,6 +104,11 @@ pub async fn monitor(session: Session, stop: Stop) -> Result<()> {
             Err(anyhow::Error::new(failure))
         }
     };
-    bridge.shutdown().await;
+    if let Some(d) = drive {
+        d.stop().await?;
+    }
+    if let Some(b) = own {
+        b.shutdown().await;
+    }
     result
 }

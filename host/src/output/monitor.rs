@@ -34,7 +34,11 @@ pub fn force_colour(force_n: f64) -> Color {
 
 /// Draws one frame of the view.
 pub fn draw(frame: &mut Frame<'_>, layout: &Layout, state: &TactileState, control: &ControlOutput) {
-    let area = frame.area();
+    draw_in(frame, frame.area(), layout, state, control);
+}
+
+/// The same view in `area`.
+pub fn draw_in(frame: &mut Frame<'_>, area: Rect, layout: &Layout, state: &TactileState, control: &ControlOutput) {
     let cols = Split::default()
         .direction(Direction::Horizontal)
         .constraints([Constraint::Min(40), Constraint::Length(38)])

@@ -5,7 +5,7 @@
 //!
 //! The arm and the base are separate hardware (on MOCA the arm speaks FCI,
 //! the base ROS 2), so they have separate interfaces, joined into one robot
-//! by [`control::RobotLoop`]:
+//! by [`driver::RobotLoop`]:
 //!
 //! - an arm is either its own clock ([`ClockedArm`], e.g. FCI: it calls a
 //!   closure every 1 ms with its measured state and wants torques back) or
