@@ -335,3 +335,96 @@ pub fn run(arm: &mut dyn ClockedArm, robot_loop: &mut RobotLoop, period: Duratio
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::whole_body::Gains;
+    use crate::model::whole_body::Mount;
+    use crate::robot::control::LawKind;
+    use crate::robot::sim::{SimArm, SimBase};
+    use crate::robot::PolledArm;
+    use crate::tactile::TAXELS;
+
+    fn push(now: Instant, fy: f64) -> TactileInput {
+        TactileInput {
+            usable: true,
+            invalid: false,
+            taken: Some(now),
+            sequence: 1,
+            device_time_us: 0,
+            wrench: [0.0, fy, 0.0],
+            forces_n: [0.0; TAXELS],
+        }
+    }
+
+    #[test]
+    fn holds_until_enabled_follows_the_push_and_ramps_down_on_stale_data() {
+        let (mut tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        let settings = LoopSettings {
+            staleness: Duration::from_millis(20),
+            safety: SafetyConfig::default(),
+            limits: BaseLimits::default(),
+        };
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
+        let (mut l, mut reports) = RobotLoop::new(
+            controller,
+            Box::new(SimBase::default()),
+            reader,
+            controls.clone(),
+            settings,
+        );
+        let mut arm = SimArm::ready();
+        let t0 = Instant::now();
+        let dt = 0.001;
+        let mut step = |l: &mut RobotLoop, k: u64, fresh: bool| {
+            let now = t0 + Duration::from_millis(k);
+            if fresh {
+                tactile.write(&push(now, -40.0));
+            }
+            let a = arm.read(now);
+            let (cmd, d) = l.cycle_at(Some(&a), ArmHealth::Ok, now, dt);
+            arm.write(&cmd.arm_torque, dt);
+            (cmd, d)
+        };
+        // Pushed but not enabled: hold, zero twist.
+        for k in 0..1000 {
+            let (cmd, d) = step(&mut l, k, true);
+            assert_eq!(d.state, SafetyState::Hold);
+            assert_eq!(cmd.base_twist, [0.0; 3]);
+        }
+        // Enabled: the base yields (−y), within the limits.
+        controls.enabled.store(true, Ordering::Release);
+        let mut v = [0.0; 3];
+        for k in 1000..2000 {
+            let (cmd, d) = step(&mut l, k, true);
+            assert_eq!(d.state, SafetyState::Active);
+            v = cmd.base_twist;
+        }
+        assert!(v[1] < -0.3 && v[1] >= -1.0, "{v:?}");
+        // Stale from 2000 ms (last sample at 1999): after 20 ms the ramp,
+        // at 3 m/s² and no faster, down to zero; then zero.
+        let mut last = v;
+        let mut stopped_at = None;
+        for k in 2000..2600 {
+            let (cmd, d) = step(&mut l, k, false);
+            let dv = (cmd.base_twist[1] - last[1]).abs() / dt;
+            assert!(dv <= 3.0 + 1e-9, "{dv} at {k}");
+            if k > 2020 {
+                assert_eq!(d.state, SafetyState::Stopped(crate::robot::safety::Cause::TactileStale));
+            }
+            if cmd.base_twist == [0.0; 3] && stopped_at.is_none() {
+                stopped_at = Some(k);
+            }
+            last = cmd.base_twist;
+        }
+        let stopped_at = stopped_at.expect("the base stopped");
+        let expected = 2019 + (-v[1] / 3.0 * 1000.0).ceil() as u64;
+        assert!(stopped_at.abs_diff(expected) <= 2, "{stopped_at} vs {expected}");
+        let r = reports.read().unwrap();
+        assert_eq!(r.twist, [0.0; 3]);
+        assert!(!r.tactile_fresh);
+        assert_eq!(r.cycles, 2600);
+    }
+}
