@@ -277,7 +277,9 @@ impl RobotConfig {
         k.range("safety.fresh_for_s", s.fresh_for_s, 0.0, 60.0, "s")?;
         k.range("safety.odometry_timeout_s", s.odometry_timeout_s, 0.005, 10.0, "s")?;
         k.range("safety.recovery_interval_s", s.recovery_interval_s, 0.0, 3600.0, "s")?;
+        // Both inside the signal handler's 5 s grace (cli/stop.rs).
         k.range("safety.shutdown_zero_s", s.shutdown_zero_s, 0.0, 4.0, "s")?;
+        k.range("safety.shutdown_max_s", s.shutdown_max_s, s.shutdown_zero_s, 4.0, "s")?;
         if s.max_recoveries > 1000 {
             return Err(k.fail(
                 "safety.max_recoveries",

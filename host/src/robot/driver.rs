@@ -130,6 +130,10 @@ impl Words for RobotReport {
     }
 }
 
+/// Odometry below this (m/s, rad/s on every axis) counts as standing
+/// still.
+pub const ODOMETRY_REST: f64 = 0.01;
+
 /// Loop settings.
 #[derive(Clone, Debug)]
 pub struct LoopSettings {
@@ -224,6 +228,7 @@ impl RobotLoop {
             odometry_fresh,
             arm: arm_health,
             base_at_rest: self.shaper.at_rest(),
+            odometry_at_rest: !odometry_fresh || base.velocity.iter().all(|v| v.abs() < ODOMETRY_REST),
         });
         let wrench = match (decision.use_tactile, tactile) {
             (true, Some(t)) => t.wrench,
@@ -426,5 +431,125 @@ mod tests {
         assert_eq!(r.twist, [0.0; 3]);
         assert!(!r.tactile_fresh);
         assert_eq!(r.cycles, 2600);
+    }
+
+    /// An arm that trips a reflex after `trip_after` cycles, once.
+    struct Tripping {
+        trip_after: u32,
+        tripped: bool,
+        recoveries: u32,
+        cycles: u32,
+    }
+
+    impl ClockedArm for Tripping {
+        fn name(&self) -> &str {
+            "tripping arm"
+        }
+
+        fn control(&mut self, cycle: &mut dyn ArmCycle) -> Result<(), crate::robot::ArmFault> {
+            let q = crate::model::panda::Q_READY;
+            loop {
+                let reply = cycle.cycle(&ArmState::at_rest(q, Instant::now()), 0.001);
+                self.cycles += 1;
+                if reply.finished {
+                    return Ok(());
+                }
+                if !self.tripped && self.cycles >= self.trip_after {
+                    self.tripped = true;
+                    return Err(crate::robot::ArmFault {
+                        kind: ArmFaultKind::Reflex,
+                        message: "cartesian_reflex".into(),
+                    });
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+
+        fn recover(&mut self) -> Result<(), crate::robot::ArmFault> {
+            self.recoveries += 1;
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn an_arm_reflex_stops_the_base_is_recovered_and_a_shutdown_releases_the_arm() {
+        let (mut tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        controls.enabled.store(true, Ordering::Release);
+        let settings = LoopSettings {
+            staleness: Duration::from_secs(3600),
+            safety: SafetyConfig {
+                fresh_for_s: 0.05,
+                ..SafetyConfig::default()
+            },
+            limits: BaseLimits::default(),
+        };
+        tactile.write(&push(Instant::now(), -40.0));
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
+        let (mut l, mut reports) = RobotLoop::new(
+            controller,
+            Box::new(SimBase::default()),
+            reader,
+            controls.clone(),
+            settings,
+        );
+        let mut arm = Tripping {
+            trip_after: 300,
+            tripped: false,
+            recoveries: 0,
+            cycles: 0,
+        };
+        let stopper = {
+            let controls = controls.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(900));
+                controls.shutdown.store(true, Ordering::Release);
+            })
+        };
+        let observer = {
+            let mut reports = reports.clone();
+            let controls = controls.clone();
+            std::thread::spawn(move || {
+                let mut seen = Vec::new();
+                let until = Instant::now() + Duration::from_secs(4);
+                while Instant::now() < until {
+                    if let Some(r) = reports.read() {
+                        if seen.last() != Some(&r.safety) {
+                            seen.push(r.safety);
+                        }
+                        if r.safety == SafetyState::Done {
+                            break;
+                        }
+                    }
+                    let _ = controls.arm();
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+                seen
+            })
+        };
+        let started = Instant::now();
+        let result = run(&mut arm, &mut l, Duration::from_millis(1));
+        stopper.join().unwrap();
+        let seen = observer.join().unwrap();
+        use crate::robot::safety::Cause;
+        // Active, stopped by the reflex, active again after the recovery,
+        // then the shutdown.
+        let pos = |s: SafetyState| seen.iter().position(|x| *x == s);
+        let fault = pos(SafetyState::Stopped(Cause::ArmFault)).expect("never stopped for the reflex");
+        assert!(pos(SafetyState::Active).is_some_and(|a| a < fault), "{seen:?}");
+        assert!(
+            seen[fault..].contains(&SafetyState::Active),
+            "not active again: {seen:?}"
+        );
+        assert!(seen.contains(&SafetyState::ShuttingDown), "{seen:?}");
+        assert_eq!(result, Ok(()));
+        assert_eq!(arm.recoveries, 1);
+        assert!(arm.tripped);
+        // It finished on the shutdown: at rest, the loop done.
+        let r = reports.read().unwrap();
+        assert_eq!(r.safety, SafetyState::Done);
+        assert_eq!(r.twist, [0.0; 3]);
+        assert_eq!(r.recoveries, 1);
+        assert!(started.elapsed() < Duration::from_secs(5));
     }
 }

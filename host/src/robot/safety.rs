@@ -39,9 +39,14 @@ pub struct SafetyConfig {
     pub max_recoveries: u32,
     /// And at least this long (s) apart.
     pub recovery_interval_s: f64,
-    /// On a signal: zero twists for this long (s) after the base is at
-    /// rest, then exit.
+    /// On a signal: zero twists for at least this long (s) after the
+    /// commanded twist is zero, and until the odometry shows the base
+    /// standing still, then exit.
     pub shutdown_zero_s: f64,
+    /// But exit at the latest this long (s) after the commanded twist is
+    /// zero, even if the odometry still shows motion (the driver's own
+    /// `cmd_vel_timeout` is 2 s: rbsummit_steel_ros2_control.yaml).
+    pub shutdown_max_s: f64,
 }
 
 impl Default for SafetyConfig {
@@ -52,6 +57,7 @@ impl Default for SafetyConfig {
             max_recoveries: 3,
             recovery_interval_s: 5.0,
             shutdown_zero_s: 0.5,
+            shutdown_max_s: 2.0,
         }
     }
 }
@@ -159,6 +165,9 @@ pub struct Inputs {
     pub arm: ArmHealth,
     /// The base's last twist is zero.
     pub base_at_rest: bool,
+    /// The base's odometry says it stands still (or there is no fresh
+    /// odometry to say otherwise): the driver has the zero twist.
+    pub odometry_at_rest: bool,
 }
 
 /// What the machine decides.
@@ -246,7 +255,9 @@ impl Safety {
         } else if i.shutdown || matches!(self.state, SafetyState::ShuttingDown) {
             if i.base_at_rest {
                 let rest = healthy_since(&mut self.rest_since, true, i.now);
-                if rest >= Duration::from_secs_f64(self.config.shutdown_zero_s) {
+                let zero_long_enough = rest >= Duration::from_secs_f64(self.config.shutdown_zero_s);
+                let waited_enough = rest >= Duration::from_secs_f64(self.config.shutdown_max_s);
+                if (zero_long_enough && i.odometry_at_rest) || waited_enough {
                     SafetyState::Done
                 } else {
                     SafetyState::ShuttingDown
@@ -311,6 +322,7 @@ mod tests {
             odometry_fresh: true,
             arm: ArmHealth::Ok,
             base_at_rest: true,
+            odometry_at_rest: true,
         }
     }
 
@@ -449,6 +461,34 @@ mod tests {
         assert!(d.finished);
         i.now = ms(t0, 1600);
         assert!(s.update(&i).finished);
+    }
+
+    #[test]
+    fn a_shutdown_waits_for_the_odometry_to_show_the_stop_but_not_forever() {
+        let t0 = Instant::now();
+        let mut s = Safety::new(SafetyConfig::default());
+        let mut i = inputs(t0);
+        i.shutdown = true;
+        i.odometry_at_rest = false;
+        // Commanded zero from 0 ms, the base still rolling by odometry.
+        assert_eq!(s.update(&i).state, SafetyState::ShuttingDown);
+        i.now = ms(t0, 1000);
+        assert_eq!(s.update(&i).state, SafetyState::ShuttingDown);
+        i.now = ms(t0, 1999);
+        assert_eq!(s.update(&i).state, SafetyState::ShuttingDown);
+        // At 2 s (shutdown_max_s) it gives up waiting.
+        i.now = ms(t0, 2000);
+        assert_eq!(s.update(&i).state, SafetyState::Done);
+        // With the odometry at rest, 0.5 s of zeros is enough.
+        let mut s = Safety::new(SafetyConfig::default());
+        i.odometry_at_rest = false;
+        i.now = t0;
+        s.update(&i);
+        i.now = ms(t0, 600);
+        assert_eq!(s.update(&i).state, SafetyState::ShuttingDown);
+        i.odometry_at_rest = true;
+        i.now = ms(t0, 700);
+        assert_eq!(s.update(&i).state, SafetyState::Done);
     }
 
     #[test]
