@@ -6,7 +6,7 @@
 #![cfg(feature = "ros2")]
 
 use mocas_host::output::ros2::Time;
-use mocas_host::robot::ros2::{base_qos, name, Odometry, Twist, TwistStamped};
+use mocas_host::robot::ros2::{base_qos, name, Odometry, SetBoolRequest, SetBoolResponse, Twist, TwistStamped};
 use ros2_client::MessageTypeName;
 use std::io::Write;
 use std::path::Path;
@@ -66,7 +66,8 @@ fn seconds(t: &Time) -> f64 {
 }
 
 /// The double itself: runs only when the test re-runs this binary with
-/// MOCAS_BASE_DOUBLE set (`config;stamped;duration_s;odometry_for_s;out`).
+/// MOCAS_BASE_DOUBLE set (`config;stamped;duration_s;odometry_for_s;out;enable_at_s`,
+/// the last negative for never: then it calls the drive's enable service).
 #[test]
 fn base_double_process() {
     let Ok(spec) = std::env::var("MOCAS_BASE_DOUBLE") else {
@@ -78,6 +79,7 @@ fn base_double_process() {
     let duration: f64 = parts[2].parse().unwrap();
     let odometry_for: f64 = parts[3].parse().unwrap();
     let out = parts[4].to_string();
+    let enable_at: f64 = parts[5].parse().unwrap();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -105,6 +107,30 @@ fn base_double_process() {
         let odom = node.create_publisher::<Odometry>(&odom_topic, None).unwrap();
         let plain = (!stamped).then(|| node.create_subscription::<Twist>(&twist_topic, None).unwrap());
         let timed = stamped.then(|| node.create_subscription::<TwistStamped>(&twist_topic, None).unwrap());
+        let client = node
+            .create_client::<SetBoolRequest, SetBoolResponse>(
+                ros2_client::ServiceMapping::Enhanced,
+                &name("enable", "/mocas").unwrap(),
+                &ros2_client::ServiceTypeName::new("std_srvs", "SetBool"),
+                ros2_client::QosProfile::publisher_default(),
+                ros2_client::QosProfile::publisher_default(),
+            )
+            .unwrap();
+        let enable_call = async {
+            if enable_at < 0.0 {
+                return std::future::pending().await;
+            }
+            tokio::time::sleep(Duration::from_secs_f64(enable_at)).await;
+            let t = Instant::now();
+            let r = tokio::time::timeout(
+                Duration::from_secs(2),
+                client.async_call_service(SetBoolRequest { data: true }),
+            )
+            .await;
+            (t, r.ok().and_then(|r| r.ok()))
+        };
+        tokio::pin!(enable_call);
+        let mut enabled: Option<serde_json::Value> = None;
         let started = Instant::now();
         let mut pose = [0.0f64; 3];
         let mut v = [0.0f64; 3];
@@ -127,6 +153,13 @@ fn base_double_process() {
                         let _ = odom.publish(Odometry::from_planar(pose, v, stamp));
                     }
                 }
+                (t, response) = &mut enable_call, if enabled.is_none() => {
+                    enabled = Some(serde_json::json!({
+                        "called_at": (t - started).as_secs_f64(),
+                        "success": response.as_ref().map(|r| r.success),
+                        "message": response.as_ref().map(|r| r.message.clone()),
+                    }));
+                }
                 m = async { plain.as_ref().unwrap().async_take().await }, if plain.is_some() => {
                     if let Ok((t, _)) = m {
                         v = [t.linear.x, t.linear.y, t.angular.z];
@@ -145,6 +178,9 @@ fn base_double_process() {
                 }
             }
         }
+        if let Some(e) = &enabled {
+            std::fs::write(format!("{out}.enable"), e.to_string()).unwrap();
+        }
         let mut f = std::fs::File::create(&out).unwrap();
         for r in &received {
             writeln!(f, "{}", serde_json::to_string(r).unwrap()).unwrap();
@@ -154,6 +190,7 @@ fn base_double_process() {
 
 struct Run {
     twists: Vec<Received>,
+    enable: Option<serde_json::Value>,
     drive_lines: Vec<serde_json::Value>,
     drive_status: std::process::ExitStatus,
     drive_stderr: String,
@@ -163,6 +200,20 @@ struct Run {
 /// robot.toml text; `sigterm_at` sends SIGTERM to the drive then (s after
 /// its start) instead of letting `--duration` end it.
 fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, sigterm_at: Option<f64>) -> Run {
+    run_with(tag, robot, stamped, odometry_for, drive_s, sigterm_at, None)
+}
+
+/// The same; with `enable_at`, the drive starts in hold and the double
+/// enables it through the service then (s of its clock).
+fn run_with(
+    tag: &str,
+    robot: &str,
+    stamped: bool,
+    odometry_for: f64,
+    drive_s: f64,
+    sigterm_at: Option<f64>,
+    enable_at: Option<f64>,
+) -> Run {
     let ns = Namespace::create(tag);
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("mocas.toml");
@@ -183,23 +234,21 @@ fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, s
         .env(
             "MOCAS_BASE_DOUBLE",
             format!(
-                "{};{};{double_s};{odometry_for};{}",
+                "{};{};{double_s};{odometry_for};{};{}",
                 config.display(),
                 if stamped { "stamped" } else { "plain" },
-                out.display()
+                out.display(),
+                enable_at.unwrap_or(-1.0)
             ),
         )
         .stdout(Stdio::null())
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(300));
-    let mut args = vec![
-        "drive".to_string(),
-        "--enable".into(),
-        "--json".into(),
-        "--rate".into(),
-        "50".into(),
-    ];
+    let mut args = vec!["drive".to_string(), "--json".into(), "--rate".into(), "50".into()];
+    if enable_at.is_none() {
+        args.push("--enable".into());
+    }
     if sigterm_at.is_none() {
         args.extend(["--duration".into(), format!("{drive_s}")]);
     }
@@ -265,8 +314,12 @@ fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, s
         .lines()
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect();
+    let enable = std::fs::read_to_string(format!("{}.enable", out.display()))
+        .ok()
+        .map(|t| serde_json::from_str(&t).unwrap());
     Run {
         twists,
+        enable,
         drive_lines,
         drive_status: output.status,
         drive_stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
@@ -423,4 +476,31 @@ fn sigterm_gives_a_clean_stop_with_zero_twists() {
     assert!(zeros.len() >= 10, "{}", zeros.len());
     assert!(zeros.iter().all(|r| r.v == [0.0; 3]));
     assert!(r.drive_lines.iter().any(|l| l["safety"]["state"] == "shutting_down"));
+}
+
+#[test]
+fn hold_until_the_enable_service_is_called() {
+    // Pushed from 1.5 s; the double calls /mocas/enable at 2.5 s.
+    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 6.0]", "", false);
+    let r = run_with("enable", &robot, false, 100.0, 4.5, None, Some(2.5));
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let e = r.enable.expect("the double did not call the service");
+    println!("{e}");
+    assert_eq!(e["success"], true, "{e}");
+    let called = e["called_at"].as_f64().unwrap();
+    let t = &r.twists;
+    // Nothing moves before the call, although the cover is pushed.
+    let before: Vec<&Received> = t.iter().filter(|r| r.t < called && r.v != [0.0; 3]).collect();
+    assert!(before.is_empty(), "moved before the enable: {before:?}");
+    let first = t.iter().find(|r| speed(r) > 0.01).map(|r| r.t).expect("never moved");
+    println!("enabled at {called:.2} s, moving from {first:.2} s");
+    assert!(first > called && first < called + 1.5, "{first}");
+    let states: Vec<&str> = r
+        .drive_lines
+        .iter()
+        .filter_map(|l| l["safety"]["state"].as_str())
+        .collect();
+    let hold = states.iter().position(|s| *s == "hold").expect("never in hold");
+    let active = states.iter().position(|s| *s == "active").expect("never active");
+    assert!(hold < active);
 }
