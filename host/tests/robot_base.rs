@@ -504,3 +504,52 @@ fn hold_until_the_enable_service_is_called() {
     let active = states.iter().position(|s| *s == "active").expect("never active");
     assert!(hold < active);
 }
+
+/// On a real MOCA: `MOCAS_BASE_NS` is the driver's namespace (e.g.
+/// `/robot`), `MOCAS_ROS2_CONFIG` a mocas configuration whose `[ros2]`
+/// names the interface and domain of the robot's network. The drive stays
+/// in hold (never enabled): the base must report fresh odometry and get
+/// only zero twists; the run ends with a clean stop.
+#[test]
+#[ignore = "needs a SUMMIT-XL STEEL driver: set MOCAS_BASE_NS and MOCAS_ROS2_CONFIG and pass --ignored"]
+fn real_base_in_hold() {
+    let ns = std::env::var("MOCAS_BASE_NS").expect("MOCAS_BASE_NS");
+    let config = std::env::var("MOCAS_ROS2_CONFIG").expect("MOCAS_ROS2_CONFIG");
+    let ns = ns.trim_end_matches('/');
+    let dir = tempfile::tempdir().unwrap();
+    let robot = dir.path().join("robot.toml");
+    std::fs::write(
+        &robot,
+        format!(
+            "[base]\ntwist_topic = \"{ns}/robotnik_base_control/cmd_vel_unstamped\"\n\
+             odometry_topic = \"{ns}/robotnik_base_control/odom\"\n"
+        ),
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_mocas"))
+        .args([
+            "drive",
+            "--json",
+            "--rate",
+            "10",
+            "--duration",
+            "4",
+            "--config",
+            &config,
+            "--robot",
+        ])
+        .arg(&robot)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert!(
+        lines.iter().any(|l| l["odometry_fresh"] == true),
+        "no odometry from the driver"
+    );
+    assert!(lines.iter().any(|l| l["safety"]["state"] == "hold"));
+    assert!(lines.iter().all(|l| l["twist"] == serde_json::json!([0.0, 0.0, 0.0])));
+}

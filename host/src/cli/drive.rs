@@ -43,6 +43,9 @@ pub struct DriveArgs {
     /// Output lines per second (0.01 to 1000).
     #[arg(long, default_value = "10", value_parser = super::run::lines_per_second, allow_negative_numbers = true)]
     rate: f64,
+    /// Also publish the cover's topics (`[ros2]`, as `mocas run --ros2`).
+    #[arg(long)]
+    ros2: bool,
 }
 
 /// A running robot loop and what feeds it.
@@ -288,10 +291,12 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
         enable,
         json,
         rate,
+        ros2,
     } = args;
     let (config, port, duration) = setup(session)?;
     let robot_config = load_robot(&robot)?;
     let mut drive = Drive::start(&config, &robot_config, port, enable)?;
+    super::ros2::start(ros2, &config, &mut drive.bridge)?;
     let failed = drive.bridge().failed();
     tokio::pin!(failed);
     let started = Instant::now();
