@@ -67,13 +67,14 @@ impl RobotController {
         let twist = self.shaper.next(&wanted, dt);
         self.arm.write(&command.arm_torque, dt);
         self.base.write(&twist, now, dt);
-        if let Some(body) = WholeBodyController::body_state(&RobotState {
-            arm: Some(self.arm.read(now)),
-            base: self.base.read(now),
-            stamp: now,
-        }) {
-            self.state = body;
-        }
+        let (q, qd) = self.arm.joints();
+        let (pose, velocity) = self.base.pose_and_velocity();
+        self.state = BodyState {
+            base: pose,
+            base_velocity: velocity,
+            arm: q,
+            arm_velocity: qd,
+        };
         ControlOutput {
             base_velocity: twist,
             arm_torque: Some(command.arm_torque),

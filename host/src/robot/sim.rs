@@ -45,8 +45,15 @@ impl SimArm {
 
 impl PolledArm for SimArm {
     fn read(&mut self, now: Instant) -> ArmState {
-        let jacobian = crate::model::kinematics::Kinematics::new(&self.q).jacobian();
-        let tau_ext = jacobian.transpose() * self.tcp_wrench;
+        // No wrench, no external torque: skip the kinematics.
+        let tau_ext = if self.tcp_wrench == Vector6::zeros() {
+            ArmVector::zeros()
+        } else {
+            crate::model::kinematics::Kinematics::new(&self.q)
+                .jacobian()
+                .transpose()
+                * self.tcp_wrench
+        };
         let mut s = ArmState::at_rest(self.q.into(), now);
         s.dq = self.qd.into();
         s.tau_measured = (self.last_torque + tau_ext).into();
@@ -76,6 +83,13 @@ impl SimBase {
             pose: Vector3::from(pose),
             ..SimBase::default()
         }
+    }
+}
+
+impl SimBase {
+    /// Pose (x, y, yaw) and world-frame velocity.
+    pub fn pose_and_velocity(&self) -> (Vector3<f64>, Vector3<f64>) {
+        (self.pose, self.velocity_world)
     }
 }
 
