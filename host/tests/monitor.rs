@@ -119,3 +119,46 @@ fn runs_in_a_real_terminal_under_tmux() {
         "{screen}"
     );
 }
+
+/// `monitor --robot`: the robot panel with the safety state under the
+/// cover. No base answers here (loopback, its own DDS domain), so the
+/// state is hold (not enabled) with stale odometry.
+#[cfg(feature = "ros2")]
+#[test]
+fn shows_the_robot_and_the_safety_state_under_tmux() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("mocas.toml");
+    std::fs::write(&config, "[ros2]\ndomain_id = 203\nnetworks = [\"127.0.0.1\"]\n").unwrap();
+    let robot = dir.path().join("robot.toml");
+    std::fs::write(&robot, "").unwrap();
+    let tmux = |args: &[&str]| {
+        Command::new("tmux")
+            .args(args)
+            .output()
+            .expect("tmux must be installed (Debian: tmux)")
+    };
+    let session = format!("mocas-monitor-robot-{}", std::process::id());
+    let command = format!(
+        "{} monitor --duration 6 --config {} --robot {} 2>/dev/null",
+        env!("CARGO_BIN_EXE_mocas"),
+        config.display(),
+        robot.display()
+    );
+    let out = tmux(&["new-session", "-d", "-s", &session, "-x", "120", "-y", "44", &command]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut screen = String::new();
+    while Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(500));
+        screen = String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", &session]).stdout).into_owned();
+        if screen.contains("hold (not enabled)") && screen.contains("arm q") {
+            break;
+        }
+    }
+    let _ = tmux(&["kill-session", "-t", &session]);
+    assert!(screen.contains("MOCA-S cover"), "{screen}");
+    assert!(screen.contains(" robot "), "{screen}");
+    assert!(screen.contains("safety    hold (not enabled)"), "{screen}");
+    assert!(screen.contains("STALE"), "odometry should be stale: {screen}");
+    assert!(screen.contains("arm q"), "{screen}");
+}
