@@ -51,6 +51,7 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
     use cli::*;
     match command {
         Cmd::Run(args) => run::run(args, stop).await,
+        Cmd::Drive(args) => drive::drive(args, stop).await,
         Cmd::Ros2Listen { config, duration } => ros2::listen(config.as_deref(), duration).await,
         Cmd::Record(args) => record::record(args, stop).await,
         Cmd::Replay {
@@ -61,7 +62,7 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
         } => replay::replay(&file, config.as_deref(), controller, json),
         Cmd::Devices { json } => devices::devices(json),
         Cmd::Flash { port, file } => flash::flash(port.as_deref(), file),
-        Cmd::Monitor { session } => monitor::monitor(session, stop).await,
+        Cmd::Monitor { session, robot, enable } => monitor::monitor(session, robot, enable, stop).await,
         Cmd::Info { port, json } => info::info(port, json).await,
         Cmd::Rebaseline { port } => rebaseline::rebaseline(port).await,
         Cmd::Sim {
