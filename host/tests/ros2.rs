@@ -6,6 +6,11 @@
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+/// The tests here run one at a time: each starts a publisher and a
+/// listener, and the load test must not share the machine with another
+/// test's processes.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 struct Namespace(String);
 
 impl Namespace {
@@ -46,6 +51,7 @@ impl Drop for Namespace {
 
 #[test]
 fn topics_reach_a_second_process() {
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let ns = Namespace::create("topics");
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ros2.toml");
@@ -91,6 +97,7 @@ fn topics_reach_a_second_process() {
 
 #[test]
 fn every_sample_reaches_a_subscriber_with_both_cores_busy() {
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let ns = Namespace::create("load");
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ros2.toml");
