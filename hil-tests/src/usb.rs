@@ -56,9 +56,7 @@ pub(crate) const RXOUTI: u8 = 1 << 2;
 pub(crate) const RXSTPI: u8 = 1 << 3;
 
 /// The Touch Board's sketch IDs.
-pub const VID: u16 = 0x2A6E;
-/// See [`VID`].
-pub const PID: u16 = 0x8003;
+pub use mocas_protocol::link::{USB_PID_FIRMWARE as PID, USB_VID as VID};
 
 /// What can go wrong on the simulated bus.
 #[derive(Clone, Debug, PartialEq, Eq)]

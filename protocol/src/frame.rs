@@ -8,44 +8,12 @@
 //! a frame (line noise, a half-sent frame after a reset) ends as its own bad
 //! frame instead of corrupting the good one behind it.
 
-use crate::compact::FrameWriter;
-use crate::message::{Command, DeviceMessage, Sample};
+use crate::crc::{crc16, CRC_LEN};
+use crate::message::{Command, DeviceMessage};
+use crate::stuff::stuff_in_place;
 use crate::Error;
 use postcard::experimental::max_size::MaxSize;
 use serde::{de::DeserializeOwned, Serialize};
-
-/// CRC-16/IBM-3740 (also called CRC-16/CCITT-FALSE): poly 0x1021, init
-/// 0xFFFF, no reflection, no final XOR; check value 0x29B1.
-pub const CRC_INIT: u16 = 0xFFFF;
-
-/// Adds one byte to a running CRC-16/IBM-3740, without a table.
-///
-/// For the MSB-first polynomial x¹⁶ + x¹² + x⁵ + 1 the eight bit steps of
-/// one byte fold into shifts and XORs: with `x` the byte XOR the CRC's high
-/// byte, and `x ^= x >> 4` (the feedback the low nibble picks up from the
-/// high one), the new CRC is `crc << 8 ^ x << 12 ^ x << 5 ^ x` — the three
-/// terms are the polynomial's three lower powers. Split into the two bytes
-/// every term is an 8-bit shift: the new high byte is `lo ^ x << 4 ^ x >> 3`
-/// (the old low byte moved up, `x << 12` and the top of `x << 5`), the new
-/// low byte `x << 5 ^ x`. On the AVR that is a few single-register
-/// instructions a byte, where the 16-bit shifts were loops, and it spares a
-/// 512-byte table in flash; the test below checks it against the bit-by-bit
-/// definition.
-#[inline]
-pub fn crc16_update(crc: u16, byte: u8) -> u16 {
-    let [hi, lo] = crc.to_be_bytes();
-    let mut x = hi ^ byte;
-    x ^= x >> 4;
-    u16::from_be_bytes([lo ^ (x << 4) ^ (x >> 3), (x << 5) ^ x])
-}
-
-/// CRC-16/IBM-3740 of `bytes`.
-pub fn crc16(bytes: &[u8]) -> u16 {
-    bytes.iter().fold(CRC_INIT, |crc, &b| crc16_update(crc, b))
-}
-
-/// Bytes of CRC after the payload.
-pub const CRC_LEN: usize = 2;
 
 /// Largest postcard payload of any message in this crate.
 pub const MAX_PAYLOAD_LEN: usize = max(DeviceMessage::POSTCARD_MAX_SIZE, Command::POSTCARD_MAX_SIZE);
@@ -115,46 +83,6 @@ pub fn encode_frame<M: Serialize + MaxSize>(message: &M, out: &mut [u8]) -> Resu
                                          // distance to the next zero or to the end.
     stuff_in_place(out, end);
     Ok(end + 1)
-}
-
-/// Encodes a [`DeviceMessage::Sample`] frame, byte for byte what
-/// [`encode_frame`] produces for it, without going through serde.
-///
-/// This is the firmware's hot path (1,000 times a second on an 8-bit CPU),
-/// where the generic serialiser's cost matters. `tests/fast_path.rs` checks
-/// the two encoders agree on arbitrary samples.
-pub fn encode_sample_frame(sample: &Sample, out: &mut [u8; MAX_DEVICE_FRAME_LEN]) -> usize {
-    // Payload first (plain stores), then the CRC over it in one tight loop:
-    // folding the CRC into every store made the AVR loop several times
-    // longer.
-    let mut w = FrameWriter::new(out);
-    w.put(SAMPLE_VARIANT);
-    w.varint(sample.sequence);
-    w.varint(sample.timestamp_us);
-    w.varint(u32::from(sample.status.0));
-    w.varint(sample.dropped_frames);
-    for &d in &sample.deltas {
-        w.zigzag(d);
-    }
-    w.finish()
-}
-
-/// postcard's variant index of [`DeviceMessage::Sample`].
-const SAMPLE_VARIANT: u8 = 1;
-
-/// COBS in place for a frame whose payload ‖ CRC occupies `out[2..end]`:
-/// writes the codes and both delimiters.
-#[inline]
-pub(crate) fn stuff_in_place(out: &mut [u8], end: usize) {
-    let mut next = end;
-    for i in (1..end).rev() {
-        if i == 1 || out[i] == 0 {
-            out[i] = (next - i) as u8;
-            next = i;
-        }
-    }
-    out[0] = 0;
-    out[end] = 0;
 }
 
 /// postcard output into a slice, one byte at a time. postcard's own slice
@@ -237,49 +165,5 @@ pub trait FromPayload: Sized {
 impl FromPayload for DeviceMessage {
     fn from_payload(payload: &[u8]) -> Result<Self, Error> {
         whole_payload(payload)
-    }
-}
-
-/// Commands are decoded by the serde-free decoder, which the firmware uses.
-impl FromPayload for Command {
-    fn from_payload(payload: &[u8]) -> Result<Self, Error> {
-        crate::compact::decode_command(payload)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn crc_check_value() {
-        // The catalogue check value: CRC of ASCII "123456789".
-        assert_eq!(crc16(b"123456789"), 0x29B1);
-        assert_eq!(crc16(b""), 0xFFFF);
-    }
-
-    #[test]
-    fn crc_matches_the_bitwise_definition() {
-        fn bitwise(bytes: &[u8]) -> u16 {
-            let mut crc = 0xFFFFu16;
-            for &b in bytes {
-                crc ^= (b as u16) << 8;
-                for _ in 0..8 {
-                    crc = if crc & 0x8000 != 0 {
-                        (crc << 1) ^ 0x1021
-                    } else {
-                        crc << 1
-                    };
-                }
-            }
-            crc
-        }
-        let mut data = [0u8; 256];
-        for (i, d) in data.iter_mut().enumerate() {
-            *d = (i as u8).wrapping_mul(37).wrapping_add(11);
-        }
-        for len in 0..=data.len() {
-            assert_eq!(crc16(&data[..len]), bitwise(&data[..len]), "length {len}");
-        }
     }
 }

@@ -14,19 +14,19 @@
 #[cfg(any(test, feature = "arbitrary"))]
 extern crate std;
 
-pub mod compact;
+pub mod codec;
+pub mod crc;
 pub mod deframer;
 pub mod error;
 pub mod frame;
+pub mod link;
 pub mod message;
 pub mod schema;
+mod stuff;
 
-pub use compact::{decode_command, encode_device_frame};
+pub use codec::{decode_command, encode_device_frame, encode_sample_frame};
 pub use deframer::{Deframer, DeframerStats, Feed};
 pub use error::Error;
-pub use frame::{
-    decode_frame, encode_frame, encode_sample_frame, frame_payload, FromPayload, MAX_COMMAND_FRAME_LEN,
-    MAX_DEVICE_FRAME_LEN,
-};
+pub use frame::{decode_frame, encode_frame, frame_payload, FromPayload, MAX_COMMAND_FRAME_LEN, MAX_DEVICE_FRAME_LEN};
 pub use message::*;
 pub use schema::{PROTOCOL_VERSION, SCHEMA_HASH};

@@ -86,7 +86,7 @@ fn good_crc_bad_payload_is_a_decode_error() {
     // index (9) no DeviceMessage has: what a peer with another schema sends.
     let payload = [9u8, 1, 2];
     let mut raw = payload.to_vec();
-    raw.extend_from_slice(&mocas_protocol::frame::crc16(&payload).to_le_bytes());
+    raw.extend_from_slice(&mocas_protocol::crc::crc16(&payload).to_le_bytes());
     let mut body = vec![0u8; cobs::max_encoding_length(raw.len())];
     let n = cobs::encode(&raw, &mut body);
     let stream = [&[0u8][..], &body[..n], &[0u8][..]].concat();

@@ -5,7 +5,8 @@
 //! wire-format change: update the spec, SCHEMA and PROTOCOL_VERSION with it.
 mod support;
 
-use mocas_protocol::frame::{crc16, MAX_COMMAND_BODY_LEN};
+use mocas_protocol::crc::crc16;
+use mocas_protocol::frame::MAX_COMMAND_BODY_LEN;
 use mocas_protocol::*;
 use support::spec_doc::{self, annotated, hex};
 use support::*;

@@ -50,7 +50,10 @@ pub fn request_bootloader(port: &str) -> Result<(), String> {
         let _ = p.flush();
     }
     std::thread::sleep(Duration::from_millis(50));
-    match serialport::new(port, 1200).timeout(Duration::from_millis(50)).open() {
+    match serialport::new(port, mocas_protocol::link::BOOTLOADER_TOUCH_BAUD)
+        .timeout(Duration::from_millis(50))
+        .open()
+    {
         Ok(mut p) => {
             let _ = p.write_data_terminal_ready(false);
             Ok(())

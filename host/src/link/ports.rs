@@ -2,12 +2,10 @@
 
 use serde::Serialize;
 
-/// Bare Conductive's USB vendor id.
-pub const TOUCH_BOARD_VID: u16 = 0x2A6E;
-/// The Touch Board's product id while the sketch (our firmware) runs.
-pub const TOUCH_BOARD_PID_SKETCH: u16 = 0x8003;
-/// Its product id in the Caterina bootloader.
-pub const TOUCH_BOARD_PID_BOOTLOADER: u16 = 0x0003;
+pub use mocas_protocol::link::{
+    USB_PID_BOOTLOADER as TOUCH_BOARD_PID_BOOTLOADER, USB_PID_FIRMWARE as TOUCH_BOARD_PID_SKETCH,
+    USB_VID as TOUCH_BOARD_VID,
+};
 
 /// One port.
 #[derive(Clone, Debug, PartialEq, Serialize)]

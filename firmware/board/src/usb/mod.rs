@@ -23,21 +23,18 @@ use crate::ring::Ring;
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 use mocas_firmware::Transport;
+use mocas_protocol::link;
 use usb_device::bus::UsbBusAllocator;
 use usb_device::device::{StringDescriptors, UsbDevice, UsbDeviceBuilder, UsbDeviceState, UsbVidPid};
 use usbd_serial::CdcAcmClass;
 
 pub use bus::Bus;
 
-/// The Touch Board's sketch-mode USB IDs (Bare Conductive's vendor ID; the
-/// Caterina bootloader enumerates as 0x0003, sketches as 0x8003).
-const VID_PID: UsbVidPid = UsbVidPid(0x2A6E, 0x8003);
+/// The Touch Board's sketch-mode USB IDs (`mocas_protocol::link`).
+const VID_PID: UsbVidPid = UsbVidPid(link::USB_VID, link::USB_PID_FIRMWARE);
 /// Full-speed bulk packets: the largest the controller's endpoints 2 to 6
 /// and a full-speed bulk endpoint allow.
 const PACKET: usize = 64;
-/// The baud rate that, with DTR dropped, asks for the bootloader (the
-/// Arduino convention the upload tools follow).
-const BOOTLOADER_TOUCH_BAUD: u32 = 1200;
 
 /// Frames waiting for the bulk IN endpoint. Used by the main loop alone.
 static TX: Ring<256> = Ring::new();
@@ -214,7 +211,7 @@ impl<'d, 'a> UsbSerial<'d, 'a> {
     /// Whether the host did the bootloader touch: 1200 baud, then DTR
     /// dropped (closing the port at 1200 baud does both).
     pub fn bootloader_touched(&self) -> bool {
-        self.class.line_coding().data_rate() == BOOTLOADER_TOUCH_BAUD && !self.class.dtr()
+        self.class.line_coding().data_rate() == link::BOOTLOADER_TOUCH_BAUD && !self.class.dtr()
     }
 
     /// Gives the host a few milliseconds to collect what is queued (before

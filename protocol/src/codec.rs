@@ -4,7 +4,7 @@
 //! The generic serde path is correct everywhere but large on the AVR: its
 //! monomorphised serialiser and deserialiser took about a fifth of the
 //! application flash, which the USB stack needs. These functions produce
-//! and accept exactly the bytes postcard does — `tests/compact.rs` checks
+//! and accept exactly the bytes postcard does — `tests/codec.rs` checks
 //! them against postcard on arbitrary messages and arbitrary payloads — so
 //! the wire format stays postcard's, specified once in `docs/protocol.md`.
 //!
@@ -13,8 +13,10 @@
 //! raw byte; `u16` and `u32` are LEB128 varints; `i16` is zigzagged, then a
 //! varint; a fixed-size array is its elements with no length prefix.
 
-use crate::frame::{crc16, stuff_in_place, CRC_LEN, MAX_DEVICE_FRAME_LEN, MAX_PAYLOAD_LEN};
+use crate::crc::{crc16, CRC_LEN};
+use crate::frame::{FromPayload, MAX_DEVICE_FRAME_LEN, MAX_PAYLOAD_LEN};
 use crate::message::*;
+use crate::stuff::stuff_in_place;
 use crate::Error;
 
 /// Bytes of a frame being written: payload from index 2 (index 0 is the
@@ -102,6 +104,31 @@ impl<'a> FrameWriter<'a> {
     }
 }
 
+/// Encodes a [`DeviceMessage::Sample`] frame, byte for byte what
+/// [`crate::encode_frame`] produces for it, without going through serde.
+///
+/// This is the firmware's hot path (1,000 times a second on an 8-bit CPU),
+/// where the generic serialiser's cost matters. `tests/fast_path.rs` checks
+/// the two encoders agree on arbitrary samples.
+pub fn encode_sample_frame(sample: &Sample, out: &mut [u8; MAX_DEVICE_FRAME_LEN]) -> usize {
+    // Payload first (plain stores), then the CRC over it in one tight loop:
+    // folding the CRC into every store made the AVR loop several times
+    // longer.
+    let mut w = FrameWriter::new(out);
+    w.put(SAMPLE_VARIANT);
+    w.varint(sample.sequence);
+    w.varint(sample.timestamp_us);
+    w.varint(u32::from(sample.status.0));
+    w.varint(sample.dropped_frames);
+    for &d in &sample.deltas {
+        w.zigzag(d);
+    }
+    w.finish()
+}
+
+/// postcard's variant index of [`DeviceMessage::Sample`].
+const SAMPLE_VARIANT: u8 = 1;
+
 /// Encodes any [`DeviceMessage`] as a complete frame, byte for byte what
 /// [`crate::encode_frame`] produces, and returns its length.
 pub fn encode_device_frame(message: &DeviceMessage, out: &mut [u8; MAX_DEVICE_FRAME_LEN]) -> usize {
@@ -126,7 +153,7 @@ pub fn encode_device_frame(message: &DeviceMessage, out: &mut [u8; MAX_DEVICE_FR
             }
             w.varint(u32::from(s.out_of_range));
         }
-        DeviceMessage::Sample(sample) => return crate::frame::encode_sample_frame(sample, w.out),
+        DeviceMessage::Sample(sample) => return encode_sample_frame(sample, w.out),
         DeviceMessage::Event(event) => {
             w.byte(2);
             write_event(&mut w, event);
@@ -232,4 +259,13 @@ pub fn decode_command(payload: &[u8]) -> Result<Command, Error> {
         return Err(Error::TrailingBytes);
     }
     Ok(command)
+}
+
+/// Commands are decoded by this serde-free decoder, which the firmware uses
+/// (here rather than in [`crate::frame`], which then needs nothing from this
+/// module).
+impl FromPayload for Command {
+    fn from_payload(payload: &[u8]) -> Result<Self, Error> {
+        decode_command(payload)
+    }
 }
