@@ -333,7 +333,7 @@ pub fn to_toml(fits: &[TaxelFit], kind: &str, source: &str) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Written by `mocas calibrate` from {source}.");
     let _ = writeln!(s, "[calibration]");
-    let _ = writeln!(s, "deadband_counts = 2");
+    let _ = writeln!(s, "deadband_counts = {}", crate::calibration::DEFAULT_DEADBAND_COUNTS);
     let _ = writeln!(s, "max_force_n = 150\n");
     for f in fits {
         let _ = writeln!(s, "[[calibration.taxel]]");

@@ -1,15 +1,52 @@
 //! Counts to newtons, per taxel.
 //!
 //! The default is the paper's linear model for the PU foam LD30 cover
-//! (Table I: 84 raw counts at 100 N, near-linear, so 100/84 ≈ 1.19 N a
-//! count). Polynomial and piecewise-linear models fit covers that are not;
-//! `mocas calibrate` (see docs/calibration.md) produces them from rig data.
+//! (Table I, "Sensors Calibration and Characterization": Δs = 84 raw counts
+//! at 100 N, RMSE_Δs of the linear model): the least-squares line of counts
+//! against force over 0–100 N, inverted to give newtons. Polynomial and
+//! piecewise-linear models fit covers that are not linear; `mocas calibrate`
+//! (see docs/calibration.md) produces them from rig data.
+//!
+//! The deadband is designed from the chip's noise (docs/experiments.md,
+//! "Reaction time"): see [`DEFAULT_DEADBAND_COUNTS`].
 
 use crate::tactile::TAXELS;
 use serde::{Deserialize, Serialize};
 
-/// The paper's Table I: 100 N gave 84 counts on PU foam LD30.
+/// The paper's Table I: 100 N gave Δs = 84 counts on PU foam LD30 (the
+/// line through zero and that point; not the default, see
+/// [`TABLE_I_FIT_COUNTS_PER_N`]).
 pub const PAPER_GAIN_N_PER_COUNT: f64 = 100.0 / 84.0;
+
+/// Table I's linear model of the PU foam LD30 taxel, `counts = slope · F +
+/// intercept`: the least-squares line of raw counts against force over
+/// 0–100 N, the fit the paper makes (Section IV-A, Fig. 4 right, Table I's
+/// RMSE_Δs is its residual). Table I prints Δs (84 counts at 100 N) and the
+/// RMSE, not the coefficients, so the line is fitted, the paper's way, to
+/// the cover model built from Table I's figures (firmware/src/sim/foam.rs:
+/// 11.4 mm and 84 counts at 100 N): 83.8 counts at 100 N, RMSE 0.78
+/// counts. `host/tests/reaction.rs` fits it again and checks these values.
+/// The model is concave (0.94 counts/N at rest, 0.77 at 100 N), so the fit
+/// does not pass through zero.
+pub const TABLE_I_FIT_COUNTS_PER_N: f64 = 0.837_07;
+/// The intercept of [`TABLE_I_FIT_COUNTS_PER_N`]'s line, counts.
+pub const TABLE_I_FIT_INTERCEPT_COUNTS: f64 = 1.762;
+
+/// The default deadband, counts: deltas of at most this read as no force.
+///
+/// Designed from the noise model: the virtual MPR121's filtered data has
+/// Gaussian noise of σ = `DEFAULT_NOISE_COUNTS` = 0.5 counts, the board runs
+/// the firmware's low-pass with shift 0 (pass-through), and the baseline is
+/// an average rounded to a whole count, so at rest a delta is the rounded
+/// sum of the noise and a baseline offset of up to 0.5 count. A delta above
+/// D then needs noise beyond D σ-units' worth in the worst case:
+/// P = Q(D / σ) per sample and taxel. D = 2 gives Q(4) = 3.2 × 10⁻⁵ (a
+/// false trigger every few seconds over 11 taxels at 1 kHz); D = 3 gives
+/// Q(6) = 1.0 × 10⁻⁹, about one in 25 hours at the worst baseline offset;
+/// D = 4 would hide touches up to 5.3 N and miss the 3 ms reaction on a
+/// 50 N/s ramp. With D = 3 a touch is first seen at a delta of 4 counts:
+/// 3.7–4.8 N of true force (by the baseline offset), read as 2.7 N.
+pub const DEFAULT_DEADBAND_COUNTS: f64 = 3.0;
 
 /// A counts → newtons model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -39,8 +76,8 @@ pub enum Model {
 impl Default for Model {
     fn default() -> Self {
         Model::Linear {
-            gain_n_per_count: PAPER_GAIN_N_PER_COUNT,
-            offset_n: 0.0,
+            gain_n_per_count: 1.0 / TABLE_I_FIT_COUNTS_PER_N,
+            offset_n: -TABLE_I_FIT_INTERCEPT_COUNTS / TABLE_I_FIT_COUNTS_PER_N,
         }
     }
 }
@@ -175,8 +212,8 @@ impl Model {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Calibration {
     models: Vec<Model>,
-    /// Deltas with magnitude at or below this read as zero force (at-rest
-    /// noise is ±1–2 counts).
+    /// Deltas with magnitude at or below this read as zero force (see
+    /// [`DEFAULT_DEADBAND_COUNTS`]).
     pub deadband_counts: f64,
     /// Forces are clamped to `0..=max_force_n`: the cover only pushes, and a
     /// saturated taxel must not command a huge motion.
@@ -186,7 +223,7 @@ pub struct Calibration {
 
 impl Default for Calibration {
     fn default() -> Self {
-        Calibration::new(vec![Model::default(); TAXELS], 2.0, 150.0)
+        Calibration::new(vec![Model::default(); TAXELS], DEFAULT_DEADBAND_COUNTS, 150.0)
     }
 }
 

@@ -130,7 +130,7 @@ struct CalibrationFile {
 impl Default for CalibrationFile {
     fn default() -> Self {
         CalibrationFile {
-            deadband_counts: 2.0,
+            deadband_counts: crate::calibration::DEFAULT_DEADBAND_COUNTS,
             max_force_n: 150.0,
             default: Model::default(),
             taxel: Vec::new(),

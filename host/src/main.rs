@@ -70,7 +70,15 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
             config,
             out,
             json,
-        } => sim::sim(experiment, config.as_deref(), &out, json),
+            trials,
+            seed,
+        } => match experiment {
+            Experiment::Reaction => sim::reaction(config.as_deref(), json, trials, seed),
+            _ if trials.is_some() || seed.is_some() => Err(anyhow::anyhow!(
+                "--trials and --seed apply to `mocas sim reaction` only"
+            )),
+            _ => sim::sim(experiment, config.as_deref(), &out, json),
+        },
         Cmd::Calibrate(args) => calibrate::calibrate(args).await,
         Cmd::Config { config } => config::show(config.as_deref()),
         Cmd::Completions { shell } => generate::completions(shell),

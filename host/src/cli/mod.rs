@@ -110,6 +110,10 @@ pub enum Experiment {
     FollowMeDemo,
     /// Section V-C: an unexpected collision at T1.
     Collision,
+    /// The cover as a tactile protective device: time from a 5 N contact
+    /// to the base command through the whole chain, and false triggers
+    /// from the chip's noise.
+    Reaction,
 }
 
 impl Experiment {
@@ -119,6 +123,7 @@ impl Experiment {
             Experiment::ImpedanceDemo => "impedance-demo",
             Experiment::FollowMeDemo => "follow-me-demo",
             Experiment::Collision => "collision",
+            Experiment::Reaction => "reaction",
         }
     }
 }
@@ -214,6 +219,14 @@ pub enum Cmd {
         /// to stderr).
         #[arg(long)]
         json: bool,
+        /// `reaction` only: trials per force profile and idle trials
+        /// (default 10000).
+        #[arg(long)]
+        trials: Option<usize>,
+        /// `reaction` only: seed of the phases and the chip's noise
+        /// (default 1).
+        #[arg(long)]
+        seed: Option<u64>,
     },
     /// Fit a calibration from force-rig data (CSV `trial,taxel,force_n,counts`)
     /// and write the TOML `mocas run --config` reads.

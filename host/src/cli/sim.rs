@@ -3,6 +3,7 @@
 use super::common::load_config;
 use super::Experiment;
 use anyhow::{Context, Result};
+use mocas_host::sim::reaction::{self, ReactionOptions, ReactionReport, Spread};
 use mocas_host::sim::{experiments, plot};
 use std::path::Path;
 use std::time::Instant;
@@ -21,6 +22,7 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
         ),
         Experiment::FollowMeDemo => (experiments::follow_me_demo(gains), "Expanded follow-me controller"),
         Experiment::Collision => (experiments::collision(gains), "Unexpected collision at T1"),
+        Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),
     };
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let csv = out.join(format!("{name}.csv"));
@@ -54,4 +56,76 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
         println!("{}", serde_json::Value::Object(summary));
     }
     Ok(())
+}
+
+/// `mocas sim reaction`: the reaction-time and false-trigger figures of the
+/// whole chain (see `mocas_host::sim::reaction`), a table on stderr and,
+/// with `json`, one JSON object on stdout.
+pub fn reaction(config: Option<&Path>, json: bool, trials: Option<usize>, seed: Option<u64>) -> Result<()> {
+    let config = load_config(config)?;
+    let defaults = ReactionOptions::default();
+    let options = ReactionOptions {
+        trials: trials.unwrap_or(defaults.trials),
+        idle_trials: trials.unwrap_or(defaults.idle_trials),
+        seed: seed.unwrap_or(defaults.seed),
+        calibration: config.calibration.clone(),
+        admittance: config.controller.admittance.clone(),
+        control_period: std::time::Duration::from_secs_f64(1.0 / config.controller.rate_hz),
+        staleness: std::time::Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
+        ..defaults
+    };
+    let started = Instant::now();
+    let report = reaction::run(&options).map_err(anyhow::Error::msg)?;
+    print_reaction(&report, started.elapsed().as_secs_f64());
+    if json {
+        let mut value = serde_json::to_value(&report)?;
+        if let Some(map) = value.as_object_mut() {
+            map.insert("experiment".into(), "reaction".into());
+            map.insert("trials".into(), options.trials.min(options.idle_trials).into());
+        }
+        println!("{value}");
+    }
+    Ok(())
+}
+
+fn print_reaction(report: &ReactionReport, seconds: f64) {
+    let show = |s: &Spread| format!("p50 {:.3} / p99 {:.3} / max {:.3}", s.p50_ms, s.p99_ms, s.max_ms);
+    eprintln!(
+        "reaction: {} trials a profile, deadband {} counts, transport {:.0} µs; {:.1} s",
+        report.profiles.first().map_or(0, |p| p.trials),
+        report.deadband_counts,
+        report.read_to_host_us,
+        seconds
+    );
+    for p in &report.profiles {
+        eprintln!("  {} ({} trials, {} without a change)", p.profile, p.trials, p.missed);
+        eprintln!("    5 N → first changed command, ms:  {}", show(&p.first_change));
+        eprintln!("    5 N → 10 mm/s change, ms:         {}", show(&p.change_10mmps));
+        let b = &p.breakdown;
+        for (name, s) in [
+            ("conversion wait", &b.conversion_wait),
+            ("read", &b.read),
+            ("firmware", &b.firmware),
+            ("transport", &b.transport),
+            ("host", &b.host),
+            ("control tick", &b.control_tick),
+        ] {
+            eprintln!("      {name:<16} ms: {}", show(s));
+        }
+        eprintln!(
+            "    force read when first seen, N:    p50 {:.2} / p99 {:.2} / max {:.2} (min {:.2})",
+            p.first_seen_force_n.p50_ms,
+            p.first_seen_force_n.p99_ms,
+            p.first_seen_force_n.max_ms,
+            p.first_seen_force_n.min_ms
+        );
+    }
+    eprintln!(
+        "  idle: {} false triggers in {} trials (rate {})",
+        report.false_triggers, report.idle_trials, report.false_trigger_rate
+    );
+    eprintln!(
+        "  first_change_p99_ms {:.3}, change_10mmps_p99_ms {:.3}",
+        report.first_change_p99_ms, report.change_10mmps_p99_ms
+    );
 }

@@ -4,6 +4,7 @@
 pub mod board;
 pub mod experiments;
 pub mod plot;
+pub mod reaction;
 pub mod script;
 pub mod world;
 
