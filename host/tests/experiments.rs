@@ -49,11 +49,19 @@ fn follow_me_demo_cases_behave_as_in_the_paper() {
     // iii) Arm and base pushed the same way: the base moves further than
     // the arm push alone would take it, in that direction.
     assert!(same.base_shift_m[1] > 0.3, "{same:?}");
-    // iv) Equal and opposite at arm and base: the base stays.
+    // iv) Equal and opposite at arm and base: the base stays, up to the
+    // difference between the arm's push as the follow-me controller
+    // estimates it and the cover's reading. With Table I's fitted line the
+    // cover reads T6's 20 N as 20 N (the line through zero and 100 N read
+    // it as 22 N, and that 10 % excess cancelled the arm's estimate by
+    // chance); the base then drifts with the arm by 5.5 cm in 5 s, 11 % of
+    // what the arm's push alone does (case i's 15 N scaled to 20 N).
+    let alone = pull.base_shift_m[0] * 20.0 / 15.0;
     assert!(
-        opposite.base_shift_m[0].abs() < 0.05 && opposite.base_shift_m[1].abs() < 0.05,
-        "{opposite:?}"
+        opposite.base_shift_m[0] > 0.0 && opposite.base_shift_m[0] < 0.15 * alone,
+        "{opposite:?}, the arm alone {alone} m"
     );
+    assert!(opposite.base_shift_m[1].abs() < 0.05, "{opposite:?}");
     assert!(opposite.base_yaw_rad.abs() < 0.05, "{opposite:?}");
 }
 
