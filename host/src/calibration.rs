@@ -43,7 +43,7 @@ pub const TABLE_I_FIT_INTERCEPT_COUNTS: f64 = 1.762;
 /// P = Q(D / σ) per sample and taxel. D = 2 gives Q(4) = 3.2 × 10⁻⁵ (a
 /// false trigger every few seconds over 11 taxels at 1 kHz); D = 3 gives
 /// Q(6) = 1.0 × 10⁻⁹, about one in 25 hours at the worst baseline offset;
-/// D = 4 would hide touches up to 5.3 N and miss the 3 ms reaction on a
+/// D = 4 would hide touches up to 5.9 N and miss the 3 ms reaction on a
 /// 50 N/s ramp. With D = 3 a touch is first seen at a delta of 4 counts:
 /// 3.7–4.8 N of true force (by the baseline offset), read as 2.7 N.
 pub const DEFAULT_DEADBAND_COUNTS: f64 = 3.0;
