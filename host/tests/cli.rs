@@ -76,6 +76,32 @@ fn sim_collision_json_reports_a_soft_contact() {
 }
 
 #[test]
+fn sim_reaction_json_last_line_has_the_figures() {
+    let out = mocas()
+        .args(["sim", "reaction", "--json", "--trials", "40", "--seed", "3"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let last = String::from_utf8_lossy(&out.stdout).lines().last().unwrap().to_string();
+    let v: serde_json::Value = serde_json::from_str(&last).unwrap();
+    assert_eq!(v["trials"].as_u64(), Some(40), "{v}");
+    assert_eq!(v["false_trigger_rate"].as_f64(), Some(0.0), "{v}");
+    let first = v["first_change_p99_ms"].as_f64().unwrap();
+    let ten = v["change_10mmps_p99_ms"].as_f64().unwrap();
+    assert!(first > 1.0 && first < ten, "{v}");
+    assert_eq!(v["profiles"].as_array().unwrap().len(), 3);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("conversion wait") && err.contains("control tick"), "{err}");
+    // The trial options belong to `reaction` only.
+    let out = mocas().args(["sim", "collision", "--trials", "5"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("apply to `mocas sim reaction` only"));
+    let out = mocas().args(["sim", "reaction", "--trials", "0"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--trials must be at least 1"));
+}
+
+#[test]
 fn calibrate_example_fit_and_capture() {
     let dir = tempfile::tempdir().unwrap();
     let rig = dir.path().join("rig.csv");
