@@ -38,7 +38,7 @@ pub const BASE_FRAME: &str = "base_link";
 pub const ODOM_FRAME: &str = "odom";
 
 /// The force at which a taxel's patch is fully red, N.
-const FULL_SCALE_N: f64 = 50.0;
+pub const FULL_SCALE_N: f64 = 50.0;
 /// Length of the wrench arrow per newton, m.
 const ARROW_M_PER_N: f64 = 0.01;
 /// Height of the cover's patches above the floor, m.
