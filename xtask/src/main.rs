@@ -121,6 +121,11 @@ const DEBIAN_PACKAGES: [&str; 13] = [
 /// (host/tests/record_signals.rs), in TARGET/venv, never the system Python.
 const PYTHON_MCAP: &str = "mcap==1.6.0";
 
+/// franka-sim (PyPI): the FR3 FCI v10 simulation server the robot tests
+/// drive (host/tests/fci_sim.rs), in TARGET/venv-franka. It brings MuJoCo's
+/// CPU wheel; its robot model is built offline from the URDF it ships.
+const PYTHON_FRANKA_SIM: &str = "franka-sim==1.1.7";
+
 fn have(program: &str, arg: &str) -> bool {
     Command::new(program)
         .arg(arg)
@@ -162,8 +167,8 @@ fn is_root() -> bool {
 }
 
 /// Installs what a fresh machine lacks: Debian packages, the nightly's
-/// rust-src, the Python MCAP reader (in TARGET/venv), cargo-fuzz. Needs
-/// root for the packages.
+/// rust-src, the Python MCAP reader (in TARGET/venv), franka-sim (in
+/// TARGET/venv-franka), cargo-fuzz. Needs root for the packages.
 fn setup() -> Result {
     let tools = [
         "avr-gcc",
@@ -211,6 +216,18 @@ fn setup() -> Result {
         step(
             PYTHON_MCAP,
             Command::new(&python).args(["-m", "pip", "install", "-q", PYTHON_MCAP]),
+        )?;
+    }
+    let venv = target_dir().join("venv-franka");
+    let python = venv.join("bin/python");
+    if !have_all(&python.to_string_lossy(), &["-c", "import franka_sim, mujoco"]) {
+        step(
+            "Python venv for franka-sim",
+            Command::new("python3").args(["-m", "venv"]).arg(&venv),
+        )?;
+        step(
+            PYTHON_FRANKA_SIM,
+            Command::new(&python).args(["-m", "pip", "install", "-q", PYTHON_FRANKA_SIM]),
         )?;
     }
     if !have("cargo-fuzz", "--version") {

@@ -22,6 +22,7 @@
 pub mod config;
 pub mod control;
 pub mod driver;
+pub mod franka;
 #[cfg(feature = "ros2")]
 pub mod ros2;
 pub mod safety;

@@ -1,0 +1,559 @@
+//! The Franka arm over FCI, with `franka-rs` (crates.io, pure Rust,
+//! Apache-2.0): the FR3 speaks FCI v10, the Panda/FER FCI v5; the version is
+//! negotiated at connect time (or forced by the configuration).
+//!
+//! Why franka-rs and not libfranka-rs 0.9: libfranka-rs speaks only the
+//! Panda's protocol and panics on a version mismatch with the control box;
+//! franka-rs returns `FrankaError::IncompatibleVersion`, serves both arms
+//! from one binary, and builds on nalgebra 0.35 like the rest of mocas.
+//!
+//! The arm is its own clock: [`FciArm::run`] hands franka-rs's torque
+//! control callback a closure that is called every 1 ms with the measured
+//! state. Nothing in that path allocates or locks: the state is copied into
+//! a plain [`FciSample`], the torque is rate limited against the previous
+//! command, and the loop's figures go to atomics ([`FciStats`]).
+//!
+//! Real time: [`setup_realtime`] locks the process's memory (`mlockall`) and
+//! puts the calling thread on `SCHED_FIFO` when the system allows, and says
+//! what it got; libfranka's own check (`RealtimeConfig::Enforce`: a
+//! `PREEMPT_RT` kernel and the highest FIFO priority, else no connection) is
+//! used only when the configuration asks for it.
+
+use franka::{FciVersion, FrankaError, RealtimeConfig, Robot, RobotMode, RobotOptions, Torques, VersionPolicy};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Joints of a Franka arm.
+pub const JOINTS: usize = 7;
+
+/// Franka's torque-rate limit, N·m/s, every joint: `kMaxTorqueRate` in
+/// libfranka's `include/franka/rate_limiting.h` (1000 N·m/s, for the FER and
+/// the FR3 alike; the same figure is in Franka's "Robot and interface
+/// specifications" limit tables). franka-rs subtracts its `LIMIT_EPS` from it;
+/// we keep a further 1 % below.
+pub const TORQUE_RATE_LIMIT: f64 = 990.0;
+
+/// Franka's joint torque limits, N·m (FER and FR3: 87 on joints 1–4, 12 on
+/// 5–7; Franka's "Robot and interface specifications", `tau_j_max`).
+pub const TORQUE_LIMIT: [f64; JOINTS] = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0];
+
+/// FCI's control period, s.
+pub const PERIOD: f64 = 0.001;
+
+/// Which protocol to speak.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FciProtocol {
+    /// Try v10 (FR3), fall back to v5 when the control box says 5.
+    #[default]
+    Auto,
+    /// FR3: FCI v10 only.
+    Fr3,
+    /// Panda / FER: FCI v5 only.
+    Panda,
+}
+
+impl FciProtocol {
+    fn policy(self) -> VersionPolicy {
+        match self {
+            FciProtocol::Auto => VersionPolicy::Auto,
+            FciProtocol::Fr3 => VersionPolicy::Exact(FciVersion::V10),
+            FciProtocol::Panda => VersionPolicy::Exact(FciVersion::V5),
+        }
+    }
+}
+
+/// How hard to insist on real-time scheduling.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RealtimeMode {
+    /// Take `SCHED_FIFO` and locked memory when allowed; warn when not.
+    #[default]
+    Auto,
+    /// libfranka's rule: no `PREEMPT_RT` kernel or no FIFO priority, no
+    /// connection.
+    Enforce,
+    /// Leave the scheduler alone (simulators on a loaded machine).
+    Off,
+}
+
+/// `[arm]` of the robot file: where the arm is and how to drive it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FciConfig {
+    /// The control box's address (FCI's command port 1337 is implied).
+    pub host: String,
+    /// Protocol.
+    pub protocol: FciProtocol,
+    /// Real-time policy.
+    pub realtime: RealtimeMode,
+    /// `SCHED_FIFO` priority of the arm thread (1–99). Franka's real-time
+    /// set-up gives the control thread the highest priority; 80 leaves the
+    /// kernel's own 99 threads above it.
+    pub priority: i32,
+    /// franka-rs's own rate limiter on top of ours (libfranka's
+    /// `limit_rate`).
+    pub limit_rate: bool,
+    /// franka-rs's first-order low-pass filter on the torque, Hz (1000:
+    /// off; libfranka's default is 100).
+    pub cutoff_frequency: f64,
+    /// Automatic error recoveries allowed per run of `mocas drive` (0:
+    /// never; a reflex then stops the arm for good).
+    pub max_recoveries: u32,
+}
+
+impl Default for FciConfig {
+    fn default() -> Self {
+        FciConfig {
+            host: "172.16.0.2".into(),
+            protocol: FciProtocol::Auto,
+            realtime: RealtimeMode::Auto,
+            priority: 80,
+            limit_rate: true,
+            cutoff_frequency: franka::DEFAULT_CUTOFF_FREQUENCY,
+            max_recoveries: 3,
+        }
+    }
+}
+
+/// What [`setup_realtime`] got.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct RealtimeReport {
+    /// The kernel says it is `PREEMPT_RT` (`/sys/kernel/realtime` is 1).
+    pub rt_kernel: bool,
+    /// The arm thread's `SCHED_FIFO` priority, if it got one.
+    pub fifo_priority: Option<i32>,
+    /// `mlockall(MCL_CURRENT | MCL_FUTURE)` succeeded.
+    pub memory_locked: bool,
+    /// What could not be had, in words (empty: everything).
+    pub missing: Vec<String>,
+}
+
+impl RealtimeReport {
+    /// One line for the start-up log.
+    pub fn summary(&self) -> String {
+        format!(
+            "PREEMPT_RT {}, SCHED_FIFO {}, memory {}",
+            if self.rt_kernel { "yes" } else { "no" },
+            self.fifo_priority.map_or("no".to_string(), |p| format!("priority {p}")),
+            if self.memory_locked { "locked" } else { "not locked" },
+        )
+    }
+}
+
+fn errno_text() -> String {
+    std::io::Error::last_os_error().to_string()
+}
+
+/// Locks the process's memory and puts the calling thread on `SCHED_FIFO`
+/// at `priority`, as far as the system allows (`mode` Off: neither).
+pub fn setup_realtime(mode: RealtimeMode, priority: i32) -> RealtimeReport {
+    let mut report = RealtimeReport {
+        rt_kernel: franka::realtime::has_realtime_kernel(),
+        ..RealtimeReport::default()
+    };
+    if !report.rt_kernel {
+        report
+            .missing
+            .push("the kernel is not PREEMPT_RT (/sys/kernel/realtime is not 1)".into());
+    }
+    if mode == RealtimeMode::Off {
+        report.missing.push("real time is off in the configuration".into());
+        return report;
+    }
+    // SAFETY: plain system calls with no pointers kept.
+    let locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0;
+    report.memory_locked = locked;
+    if !locked {
+        report
+            .missing
+            .push(format!("mlockall: {} (raise the memlock limit)", errno_text()));
+    }
+    let priority = priority.clamp(1, 99);
+    match franka::realtime::set_current_thread_scheduler_priority(priority) {
+        Ok(()) => report.fifo_priority = Some(priority),
+        Err(e) => report.missing.push(format!("{e} (raise the rtprio limit)")),
+    }
+    report
+}
+
+/// The current thread's `SCHED_FIFO` priority, if it runs on FIFO.
+pub fn current_fifo_priority() -> Option<i32> {
+    let mut policy = 0;
+    // SAFETY: `param` is a plain C struct the call fills in.
+    let mut param: libc::sched_param = unsafe { std::mem::zeroed() };
+    let rc = unsafe { libc::pthread_getschedparam(libc::pthread_self(), &mut policy, &mut param) };
+    (rc == 0 && policy == libc::SCHED_FIFO).then_some(param.sched_priority)
+}
+
+/// The arm's state in one FCI period, copied out of franka-rs's
+/// `RobotState` (fields of the same names).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FciSample {
+    /// `q`, rad.
+    pub q: [f64; JOINTS],
+    /// `dq`, rad/s.
+    pub dq: [f64; JOINTS],
+    /// `tau_J`, measured joint torque, N·m.
+    pub tau_j: [f64; JOINTS],
+    /// `tau_ext_hat_filtered`: the robot's filtered external torque
+    /// estimate, N·m (what follow-me feels).
+    pub tau_ext: [f64; JOINTS],
+    /// No current error and the robot in `Move`.
+    pub valid: bool,
+    /// `control_command_success_rate`, as the robot counts it.
+    pub success_rate: f64,
+    /// When the state arrived at this host.
+    pub stamp: Instant,
+}
+
+impl FciSample {
+    /// Copies the fields of `state` (no allocation).
+    pub fn from_state(state: &franka::RobotState, stamp: Instant) -> Self {
+        FciSample {
+            q: state.q,
+            dq: state.dq,
+            tau_j: state.tau_J,
+            tau_ext: state.tau_ext_hat_filtered,
+            valid: !state.current_errors.any() && state.robot_mode == RobotMode::Move,
+            success_rate: state.control_command_success_rate,
+            stamp,
+        }
+    }
+}
+
+/// Why the arm stopped taking torques.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FciFaultKind {
+    /// A reflex or control error (the arm stopped itself).
+    Reflex,
+    /// The connection is gone (timeout, socket closed).
+    ConnectionLost,
+    /// The arm could not be reached, speaks another version, or refused a
+    /// command.
+    Unavailable,
+}
+
+/// An arm fault with franka-rs's words.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{kind:?}: {message}")]
+pub struct FciFault {
+    /// Which kind.
+    pub kind: FciFaultKind,
+    /// What franka-rs said.
+    pub message: String,
+}
+
+/// Sorts a franka-rs error into a fault.
+pub fn classify(error: &FrankaError) -> FciFault {
+    let kind = match error {
+        FrankaError::Control(_) => FciFaultKind::Reflex,
+        FrankaError::Network(_) | FrankaError::Protocol(_) => FciFaultKind::ConnectionLost,
+        FrankaError::IncompatibleVersion { .. }
+        | FrankaError::Command(_)
+        | FrankaError::Realtime(_)
+        | FrankaError::InvalidOperation(_)
+        | FrankaError::InvalidArgument(_)
+        | FrankaError::Model(_) => FciFaultKind::Unavailable,
+    };
+    FciFault {
+        kind,
+        message: error.to_string(),
+    }
+}
+
+/// Limits `tau` to the arm's torque rate against `last` (the previous
+/// command) over `dt`, and to its torque limits; stores the result in
+/// `last`. A non-finite command holds the previous one.
+pub fn limit_torque_rate(last: &mut [f64; JOINTS], tau: &[f64; JOINTS], dt: f64) -> [f64; JOINTS] {
+    let step = TORQUE_RATE_LIMIT * dt.clamp(0.0, PERIOD);
+    let mut out = *last;
+    for i in 0..JOINTS {
+        if tau[i].is_finite() {
+            out[i] = tau[i]
+                .clamp(last[i] - step, last[i] + step)
+                .clamp(-TORQUE_LIMIT[i], TORQUE_LIMIT[i]);
+        }
+    }
+    *last = out;
+    out
+}
+
+/// Periods are counted in 10 µs bins up to this many bins (the last bin
+/// holds everything longer: 20 ms).
+const PERIOD_BINS: usize = 2000;
+const BIN_US: u64 = 10;
+
+/// The loop's figures, written from the callback with atomics only.
+pub struct FciStats {
+    /// Control cycles run.
+    pub cycles: AtomicU64,
+    /// `control_command_success_rate` of the newest state, as f64 bits.
+    success_rate_bits: AtomicU64,
+    /// Cycles whose success rate was below 1 (a command was lost in the
+    /// last 100 periods, as the robot counts).
+    pub lossy_cycles: AtomicU64,
+    /// Largest host-measured period, µs.
+    pub max_period_us: AtomicU64,
+    bins: Box<[AtomicU32]>,
+    /// Set while the torque loop runs.
+    pub running: AtomicBool,
+}
+
+impl Default for FciStats {
+    fn default() -> Self {
+        FciStats {
+            cycles: AtomicU64::new(0),
+            success_rate_bits: AtomicU64::new(0),
+            lossy_cycles: AtomicU64::new(0),
+            max_period_us: AtomicU64::new(0),
+            bins: (0..PERIOD_BINS).map(|_| AtomicU32::new(0)).collect(),
+            running: AtomicBool::new(false),
+        }
+    }
+}
+
+impl FciStats {
+    /// Counts one cycle whose host-measured period was `period_us`
+    /// (`None` on the first cycle).
+    pub fn record(&self, period_us: Option<u64>, success_rate: f64) {
+        self.cycles.fetch_add(1, Ordering::Relaxed);
+        self.success_rate_bits.store(success_rate.to_bits(), Ordering::Relaxed);
+        if success_rate < 1.0 {
+            self.lossy_cycles.fetch_add(1, Ordering::Relaxed);
+        }
+        if let Some(us) = period_us {
+            self.max_period_us.fetch_max(us, Ordering::Relaxed);
+            let bin = ((us / BIN_US) as usize).min(PERIOD_BINS - 1);
+            self.bins[bin].fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The robot's newest `control_command_success_rate`.
+    pub fn success_rate(&self) -> f64 {
+        f64::from_bits(self.success_rate_bits.load(Ordering::Relaxed))
+    }
+
+    /// The `p` quantile (0–1) of the host-measured period, µs (upper edge
+    /// of its 10 µs bin); `None` before two cycles.
+    pub fn period_quantile_us(&self, p: f64) -> Option<u64> {
+        let counts: Vec<u64> = self.bins.iter().map(|b| b.load(Ordering::Relaxed) as u64).collect();
+        let total: u64 = counts.iter().sum();
+        if total == 0 {
+            return None;
+        }
+        let rank = ((p.clamp(0.0, 1.0) * total as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (i, c) in counts.iter().enumerate() {
+            seen += c;
+            if seen >= rank {
+                return Some((i as u64 + 1) * BIN_US);
+            }
+        }
+        Some(PERIOD_BINS as u64 * BIN_US)
+    }
+}
+
+/// A connected Franka arm.
+pub struct FciArm {
+    robot: Robot,
+    config: FciConfig,
+    realtime: RealtimeReport,
+    recoveries: u32,
+    stats: Arc<FciStats>,
+    last_torque: [f64; JOINTS],
+}
+
+impl FciArm {
+    /// Connects from the calling thread, which becomes the arm's real-time
+    /// thread (call it from the thread that will run [`FciArm::run`]).
+    pub fn connect(config: &FciConfig) -> Result<FciArm, FciFault> {
+        let mut realtime = setup_realtime(config.realtime, config.priority);
+        let rt = match config.realtime {
+            RealtimeMode::Enforce => RealtimeConfig::Enforce,
+            RealtimeMode::Auto | RealtimeMode::Off => RealtimeConfig::Ignore,
+        };
+        let robot = Robot::with_options(
+            &config.host,
+            RobotOptions::new(rt)
+                .with_version(config.protocol.policy())
+                .with_log_size(0),
+        )
+        .map_err(|e| classify(&e))?;
+        // franka-rs raises the thread itself (silently when it may not);
+        // report what the thread has now.
+        realtime.fifo_priority = current_fifo_priority();
+        if realtime.fifo_priority.is_some() {
+            realtime.missing.retain(|m| !m.contains("scheduling"));
+        }
+        Ok(FciArm {
+            robot,
+            config: config.clone(),
+            realtime,
+            recoveries: 0,
+            stats: Arc::new(FciStats::default()),
+            last_torque: [0.0; JOINTS],
+        })
+    }
+
+    /// The negotiated protocol (5: Panda/FER, 10: FR3).
+    pub fn fci_version(&self) -> u16 {
+        match self.robot.fci_version() {
+            FciVersion::V5 => 5,
+            FciVersion::V10 => 10,
+        }
+    }
+
+    /// The robot server's version as the control box reported it.
+    pub fn server_version(&self) -> u16 {
+        self.robot.server_version()
+    }
+
+    /// What the real-time set-up got.
+    pub fn realtime(&self) -> &RealtimeReport {
+        &self.realtime
+    }
+
+    /// The loop's figures (shared; readable from any thread).
+    pub fn stats(&self) -> Arc<FciStats> {
+        self.stats.clone()
+    }
+
+    /// One state, outside a control loop.
+    pub fn read_once(&self) -> Result<FciSample, FciFault> {
+        self.robot
+            .read_once()
+            .map(|s| FciSample::from_state(&s, Instant::now()))
+            .map_err(|e| classify(&e))
+    }
+
+    /// Runs the torque loop: `cycle(sample, dt)` returns the joint torques
+    /// (gravity excluded: the arm compensates its own) and whether to
+    /// finish. Torques are rate limited ([`limit_torque_rate`]) before
+    /// they go out. Returns Ok when `cycle` finished the motion, the fault
+    /// otherwise.
+    pub fn run<F>(&mut self, mut cycle: F) -> Result<(), FciFault>
+    where
+        F: FnMut(&FciSample, f64) -> ([f64; JOINTS], bool),
+    {
+        let stats = self.stats.clone();
+        // A new motion starts from zero torque.
+        self.last_torque = [0.0; JOINTS];
+        let last = &mut self.last_torque;
+        let mut previous: Option<Instant> = None;
+        stats.running.store(true, Ordering::Relaxed);
+        let result = self.robot.control_torques(
+            |state, period| {
+                let now = Instant::now();
+                let period_us = previous.map(|p| now.duration_since(p).as_micros() as u64);
+                previous = Some(now);
+                let sample = FciSample::from_state(state, now);
+                stats.record(period_us, sample.success_rate);
+                // The robot's clock; 0 on the first cycle.
+                let dt = match period.as_secs_f64() {
+                    d if d > 0.0 => d,
+                    _ => PERIOD,
+                };
+                let (tau, finished) = cycle(&sample, dt);
+                let mut out = Torques::new(limit_torque_rate(last, &tau, dt));
+                out.motion_finished = finished;
+                out
+            },
+            self.config.limit_rate,
+            self.config.cutoff_frequency,
+        );
+        stats.running.store(false, Ordering::Relaxed);
+        result.map_err(|e| classify(&e))
+    }
+
+    /// Automatic error recovery, at most `max_recoveries` times.
+    pub fn recover(&mut self) -> Result<(), FciFault> {
+        if self.recoveries >= self.config.max_recoveries {
+            return Err(FciFault {
+                kind: FciFaultKind::Unavailable,
+                message: format!(
+                    "automatic error recovery used up ({} of {} allowed)",
+                    self.recoveries, self.config.max_recoveries
+                ),
+            });
+        }
+        self.recoveries += 1;
+        self.robot.automatic_error_recovery().map_err(|e| classify(&e))
+    }
+
+    /// Recoveries used so far.
+    pub fn recoveries(&self) -> u32 {
+        self.recoveries
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_limit_caps_each_step_and_the_torque() {
+        let mut last = [0.0; JOINTS];
+        let out = limit_torque_rate(&mut last, &[50.0; JOINTS], PERIOD);
+        for o in out {
+            assert!((o - TORQUE_RATE_LIMIT * PERIOD).abs() < 1e-12, "{o}");
+        }
+        // Many periods later the command arrives, capped at the limits.
+        for _ in 0..200 {
+            limit_torque_rate(&mut last, &[50.0; JOINTS], PERIOD);
+        }
+        assert_eq!(last, [50.0, 50.0, 50.0, 50.0, 12.0, 12.0, 12.0]);
+        // A longer gap does not allow a larger step than one period's.
+        let out = limit_torque_rate(&mut last, &[-50.0; JOINTS], 0.01);
+        assert!((out[0] - (50.0 - TORQUE_RATE_LIMIT * PERIOD)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rate_limit_holds_on_nan() {
+        let mut last = [0.5; JOINTS];
+        let mut tau = [0.5; JOINTS];
+        tau[2] = f64::NAN;
+        tau[3] = f64::INFINITY;
+        let out = limit_torque_rate(&mut last, &tau, PERIOD);
+        assert_eq!(out, [0.5; JOINTS]);
+    }
+
+    #[test]
+    fn faults_are_sorted_by_cause() {
+        let reflex = FrankaError::Control(franka::ControlException::new("cartesian_reflex"));
+        assert_eq!(classify(&reflex).kind, FciFaultKind::Reflex);
+        assert_eq!(
+            classify(&FrankaError::Network("timeout".into())).kind,
+            FciFaultKind::ConnectionLost
+        );
+        let version = FrankaError::IncompatibleVersion {
+            server_version: 7,
+            library_version: 10,
+        };
+        let f = classify(&version);
+        assert_eq!(f.kind, FciFaultKind::Unavailable);
+        assert!(f.message.contains("server version: 7"), "{}", f.message);
+    }
+
+    #[test]
+    fn period_quantiles_come_from_the_bins() {
+        let stats = FciStats::default();
+        assert_eq!(stats.period_quantile_us(0.99), None);
+        for _ in 0..99 {
+            stats.record(Some(1000), 1.0);
+        }
+        stats.record(Some(4321), 0.97);
+        assert_eq!(stats.period_quantile_us(0.5), Some(1010));
+        assert_eq!(stats.period_quantile_us(0.99), Some(1010));
+        assert_eq!(stats.period_quantile_us(1.0), Some(4330));
+        assert_eq!(stats.max_period_us.load(Ordering::Relaxed), 4321);
+        assert_eq!(stats.lossy_cycles.load(Ordering::Relaxed), 1);
+        assert_eq!(stats.cycles.load(Ordering::Relaxed), 100);
+        // Longer than the last bin lands in it.
+        stats.record(Some(1_000_000), 1.0);
+        assert_eq!(stats.period_quantile_us(1.0), Some(PERIOD_BINS as u64 * BIN_US));
+    }
+}
