@@ -7,7 +7,8 @@
 mod franka_sim;
 
 use franka_sim::{in_namespace, FrankaSim};
-use mocas_host::robot::franka::{FciArm, FciConfig, FciFaultKind, FciProtocol, RealtimeMode};
+use mocas_host::robot::franka::{FciArm, FciConfig, FciFaultKind, FciProtocol, FrankaArm, RealtimeMode};
+use mocas_host::robot::{ArmCycle, ArmFaultKind, ArmReply, ArmState, ClockedArm};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -119,4 +120,87 @@ fn a_panda_only_client_is_refused_by_the_fr3() {
     let fault = result.expect_err("FCI v5 against an FR3 server must fail, not panic");
     assert_eq!(fault.kind, FciFaultKind::Unavailable, "{fault}");
     assert!(fault.message.contains("version"), "{fault}");
+}
+
+/// Holds the arm by a joint impedance for `periods` cycles and keeps what it saw.
+struct Hold {
+    start: Option<[f64; 7]>,
+    seen: u32,
+    invalid: u32,
+    periods: u32,
+    last: Option<ArmState>,
+}
+
+impl ArmCycle for Hold {
+    fn cycle(&mut self, arm: &ArmState, _dt: f64) -> ArmReply {
+        let start = *self.start.get_or_insert(arm.q);
+        self.seen += 1;
+        if !arm.valid {
+            self.invalid += 1;
+        }
+        self.last = Some(*arm);
+        let mut torque = [0.0; 7];
+        for (i, t) in torque.iter_mut().enumerate() {
+            *t = 30.0 * (start[i] - arm.q[i]) - 3.0 * arm.dq[i];
+        }
+        ArmReply {
+            torque,
+            finished: self.seen >= self.periods,
+        }
+    }
+}
+
+#[test]
+fn the_seam_drives_the_fr3_and_a_lost_server_is_a_fault() {
+    let mut sim = FrankaSim::start();
+    let ns = sim.ns.0.clone();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let run = in_namespace(&ns, move || {
+        let mut arm = FrankaArm::new(config());
+        let mut hold = Hold {
+            start: None,
+            seen: 0,
+            invalid: 0,
+            periods: 800,
+            last: None,
+        };
+        let first = arm.control(&mut hold);
+        let rt = arm.realtime().get().cloned();
+        tx.send(()).unwrap();
+        // The server is killed now: the next run fails as a lost connection.
+        let mut again = Hold {
+            start: None,
+            seen: 0,
+            invalid: 0,
+            periods: 60_000,
+            last: None,
+        };
+        let second = arm.control(&mut again);
+        (first, hold.seen, hold.invalid, hold.last, rt, second, again.seen)
+    });
+    rx.recv_timeout(Duration::from_secs(30)).expect("first run ended");
+    sim.kill();
+    let (first, seen, invalid, last, rt, second, seen_again) = run.join().unwrap();
+    first.unwrap_or_else(|f| panic!("{f}\n{}", sim.log_text()));
+    assert_eq!(seen, 800);
+    // At most the first period before the robot reports Move.
+    assert!(invalid <= 5, "{invalid} invalid states");
+    let last = last.unwrap();
+    assert!(
+        last.q.iter().all(|q| q.is_finite()) && last.q != [0.0; 7],
+        "{:?}",
+        last.q
+    );
+    let rt = rt.expect("real-time report after connecting");
+    eprintln!("real time: {} {:?}", rt.summary(), rt.missing);
+    if rt.memory_locked {
+        // As root (this test's condition) FIFO is allowed: the configured priority.
+        assert_eq!(rt.fifo_priority, Some(config().priority), "{rt:?}");
+    }
+    let fault = second.expect_err("no server, no loop");
+    assert!(
+        matches!(fault.kind, ArmFaultKind::ConnectionLost | ArmFaultKind::Unavailable),
+        "{fault}"
+    );
+    assert!(seen_again < 60_000);
 }

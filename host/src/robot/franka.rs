@@ -19,6 +19,7 @@
 //! `PREEMPT_RT` kernel and the highest FIFO priority, else no connection) is
 //! used only when the configuration asks for it.
 
+use super::{ArmCycle, ArmFault, ArmFaultKind, ArmState, ClockedArm};
 use franka::{FciVersion, FrankaError, RealtimeConfig, Robot, RobotMode, RobotOptions, Torques, VersionPolicy};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
@@ -362,7 +363,6 @@ pub struct FciArm {
     robot: Robot,
     config: FciConfig,
     realtime: RealtimeReport,
-    recoveries: u32,
     stats: Arc<FciStats>,
     last_torque: [f64; JOINTS],
 }
@@ -371,6 +371,11 @@ impl FciArm {
     /// Connects from the calling thread, which becomes the arm's real-time
     /// thread (call it from the thread that will run [`FciArm::run`]).
     pub fn connect(config: &FciConfig) -> Result<FciArm, FciFault> {
+        Self::connect_with(config, Arc::new(FciStats::default()))
+    }
+
+    /// [`FciArm::connect`], counting into `stats`.
+    pub fn connect_with(config: &FciConfig, stats: Arc<FciStats>) -> Result<FciArm, FciFault> {
         let mut realtime = setup_realtime(config.realtime, config.priority);
         let rt = match config.realtime {
             RealtimeMode::Enforce => RealtimeConfig::Enforce,
@@ -383,8 +388,19 @@ impl FciArm {
                 .with_log_size(0),
         )
         .map_err(|e| classify(&e))?;
-        // franka-rs raises the thread itself (silently when it may not);
-        // report what the thread has now.
+        // franka-rs raises the thread to the highest FIFO priority itself
+        // (silently when it may not, under `Ignore`): put it back where the
+        // configuration says, and report what the thread has now.
+        match config.realtime {
+            RealtimeMode::Off => {
+                // SAFETY: plain struct, this thread only.
+                let param: libc::sched_param = unsafe { std::mem::zeroed() };
+                unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param) };
+            }
+            RealtimeMode::Auto | RealtimeMode::Enforce => {
+                let _ = franka::realtime::set_current_thread_scheduler_priority(config.priority.clamp(1, 99));
+            }
+        }
         realtime.fifo_priority = current_fifo_priority();
         if realtime.fifo_priority.is_some() {
             realtime.missing.retain(|m| !m.contains("scheduling"));
@@ -393,8 +409,7 @@ impl FciArm {
             robot,
             config: config.clone(),
             realtime,
-            recoveries: 0,
-            stats: Arc::new(FciStats::default()),
+            stats,
             last_torque: [0.0; JOINTS],
         })
     }
@@ -469,11 +484,125 @@ impl FciArm {
         result.map_err(|e| classify(&e))
     }
 
-    /// Automatic error recovery, at most `max_recoveries` times.
+    /// Automatic error recovery (franka-rs's `automatic_error_recovery`).
     pub fn recover(&mut self) -> Result<(), FciFault> {
+        self.robot.automatic_error_recovery().map_err(|e| classify(&e))
+    }
+}
+
+/// The Franka arm behind the seam's [`ClockedArm`]: it connects on the
+/// thread that first calls [`ClockedArm::control`] (the arm thread, which
+/// franka-rs and [`setup_realtime`] raise to `SCHED_FIFO`), runs the cycle
+/// inside franka-rs's torque callback, and reports reflexes and a lost
+/// connection as [`ArmFault`]s. After a lost connection the next
+/// `control` connects again; [`ClockedArm::recover`] (automatic error
+/// recovery, or that reconnection) is allowed `max_recoveries` times.
+pub struct FrankaArm {
+    config: FciConfig,
+    arm: Option<FciArm>,
+    stats: Arc<FciStats>,
+    realtime: Arc<std::sync::OnceLock<RealtimeReport>>,
+    recoveries: u32,
+    name: String,
+}
+
+impl FrankaArm {
+    /// Not connected yet.
+    pub fn new(config: FciConfig) -> Self {
+        let name = format!("Franka arm at {} ({:?})", config.host, config.protocol);
+        FrankaArm {
+            config,
+            arm: None,
+            stats: Arc::new(FciStats::default()),
+            realtime: Arc::new(std::sync::OnceLock::new()),
+            recoveries: 0,
+            name,
+        }
+    }
+
+    /// The loop's figures.
+    pub fn stats(&self) -> Arc<FciStats> {
+        self.stats.clone()
+    }
+
+    /// What the real-time set-up got (set at the first connection).
+    pub fn realtime(&self) -> Arc<std::sync::OnceLock<RealtimeReport>> {
+        self.realtime.clone()
+    }
+
+    fn fault(f: FciFault) -> ArmFault {
+        ArmFault {
+            kind: match f.kind {
+                FciFaultKind::Reflex => ArmFaultKind::Reflex,
+                FciFaultKind::ConnectionLost => ArmFaultKind::ConnectionLost,
+                FciFaultKind::Unavailable => ArmFaultKind::Unavailable,
+            },
+            message: f.message,
+        }
+    }
+}
+
+/// The seam's arm state of an FCI sample.
+pub fn arm_state(s: &FciSample) -> ArmState {
+    ArmState {
+        q: s.q,
+        dq: s.dq,
+        tau_measured: s.tau_j,
+        tau_ext: s.tau_ext,
+        stamp: s.stamp,
+        valid: s.valid,
+    }
+}
+
+impl ClockedArm for FrankaArm {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn control(&mut self, cycle: &mut dyn ArmCycle) -> Result<(), ArmFault> {
+        if self.arm.is_none() {
+            let arm = FciArm::connect_with(&self.config, self.stats.clone()).map_err(Self::fault)?;
+            let rt = arm.realtime().clone();
+            if rt.missing.is_empty() {
+                tracing::info!(
+                    "FCI v{} arm at {}: real time: {}",
+                    arm.fci_version(),
+                    self.config.host,
+                    rt.summary()
+                );
+            } else {
+                tracing::warn!(
+                    "FCI v{} arm at {}: real time: {}; missing: {} (docs/robot.md, \"Real-time settings\")",
+                    arm.fci_version(),
+                    self.config.host,
+                    rt.summary(),
+                    rt.missing.join("; ")
+                );
+            }
+            let _ = self.realtime.set(rt);
+            self.arm = Some(arm);
+        }
+        let arm = self.arm.as_mut().expect("connected above");
+        let result = arm.run(|sample, dt| {
+            let reply = cycle.cycle(&arm_state(sample), dt);
+            (reply.torque, reply.finished)
+        });
+        match result {
+            Ok(()) => Ok(()),
+            Err(f) => {
+                if f.kind == FciFaultKind::ConnectionLost {
+                    // The session is gone: connect again on the next run.
+                    self.arm = None;
+                }
+                Err(Self::fault(f))
+            }
+        }
+    }
+
+    fn recover(&mut self) -> Result<(), ArmFault> {
         if self.recoveries >= self.config.max_recoveries {
-            return Err(FciFault {
-                kind: FciFaultKind::Unavailable,
+            return Err(ArmFault {
+                kind: ArmFaultKind::Unavailable,
                 message: format!(
                     "automatic error recovery used up ({} of {} allowed)",
                     self.recoveries, self.config.max_recoveries
@@ -481,12 +610,14 @@ impl FciArm {
             });
         }
         self.recoveries += 1;
-        self.robot.automatic_error_recovery().map_err(|e| classify(&e))
-    }
-
-    /// Recoveries used so far.
-    pub fn recoveries(&self) -> u32 {
-        self.recoveries
+        match &self.arm {
+            // Reconnecting is the next `control`'s.
+            None => Ok(()),
+            Some(arm) => arm
+                .robot
+                .automatic_error_recovery()
+                .map_err(|e| Self::fault(classify(&e))),
+        }
     }
 }
 
@@ -536,6 +667,45 @@ mod tests {
         let f = classify(&version);
         assert_eq!(f.kind, FciFaultKind::Unavailable);
         assert!(f.message.contains("server version: 7"), "{}", f.message);
+    }
+
+    #[test]
+    fn recovery_is_allowed_as_often_as_configured() {
+        let mut arm = FrankaArm::new(FciConfig {
+            max_recoveries: 2,
+            ..FciConfig::default()
+        });
+        assert!(arm.recover().is_ok());
+        assert!(arm.recover().is_ok());
+        let f = arm.recover().expect_err("third recovery");
+        assert_eq!(f.kind, ArmFaultKind::Unavailable);
+        assert!(f.message.contains("2 of 2"), "{}", f.message);
+        let mut never = FrankaArm::new(FciConfig {
+            max_recoveries: 0,
+            ..FciConfig::default()
+        });
+        assert!(never.recover().is_err());
+    }
+
+    #[test]
+    fn an_unreachable_arm_is_a_fault_not_a_panic() {
+        // A port nothing listens on, on loopback: refused at once.
+        let mut arm = FrankaArm::new(FciConfig {
+            host: "127.0.0.1:9".into(),
+            realtime: RealtimeMode::Off,
+            ..FciConfig::default()
+        });
+        struct Zero;
+        impl ArmCycle for Zero {
+            fn cycle(&mut self, _: &ArmState, _: f64) -> super::super::ArmReply {
+                panic!("no cycle without an arm")
+            }
+        }
+        let f = arm.control(&mut Zero).expect_err("nothing listens there");
+        assert!(
+            matches!(f.kind, ArmFaultKind::ConnectionLost | ArmFaultKind::Unavailable),
+            "{f}"
+        );
     }
 
     #[test]
