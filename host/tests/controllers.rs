@@ -1,6 +1,8 @@
 //! The weighted dynamically consistent solution's identities on random
 //! states, and the controllers' basic behaviour.
-use mocas_host::control::whole_body::{ee_wrench_from_joint_torques, ee_wrench_on_base, weighted_solution};
+use mocas_host::control::whole_body::{
+    ee_wrench_from_joint_torques, ee_wrench_on_base, weighted_solution, SINGULAR_THRESHOLD,
+};
 use mocas_host::model::panda::{Q_MAX, Q_MIN};
 use mocas_host::model::whole_body::{BodyState, BodyVector, Mount, WholeBody};
 use mocas_host::model::{ArmVector, DOF};
@@ -34,6 +36,9 @@ proptest! {
     ) {
         let model = WholeBody::new(Mount::default(), Vector3::new(20.0, 20.0, 5.0));
         let terms = model.terms(&s);
+        // Exact where the damped inverse does not damp (docs/controllers.md).
+        let lambda_inv = terms.jacobian * terms.mass_inv * terms.jacobian.transpose();
+        prop_assume!(lambda_inv.symmetric_eigen().eigenvalues.min() > 2.0 * SINGULAR_THRESHOLD);
         let force = Vector6::from_column_slice(&f);
         let tau0 = BodyVector::from_column_slice(&t0);
         let sol = weighted_solution(&terms.mass_inv, &terms.jacobian, eta_b, eta_a, &force, &tau0).unwrap();

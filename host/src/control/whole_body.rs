@@ -14,7 +14,7 @@
 
 use crate::config::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
-use crate::model::panda::{TAU_MAX, TAU_RATE_MAX};
+use crate::model::panda::{Q_MAX, Q_MIN, TAU_MAX, TAU_RATE_MAX};
 use crate::model::spatial::Pose;
 use crate::model::whole_body::{BodyJacobian, BodyMatrix, BodyState, BodyTerms, BodyVector};
 use crate::model::{ArmMatrix, ArmVector, ARM_DOF, BASE_DOF, DOF};
@@ -43,6 +43,12 @@ pub struct Gains {
     pub eta_arm: f64,
     /// The base's virtual mass and damping (eq. 2) and its limits.
     pub base: AdmittanceConfig,
+    /// Which arm's joint limits the null space keeps away from.
+    pub arm: ArmKind,
+    /// Joint-limit avoidance starts this far (rad) inside each limit.
+    pub joint_limit_margin: f64,
+    /// Its stiffness (N·m/rad of penetration into the margin).
+    pub joint_limit_stiffness: f64,
 }
 
 impl Default for Gains {
@@ -66,8 +72,96 @@ impl Default for Gains {
                 max_velocity: [1.0, 1.0, 1.5],
                 max_acceleration: [1.5, 1.5, 7.5],
             },
+            arm: ArmKind::Panda,
+            // Ours: 0.2 rad (11°) of margin and 40 N·m/rad reach 8 N·m at
+            // the limit, within the 12 N·m of the wrist joints.
+            joint_limit_margin: 0.2,
+            joint_limit_stiffness: 40.0,
         }
     }
+}
+
+/// A Franka arm model, for its joint limits.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ArmKind {
+    /// Franka Emika Panda (FER).
+    #[default]
+    Panda,
+    /// Franka Research 3.
+    Fr3,
+}
+
+/// FR3 joint position limits (rad): Franka Robotics, "Robot and interface
+/// specifications", FR3 joint space limits `q_min`/`q_max`
+/// (frankaemika.github.io/docs/control_parameters.html). franka-sim's URDF
+/// carries slightly wider mechanical ranges (e.g. ±2.7501 on joint 1).
+pub const FR3_Q_MIN: [f64; ARM_DOF] = [-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159];
+/// FR3 joint position limits (rad), same source.
+pub const FR3_Q_MAX: [f64; ARM_DOF] = [2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159];
+
+impl ArmKind {
+    /// Its joint position limits `(q_min, q_max)`: the Panda's from the
+    /// same Franka page, "Limits for Panda" (`model::panda::Q_MIN/Q_MAX`).
+    pub fn joint_limits(self) -> (&'static [f64; ARM_DOF], &'static [f64; ARM_DOF]) {
+        match self {
+            ArmKind::Panda => (&Q_MIN, &Q_MAX),
+            ArmKind::Fr3 => (&FR3_Q_MIN, &FR3_Q_MAX),
+        }
+    }
+}
+
+/// The joint-limit avoidance torque: zero while each joint is more than
+/// `margin` inside its limits; within the margin a spring of `stiffness`
+/// pushes the joint back, plus a damper (`2√stiffness`) on motion towards
+/// the limit only. It goes into the null space, so the end-effector task
+/// does not feel it; on a real arm a joint at its limit trips a reflex.
+pub fn joint_limit_torque(
+    q: &ArmVector,
+    qd: &ArmVector,
+    limits: (&[f64; ARM_DOF], &[f64; ARM_DOF]),
+    margin: f64,
+    stiffness: f64,
+) -> ArmVector {
+    let (lo, hi) = limits;
+    let damping = 2.0 * stiffness.max(0.0).sqrt();
+    let mut tau = ArmVector::zeros();
+    for i in 0..ARM_DOF {
+        let upper = q[i] - (hi[i] - margin);
+        let lower = (lo[i] + margin) - q[i];
+        if upper > 0.0 {
+            tau[i] = -stiffness * upper - damping * qd[i].max(0.0);
+        } else if lower > 0.0 {
+            tau[i] = stiffness * lower - damping * qd[i].min(0.0);
+        }
+    }
+    tau
+}
+
+/// Below this eigenvalue the damped inverse ([`damped_inverse`]) damps:
+/// eigenvalues of `JM⁻¹Jᵀ` (an inverse inertia: 1/kg, 1/(kg·m²)). At the
+/// ready pose of the whole-body MOCA model its smallest is about 0.04; it
+/// falls to zero as the arm stretches into a singularity. Ours.
+pub const SINGULAR_THRESHOLD: f64 = 1e-3;
+
+/// The inverse of the symmetric positive semi-definite `a` with selective
+/// damping (damped least squares per eigen-direction): an eigenvalue σ ≥ ε
+/// is inverted exactly; below, `σ/(σ² + ρ²)` with `ρ² = ε² − σ²`, which
+/// is continuous at ε, bounded by `1/ε`, and zero at σ = 0, so a singular
+/// direction is dropped rather than amplified. `None` on non-finite input.
+pub fn damped_inverse(a: &Matrix6, eps: f64) -> Option<Matrix6> {
+    if !a.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    let sym = (a + a.transpose()) * 0.5;
+    let eigen = sym.symmetric_eigen();
+    let mut inv = Vector6::zeros();
+    for i in 0..6 {
+        let s = eigen.eigenvalues[i].max(0.0);
+        inv[i] = if s >= eps { 1.0 / s } else { s / (eps * eps) };
+    }
+    let v = eigen.eigenvectors;
+    Some(v * Matrix6::from_diagonal(&inv) * v.transpose())
 }
 
 impl Gains {
@@ -191,9 +285,16 @@ pub fn weighted_solution(
     let w_inv = w.try_inverse()?;
     let jm = jacobian * mass_inv; // J M⁻¹
     let lambda_inv: Matrix6 = jm * jacobian.transpose();
-    let lambda = lambda_inv.try_inverse()?;
+    // Near a singularity Λ⁻¹ loses rank: the damped inverse keeps Λ and
+    // the solution bounded (threshold SINGULAR_THRESHOLD).
+    let lambda = damped_inverse(&lambda_inv, SINGULAR_THRESHOLD)?;
     let a = w_inv * mass_inv * jacobian.transpose(); // W⁻¹ M⁻¹ Jᵀ
-    let lambda_w = (jm * a).try_inverse()?; // (J M⁻¹ W⁻¹ M⁻¹ Jᵀ)⁻¹
+                                                     // (J M⁻¹ W⁻¹ M⁻¹ Jᵀ)⁻¹: its matrix is Λ⁻¹ reweighted by H (for H = ηI
+                                                     // exactly Λ⁻¹/η²), so the threshold is scaled by the same factor (the
+                                                     // ratio of traces) to damp in the same poses as Λ.
+    let lambda_w_inv: Matrix6 = jm * a;
+    let scale = lambda_w_inv.trace() / lambda_inv.trace();
+    let lambda_w = damped_inverse(&lambda_w_inv, SINGULAR_THRESHOLD * scale)?;
     let nullspace = BodyMatrix::identity() - a * lambda_w * jm;
     let tau_c = a * lambda_w * lambda_inv * force + nullspace * tau0;
     Some(Solution {
@@ -258,7 +359,14 @@ impl CartesianImpedance {
             .copy_from(&base_to_world(taxel_wrench, state.base.z));
         let k0 = self.gains.nullspace_stiffness;
         let d0 = self.gains.nullspace_damping();
-        let posture = (self.posture - state.arm) * k0 - state.arm_velocity * d0;
+        let posture = (self.posture - state.arm) * k0 - state.arm_velocity * d0
+            + joint_limit_torque(
+                &state.arm,
+                &state.arm_velocity,
+                self.gains.arm.joint_limits(),
+                self.gains.joint_limit_margin,
+                self.gains.joint_limit_stiffness,
+            );
         tau0.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&posture);
         let tau_c = weighted_solution(
             &terms.mass_inv,
@@ -368,12 +476,18 @@ impl FollowMe {
             .mass_inv
             .fixed_view::<ARM_DOF, ARM_DOF>(BASE_DOF, BASE_DOF)
             .into_owned();
-        let lambda = (ja * m_inv * ja.transpose())
-            .try_inverse()
-            .unwrap_or_else(Matrix6::zeros);
+        // Damped near singularities (threshold SINGULAR_THRESHOLD).
+        let lambda = damped_inverse(&(ja * m_inv * ja.transpose()), SINGULAR_THRESHOLD).unwrap_or_else(Matrix6::zeros);
         let k0 = self.gains.nullspace_stiffness;
         let d0 = self.gains.nullspace_damping();
-        let tau0 = (self.posture - state.arm) * k0 - state.arm_velocity * d0;
+        let tau0 = (self.posture - state.arm) * k0 - state.arm_velocity * d0
+            + joint_limit_torque(
+                &state.arm,
+                &state.arm_velocity,
+                self.gains.arm.joint_limits(),
+                self.gains.joint_limit_margin,
+                self.gains.joint_limit_stiffness,
+            );
         // eq. 15: τ = J_Aᵀ F + (I − J_Aᵀ Λ J_A M_A⁻¹) τ₀.
         let n = ArmMatrix::identity() - ja.transpose() * lambda * ja * m_inv;
         let tau_arm = ja.transpose() * force + n * tau0 + terms.coriolis;
@@ -399,5 +513,145 @@ impl FollowMe {
     /// Stops the base (stale input).
     pub fn halt(&mut self) {
         self.admittance.halt_motion();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::whole_body::{BodyState, Mount, WholeBody};
+
+    fn model() -> WholeBody {
+        WholeBody::new(Mount::default(), Vector3::new(20.0, 20.0, 5.0))
+    }
+
+    fn smallest_eigen(a: &Matrix6) -> f64 {
+        a.symmetric_eigen().eigenvalues.min()
+    }
+
+    #[test]
+    fn damped_inverse_is_exact_above_the_threshold() {
+        let terms = model().terms(&BodyState::ready());
+        let lambda_inv: Matrix6 = terms.jacobian * terms.mass_inv * terms.jacobian.transpose();
+        let s = smallest_eigen(&lambda_inv);
+        assert!(s > 10.0 * SINGULAR_THRESHOLD, "ready pose eigenvalue {s}");
+        let exact = lambda_inv.try_inverse().unwrap();
+        let damped = damped_inverse(&lambda_inv, SINGULAR_THRESHOLD).unwrap();
+        assert!(
+            (exact - damped).abs().max() < 1e-9 * exact.abs().max(),
+            "{exact} vs {damped}"
+        );
+    }
+
+    #[test]
+    fn damped_inverse_drops_a_singular_direction_and_stays_bounded() {
+        // Rank 5: the last direction has eigenvalue 0, the fifth 1e-5.
+        let a = Matrix6::from_diagonal(&Vector6::new(2.0, 1.0, 0.5, 0.1, 1e-5, 0.0));
+        let inv = damped_inverse(&a, SINGULAR_THRESHOLD).unwrap();
+        assert!(inv.iter().all(|x| x.is_finite()));
+        assert_eq!(inv[(5, 5)], 0.0);
+        assert!((inv[(4, 4)] - 1e-5 / (SINGULAR_THRESHOLD * SINGULAR_THRESHOLD)).abs() < 1e-9);
+        assert!(inv.abs().max() <= 1.0 / SINGULAR_THRESHOLD + 1e-9);
+        assert!((inv[(0, 0)] - 0.5).abs() < 1e-12);
+        // Continuous at the threshold.
+        let at = Matrix6::from_diagonal(&Vector6::repeat(SINGULAR_THRESHOLD));
+        let just_below = Matrix6::from_diagonal(&Vector6::repeat(SINGULAR_THRESHOLD * (1.0 - 1e-9)));
+        let d =
+            damped_inverse(&at, SINGULAR_THRESHOLD).unwrap() - damped_inverse(&just_below, SINGULAR_THRESHOLD).unwrap();
+        assert!(d.abs().max() < 1e-3, "{d}");
+        assert!(damped_inverse(&Matrix6::repeat(f64::NAN), SINGULAR_THRESHOLD).is_none());
+    }
+
+    #[test]
+    fn the_weighted_solution_stays_bounded_at_a_singularity() {
+        // The arm stretched straight up (q2 = q4 = q6 = 0): the elbow is
+        // singular and the base cannot lift, so the whole-body Jacobian
+        // loses its vertical row.
+        let mut state = BodyState::ready();
+        state.arm = ArmVector::zeros();
+        let terms = model().terms(&state);
+        let lambda_inv: Matrix6 = terms.jacobian * terms.mass_inv * terms.jacobian.transpose();
+        assert!(
+            smallest_eigen(&lambda_inv) < 1e-9,
+            "not singular: {}",
+            smallest_eigen(&lambda_inv)
+        );
+        let force = Vector6::new(0.0, 0.0, 10.0, 0.0, 0.0, 0.0);
+        let tau0 = BodyVector::zeros();
+        let sol =
+            weighted_solution(&terms.mass_inv, &terms.jacobian, 4.0, 1.0, &force, &tau0).expect("damped: a solution");
+        assert!(sol.tau_c.iter().all(|t| t.is_finite()));
+        // 10 N along the lost direction would take unbounded torque; the
+        // damped solution stays within the arm's own torque scale.
+        assert!(sol.tau_c.abs().max() < 100.0, "{}", sol.tau_c);
+        // Close to (not at) the singularity it also stays bounded.
+        state.arm[3] = -1e-3;
+        let terms = model().terms(&state);
+        let sol = weighted_solution(&terms.mass_inv, &terms.jacobian, 4.0, 1.0, &force, &tau0).unwrap();
+        assert!(sol.tau_c.abs().max() < 100.0, "{}", sol.tau_c);
+    }
+
+    #[test]
+    fn joint_limit_torque_pushes_back_inside_the_margin_only() {
+        let limits = ArmKind::Fr3.joint_limits();
+        let margin = 0.2;
+        let mid = ArmVector::from_fn(|i, _| 0.5 * (limits.0[i] + limits.1[i]));
+        let zero = ArmVector::zeros();
+        assert_eq!(
+            joint_limit_torque(&mid, &zero, limits, margin, 40.0),
+            ArmVector::zeros()
+        );
+        // Joint 1 0.05 rad from its upper limit (0.15 into the margin).
+        let mut q = mid;
+        q[0] = limits.1[0] - 0.05;
+        let t = joint_limit_torque(&q, &zero, limits, margin, 40.0);
+        assert!((t[0] + 40.0 * 0.15).abs() < 1e-9, "{t}");
+        assert!(t.iter().skip(1).all(|x| *x == 0.0));
+        // Moving towards the limit adds damping; moving away does not.
+        let mut v = zero;
+        v[0] = 0.5;
+        assert!(joint_limit_torque(&q, &v, limits, margin, 40.0)[0] < t[0]);
+        v[0] = -0.5;
+        assert_eq!(joint_limit_torque(&q, &v, limits, margin, 40.0)[0], t[0]);
+        // Joint 6's lower limit of the FR3 (0.5445), pushed up.
+        let mut q = mid;
+        q[5] = limits.0[5] + 0.1;
+        assert!(joint_limit_torque(&q, &zero, limits, margin, 40.0)[5] > 0.0);
+        // The Panda's limits differ: the same q6 is far inside them.
+        assert_eq!(
+            joint_limit_torque(&q, &zero, ArmKind::Panda.joint_limits(), margin, 40.0)[5],
+            0.0
+        );
+    }
+
+    #[test]
+    fn the_impedance_controller_steers_a_joint_off_its_limit_without_disturbing_the_task() {
+        // Joint 7 near its Panda upper limit; posture = current pose, so the
+        // only null-space torque is the limit avoidance.
+        let mut state = BodyState::ready();
+        state.arm[6] = Q_MAX[6] - 0.05;
+        let model = model();
+        let terms = model.terms(&state);
+        let gains = Gains::default();
+        let mut with = CartesianImpedance::new(gains.clone(), Target::at(&terms.tcp), state.arm);
+        let mut without = CartesianImpedance::new(
+            Gains {
+                joint_limit_stiffness: 0.0,
+                ..gains
+            },
+            Target::at(&terms.tcp),
+            state.arm,
+        );
+        let dt = 0.001;
+        let a = with.step(&state, &terms, &Vector3::zeros(), dt);
+        let b = without.step(&state, &terms, &Vector3::zeros(), dt);
+        // Without avoidance: at rest on target, nothing to do.
+        assert!(b.tau_c.abs().max() < 1e-9, "{}", b.tau_c);
+        // With it: the joint accelerates away from the limit …
+        let qdd = terms.mass_inv * a.tau_c;
+        assert!(qdd[BASE_DOF + 6] < 0.0, "{qdd}");
+        // … and the end effector does not (dynamically consistent null space).
+        let ee = terms.jacobian * qdd;
+        assert!(ee.abs().max() < 1e-6 * qdd.abs().max(), "{ee}");
     }
 }
