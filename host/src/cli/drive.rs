@@ -14,10 +14,11 @@ use mocas_host::control::admittance::BaseAdmittance;
 use mocas_host::robot::config::RobotConfig;
 use mocas_host::robot::control::WholeBodyController;
 use mocas_host::robot::driver::{self, LoopControls, LoopSettings, RobotLoop, RobotReport};
+use mocas_host::robot::franka::{FciStats, FrankaArm, RealtimeReport};
 use mocas_host::robot::safety::SafetyState;
 use mocas_host::robot::seqlock::SeqReader;
 use mocas_host::robot::sim::SimArm;
-use mocas_host::robot::{tactile, Timed};
+use mocas_host::robot::{tactile, ClockedArm, Timed};
 use mocas_host::sim::SimulatedBoard;
 use serde::Serialize;
 use std::io::Write;
@@ -58,18 +59,42 @@ pub struct Drive {
     done: Arc<AtomicBool>,
     base_task: Option<tokio::task::JoinHandle<Result<(), String>>>,
     _board: Option<Arc<SimulatedBoard>>,
+    /// The FCI arm's loop figures (`None`: simulated arm).
+    pub fci: Option<FciHandles>,
+}
+
+/// What the FCI arm's loop shares with the rest of the process.
+pub struct FciHandles {
+    /// Its loop figures.
+    pub stats: Arc<FciStats>,
+    /// What real time it got (set once connected).
+    pub realtime: Arc<std::sync::OnceLock<RealtimeReport>>,
+}
+
+impl FciHandles {
+    /// The `--json` summary line of the FCI loop.
+    pub fn summary(&self) -> String {
+        let s = &self.stats;
+        let cycles = s.cycles.load(Ordering::Relaxed);
+        let lossy = s.lossy_cycles.load(Ordering::Relaxed);
+        let line = serde_json::json!({
+            "fci": {
+                "cycles": cycles,
+                "success_rate": s.success_rate(),
+                "cycles_with_loss": lossy,
+                "period_p50_us": s.period_quantile_us(0.5),
+                "period_p99_us": s.period_quantile_us(0.99),
+                "period_max_us": s.max_period_us.load(Ordering::Relaxed),
+                "realtime": self.realtime.get(),
+            }
+        });
+        line.to_string()
+    }
 }
 
 impl Drive {
     /// Starts the bridge, the base's ROS 2 side and the robot loop.
     pub fn start(config: &Config, robot: &RobotConfig, port: Option<String>, enable: bool) -> Result<Drive> {
-        if let Some(arm) = &robot.arm {
-            bail!(
-                "[arm] {} ({:?}): the FCI arm is not available in this build; remove [arm] to drive the simulated arm",
-                arm.address,
-                arm.protocol
-            );
-        }
         #[cfg(not(feature = "ros2"))]
         bail!("this build has no ROS 2 support (cargo feature `ros2`): the base cannot be driven");
         #[cfg(feature = "ros2")]
@@ -130,11 +155,11 @@ impl Drive {
                 controls.clone(),
                 done.clone(),
             ));
-            let controller = WholeBodyController::new(
-                config.whole_body.clone(),
-                robot.mount.mount(),
-                robot.controller.law.kind(),
-            );
+            let mut gains = config.whole_body.clone();
+            if let Some(arm) = &robot.arm {
+                gains.arm = arm.arm_kind();
+            }
+            let controller = WholeBodyController::new(gains, robot.mount.mount(), robot.controller.law.kind());
             let settings = LoopSettings {
                 staleness: Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
                 safety: robot.safety.clone(),
@@ -143,20 +168,33 @@ impl Drive {
             let (mut robot_loop, reports) =
                 RobotLoop::new(controller, Box::new(base), reader, controls.clone(), settings);
             let period = Duration::from_secs_f64(1.0 / robot.controller.rate_hz);
-            eprintln!(
-                "arm: simulated, loop at {} Hz; {}",
-                robot.controller.rate_hz,
-                if enable { "enabled" } else { "in hold until enabled" }
-            );
+            let hold = if enable { "enabled" } else { "in hold until enabled" };
+            // The FCI arm is its own clock (1 kHz) and connects on the
+            // robot loop's thread, which it raises to real time.
+            let (mut arm, fci): (Box<dyn ClockedArm>, _) = match &robot.arm {
+                Some(a) => {
+                    let arm = FrankaArm::new(a.fci(robot.safety.max_recoveries));
+                    eprintln!("arm: {:?} over FCI at {}, 1 kHz; {hold}", a.protocol, a.address);
+                    let fci = FciHandles {
+                        stats: arm.stats(),
+                        realtime: arm.realtime(),
+                    };
+                    (Box::new(arm), Some(fci))
+                }
+                None => {
+                    eprintln!("arm: simulated, loop at {} Hz; {hold}", robot.controller.rate_hz);
+                    let arm = Timed {
+                        arm: SimArm::ready(),
+                        period,
+                    };
+                    (Box::new(arm), None)
+                }
+            };
             let done_robot = done.clone();
             let robot_thread = std::thread::Builder::new()
                 .name("robot loop".into())
                 .spawn(move || {
-                    let mut arm = Timed {
-                        arm: SimArm::ready(),
-                        period,
-                    };
-                    let r = driver::run(&mut arm, &mut robot_loop, period);
+                    let r = driver::run(arm.as_mut(), &mut robot_loop, period);
                     done_robot.store(true, Ordering::Release);
                     r
                 })
@@ -169,6 +207,7 @@ impl Drive {
                 done,
                 base_task: Some(base_task),
                 _board: board,
+                fci,
             })
         }
     }
@@ -351,6 +390,13 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
         print(&mut drive, &mut stdout);
     }
     print(&mut drive, &mut stdout);
+    if let Some(fci) = &drive.fci {
+        let line = fci.summary();
+        tracing::info!("FCI loop: {line}");
+        if json {
+            let _ = writeln!(stdout, "{line}");
+        }
+    }
     let result = drive.stop().await;
     if let Some(f) = failure {
         return Err(anyhow::Error::new(f).context("the bridge failed: the base was stopped"));

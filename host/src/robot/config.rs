@@ -6,6 +6,8 @@
 //! [arm]                 # absent: the simulated arm
 //! address = "172.16.0.2"
 //! protocol = "fr3"      # or "panda"
+//! realtime = "auto"     # or "enforce", "off"
+//! priority = 80         # SCHED_FIFO of the arm thread
 //! [mount]               # the arm base in the base frame
 //! x_m = 0.2
 //! y_m = 0.0
@@ -20,6 +22,7 @@
 //! ```
 
 use super::control::{BaseLimits, LawKind};
+use super::franka::{FciConfig, FciProtocol, RealtimeMode};
 #[cfg(feature = "ros2")]
 use super::ros2::Ros2BaseConfig;
 use super::safety::SafetyConfig;
@@ -46,6 +49,59 @@ pub struct ArmConfig {
     pub address: String,
     /// Its protocol.
     pub protocol: ArmProtocol,
+    /// Real time for the arm thread: "auto" (take `SCHED_FIFO` and locked
+    /// memory when allowed, say so when not), "enforce" (libfranka's rule:
+    /// a `PREEMPT_RT` kernel and FIFO priority, or no connection), "off".
+    #[serde(default)]
+    pub realtime: RealtimeMode,
+    /// The arm thread's `SCHED_FIFO` priority, 1 to 99.
+    #[serde(default = "default_priority")]
+    pub priority: i32,
+    /// franka-rs's own torque-rate limiter on top of mocas's.
+    #[serde(default = "default_true")]
+    pub limit_rate: bool,
+    /// franka-rs's low-pass filter on the torque, Hz (1 to 1000; 1000 is
+    /// off). libfranka's default: 100.
+    #[serde(default = "default_cutoff")]
+    pub cutoff_frequency_hz: f64,
+}
+
+fn default_priority() -> i32 {
+    FciConfig::default().priority
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn default_cutoff() -> f64 {
+    FciConfig::default().cutoff_frequency
+}
+
+impl ArmConfig {
+    /// As the FCI arm's settings; `max_recoveries` from `[safety]`.
+    pub fn fci(&self, max_recoveries: u32) -> FciConfig {
+        FciConfig {
+            host: self.address.clone(),
+            protocol: match self.protocol {
+                ArmProtocol::Fr3 => FciProtocol::Fr3,
+                ArmProtocol::Panda => FciProtocol::Panda,
+            },
+            realtime: self.realtime,
+            priority: self.priority,
+            limit_rate: self.limit_rate,
+            cutoff_frequency: self.cutoff_frequency_hz,
+            max_recoveries,
+        }
+    }
+
+    /// Which arm model's joint limits the controller keeps clear of.
+    pub fn arm_kind(&self) -> crate::control::whole_body::ArmKind {
+        match self.protocol {
+            ArmProtocol::Fr3 => crate::control::whole_body::ArmKind::Fr3,
+            ArmProtocol::Panda => crate::control::whole_body::ArmKind::Panda,
+        }
+    }
 }
 
 /// `[mount]`: the arm base in the base frame.
@@ -327,6 +383,13 @@ impl RobotConfig {
             if arm.address.trim().is_empty() {
                 return Err(k.fail("arm.address", "empty: give the arm's FCI address".into()));
             }
+            if !(1..=99).contains(&arm.priority) {
+                return Err(k.fail(
+                    "arm.priority",
+                    format!("{} is out of range: must be 1 to 99", arm.priority),
+                ));
+            }
+            k.range("arm.cutoff_frequency_hz", arm.cutoff_frequency_hz, 1.0, 1000.0, "Hz")?;
         }
         Ok(())
     }

@@ -6,7 +6,8 @@ builds an equivalent model from `franka_sim/models/fr3.urdf`: every visual and
 collision element is dropped (the URDF names meshes that the package does not
 ship), so the arm has inertias and joints but no geometry, and franka-sim's
 self-collision check finds no link pairs to watch (it is off). MuJoCo's URDF
-import keeps joint ranges, damping and friction from `<limit>`/`<dynamics>`.
+import keeps joint ranges and friction from `<limit>`/`<dynamics>`; armature
+and damping are set as in the online model (below).
 
 Usage: fr3_mjcf.py OUT.xml   (run with the franka-sim venv's python)
 """
@@ -37,6 +38,15 @@ def main() -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     tree.write(stripped)
     spec = mujoco.MjSpec.from_file(str(stripped))
+    # The URDF's joints carry no rotor inertia: link 7's own inertia about
+    # its axis is 5.6e-7 kg·m², so the smallest torque spins it. The model
+    # franka-sim fetches online (MuJoCo Menagerie's FR3) gives every joint
+    # armature 0.1 kg·m² and damping 1 N·m·s/rad; so does this one, and it
+    # keeps the URDF's joint ranges as limits.
+    for joint in spec.joints:
+        joint.armature = 0.1
+        joint.damping = 1.0
+        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
     spec.compile()
     out.write_text(spec.to_xml())
     joints = [j.name for j in spec.joints]

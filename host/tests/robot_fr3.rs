@@ -1,0 +1,311 @@
+//! `mocas drive` with the FR3 over FCI v10 against franka-sim and the base
+//! over ROS 2 against a base double, all in one network namespace this test
+//! makes (host/tests/support/franka_sim.rs): loopback only, nothing on a
+//! real interface. franka-sim falls behind real time on a loaded machine, so
+//! the figures asked for are loose. Needs root, iproute2 and
+//! TARGET/venv-franka (`cargo xtask setup`).
+//!
+//! `robot_report` (ignored; `cargo xtask robot-report` runs it) is the
+//! 10 s scripted run whose last line is the report's JSON object.
+#![cfg(feature = "ros2")]
+
+#[path = "support/franka_sim.rs"]
+mod franka_sim;
+
+use franka_sim::FrankaSim;
+use mocas_host::output::ros2::Time;
+use mocas_host::robot::ros2::{base_qos, name, Odometry, TwistStamped};
+use ros2_client::MessageTypeName;
+use std::io::Write;
+use std::path::Path;
+use std::process::Stdio;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// One twist as the double received it.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct Received {
+    /// Received, s after the double started.
+    t: f64,
+    /// The header stamp, s since the Unix epoch.
+    stamp: f64,
+    /// vx, vy, wz.
+    v: [f64; 3],
+}
+
+/// The base double (the kinematic base of host/tests/robot_base.rs):
+/// subscribes to the TwistStamped topic, integrates it, publishes odometry
+/// at 50 Hz. Runs only when this binary is re-run with
+/// MOCAS_FR3_BASE_DOUBLE = `config;duration_s;out`.
+#[test]
+fn base_double_process() {
+    let Ok(spec) = std::env::var("MOCAS_FR3_BASE_DOUBLE") else {
+        return;
+    };
+    let parts: Vec<&str> = spec.split(';').collect();
+    let config = mocas_host::config::Config::load(Path::new(parts[0])).unwrap().ros2;
+    let duration: f64 = parts[1].parse().unwrap();
+    let out = parts[2].to_string();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async move {
+        let (_context, mut node) = mocas_host::output::ros2::node(&config, "_base_double").unwrap();
+        let spinner = node.spinner().unwrap();
+        tokio::spawn(spinner.spin());
+        let defaults = mocas_host::robot::ros2::Ros2BaseConfig::default();
+        let twist_topic = node
+            .create_topic(
+                &name(&defaults.twist_topic, "/").unwrap(),
+                MessageTypeName::new("geometry_msgs", "TwistStamped"),
+                &base_qos(),
+            )
+            .unwrap();
+        let odom_topic = node
+            .create_topic(
+                &name(&defaults.odometry_topic, "/").unwrap(),
+                MessageTypeName::new("nav_msgs", "Odometry"),
+                &base_qos(),
+            )
+            .unwrap();
+        let odom = node.create_publisher::<Odometry>(&odom_topic, None).unwrap();
+        let twists = node.create_subscription::<TwistStamped>(&twist_topic, None).unwrap();
+        let started = Instant::now();
+        let mut pose = [0.0f64; 3];
+        let mut v = [0.0f64; 3];
+        let mut last = Instant::now();
+        let mut received = Vec::new();
+        let mut tick = tokio::time::interval(Duration::from_millis(20));
+        while started.elapsed().as_secs_f64() < duration {
+            tokio::select! {
+                _ = tick.tick() => {
+                    let dt = last.elapsed().as_secs_f64();
+                    last = Instant::now();
+                    let (s, c) = pose[2].sin_cos();
+                    pose[0] += (c * v[0] - s * v[1]) * dt;
+                    pose[1] += (s * v[0] + c * v[1]) * dt;
+                    pose[2] += v[2] * dt;
+                    let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap();
+                    let stamp = Time { sec: d.as_secs() as i32, nanosec: d.subsec_nanos() };
+                    let _ = odom.publish(Odometry::from_planar(pose, v, stamp));
+                }
+                m = twists.async_take() => {
+                    if let Ok((t, _)) = m {
+                        v = [t.twist.linear.x, t.twist.linear.y, t.twist.angular.z];
+                        let stamp = t.header.stamp.sec as f64 + t.header.stamp.nanosec as f64 * 1e-9;
+                        received.push(Received { t: started.elapsed().as_secs_f64(), stamp, v });
+                    }
+                }
+            }
+        }
+        let mut f = std::fs::File::create(&out).unwrap();
+        for r in &received {
+            writeln!(f, "{}", serde_json::to_string(r).unwrap()).unwrap();
+        }
+    });
+}
+
+struct Run {
+    twists: Vec<Received>,
+    lines: Vec<serde_json::Value>,
+    fci: Option<serde_json::Value>,
+    status: std::process::ExitStatus,
+    stderr: String,
+    sim_log: String,
+}
+
+/// franka-sim, the double and `mocas drive --robot` (FR3 at 127.0.0.1) in
+/// one namespace for `drive_s`; `kill_arm_at` kills franka-sim then (s
+/// after the drive started). `rate` is the drive's JSON lines per second.
+fn run(tag: &str, robot: &str, drive_s: f64, kill_arm_at: Option<f64>, rate: u32) -> Run {
+    let mut sim = FrankaSim::start();
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("mocas.toml");
+    let domain = 120 + (std::process::id() % 80) as u16 + tag.len() as u16;
+    std::fs::write(
+        &config,
+        format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\n"),
+    )
+    .unwrap();
+    let robot_toml = dir.path().join("robot.toml");
+    std::fs::write(&robot_toml, robot).unwrap();
+    let out = dir.path().join("twists.jsonl");
+    let me = std::env::current_exe().unwrap();
+    let mut double = sim
+        .ns
+        .command(&me)
+        .args(["--exact", "base_double_process", "--nocapture", "--test-threads=1"])
+        .env(
+            "MOCAS_FR3_BASE_DOUBLE",
+            format!("{};{};{}", config.display(), drive_s + 4.0, out.display()),
+        )
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let mut drive = sim
+        .ns
+        .command(env!("CARGO_BIN_EXE_mocas"))
+        .args(["drive", "--enable", "--json", "--rate", &rate.to_string()])
+        .args(["--duration", &format!("{drive_s}")])
+        .arg("--config")
+        .arg(&config)
+        .arg("--robot")
+        .arg(&robot_toml)
+        .env("MOCAS_LOG", "warn,mocas=info,mocas_host=info")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = drive.stdout.take().unwrap();
+    let mut stderr = drive.stderr.take().unwrap();
+    let out_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut stdout, &mut s);
+        s
+    });
+    let err_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
+        s
+    });
+    let started = Instant::now();
+    let mut killed = false;
+    let status = loop {
+        if let Some(status) = drive.try_wait().unwrap() {
+            break status;
+        }
+        if let Some(at) = kill_arm_at {
+            if !killed && started.elapsed().as_secs_f64() >= at {
+                sim.kill();
+                killed = true;
+            }
+        }
+        if started.elapsed() > Duration::from_secs_f64(drive_s + 15.0) {
+            let _ = drive.kill();
+            let _ = double.kill();
+            panic!("mocas drive did not end: {}", err_reader.join().unwrap());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let stdout = out_reader.join().unwrap();
+    let stderr = err_reader.join().unwrap();
+    let _ = double.wait();
+    let twists = std::fs::read_to_string(&out)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let mut lines: Vec<serde_json::Value> = stdout.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let fci = lines
+        .iter()
+        .position(|l| l.get("fci").is_some())
+        .map(|i| lines.remove(i)["fci"].clone());
+    Run {
+        twists,
+        lines,
+        fci,
+        status,
+        stderr,
+        sim_log: sim.log_text(),
+    }
+}
+
+fn robot_toml(push: &str, extra: &str) -> String {
+    format!(
+        "[arm]\naddress = \"127.0.0.1\"\nprotocol = \"fr3\"\n[base]\nstamped = true\n\
+         [controller]\nlaw = \"follow-me\"\n[simulation]\n{extra}\n[simulation.push]\n{push}\n"
+    )
+}
+
+fn speed(r: &Received) -> f64 {
+    r.v[0].hypot(r.v[1])
+}
+
+/// The largest planar deceleration between consecutive twists by their
+/// stamps, m/s².
+fn max_decel(twists: &[Received]) -> f64 {
+    let mut worst = 0.0f64;
+    for w in twists.windows(2) {
+        let dt = w[1].stamp - w[0].stamp;
+        if dt > 0.0 && speed(&w[1]) < speed(&w[0]) {
+            worst = worst.max((speed(&w[0]) - speed(&w[1])) / dt);
+        }
+    }
+    worst
+}
+
+fn safety_of(l: &serde_json::Value) -> (String, String) {
+    (
+        l["safety"]["state"].as_str().unwrap_or("").to_string(),
+        l["safety"]["cause"].as_str().unwrap_or("").to_string(),
+    )
+}
+
+#[test]
+fn fr3_push_moves_the_base_away_with_the_arm_on_fci() {
+    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [2.0, 4.0]", "");
+    let r = run("push", &robot, 6.0, None, 50);
+    assert!(r.status.success(), "{}\n{}", r.stderr, r.sim_log);
+    let fci = r.fci.as_ref().unwrap_or_else(|| panic!("no FCI summary: {}", r.stderr));
+    let cycles = fci["cycles"].as_u64().unwrap();
+    println!("FCI: {fci}");
+    // 6 s at 1 kHz is 6000; franka-sim under load runs slower.
+    assert!(cycles > 2000, "{cycles} FCI cycles");
+    // The robot loop ran on the arm's clock: its cycle count is the FCI's
+    // (give or take the periods after the last line).
+    let loop_cycles = r.lines.iter().filter_map(|l| l["cycles"].as_u64()).max().unwrap();
+    assert!(
+        loop_cycles + 200 >= cycles && loop_cycles <= cycles + 2000,
+        "{loop_cycles} vs {cycles}"
+    );
+    // The arm state is franka-sim's FR3 (its start pose has q4 = −1.57, the
+    // simulated Panda's −2.356) and the torques are computed from it.
+    let q4: Vec<f64> = r.lines.iter().map(|l| l["q"][3].as_f64().unwrap()).collect();
+    assert!(q4.iter().any(|q| (q + 1.57).abs() < 0.05), "{q4:?}");
+    assert!(q4.iter().all(|q| (q + 2.356).abs() > 0.3), "{q4:?}");
+    // T1 is on the base's left (+y): pushed, the base yields to −y.
+    let t = &r.twists;
+    assert!(t.len() > 100, "{} twists; {}", t.len(), r.stderr);
+    let min_vy = t.iter().map(|r| r.v[1]).fold(f64::INFINITY, f64::min);
+    println!("{} twists, vy down to {min_vy:.3} m/s", t.len());
+    assert!(min_vy < -0.05, "the base did not yield: {min_vy}");
+    assert!(r.lines.iter().any(|l| safety_of(l).0 == "active"), "{}", r.stderr);
+    // Released at 4 s: the last twists are zeros.
+    assert!(t.iter().rev().take(10).all(|r| r.v == [0.0; 3]));
+}
+
+#[test]
+fn killing_the_arm_server_stops_the_base() {
+    // Pushed from 1.5 s (board time) on; franka-sim killed 4.0 s after the
+    // drive started.
+    let robot = robot_toml("taxel = 1\nforce_n = 60.0\nduring_s = [1.5, 20.0]", "");
+    let r = run("kill", &robot, 7.0, Some(4.0), 50);
+    // The drive ends with the arm's fault as its error, after its clean stop.
+    assert!(!r.status.success(), "a lost arm must fail the drive: {}", r.stderr);
+    assert!(r.stderr.contains("ConnectionLost"), "{}", r.stderr);
+    assert!(r.lines.iter().any(|l| safety_of(l).0 == "done"), "{}", r.stderr);
+    let lost = r
+        .lines
+        .iter()
+        .any(|l| safety_of(l) == ("stopped".to_string(), "arm_lost".to_string()));
+    assert!(
+        lost,
+        "no arm_lost: {:?}\n{}",
+        r.lines.iter().map(safety_of).collect::<Vec<_>>(),
+        r.stderr
+    );
+    let t = &r.twists;
+    let peak = t.iter().map(speed).fold(0.0, f64::max);
+    let decel = max_decel(t);
+    println!("peak {peak:.3} m/s, largest deceleration {decel:.3} m/s²");
+    assert!(peak > 0.05, "the base never moved: {peak}");
+    assert!(decel <= 3.0 * 1.05, "{decel}");
+    // Stopped for good while still pushed: the last twists are zeros.
+    assert!(
+        t.iter().rev().take(10).all(|r| r.v == [0.0; 3]),
+        "{:?}",
+        &t[t.len().saturating_sub(10)..]
+    );
+}
