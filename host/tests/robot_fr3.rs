@@ -309,3 +309,78 @@ fn killing_the_arm_server_stops_the_base() {
         &t[t.len().saturating_sub(10)..]
     );
 }
+
+/// `cargo xtask robot-report`: 10 s of the FR3 on franka-sim and the base
+/// double with a scripted push on taxel 1 (+y, 40 N from 3 s to 8 s), the
+/// board frozen from 5.0 s to 5.8 s (stale tactile data: the ramp stop),
+/// then released. Prints, as its last line after `ROBOT_REPORT `, the
+/// report's JSON object.
+#[test]
+#[ignore = "the 10 s report run; `cargo xtask robot-report`"]
+fn robot_report() {
+    let robot = robot_toml(
+        "taxel = 1\nforce_n = 40.0\nduring_s = [3.0, 8.0]",
+        "tactile_pause_s = [5.0, 5.8]",
+    );
+    let r = run("report", &robot, 10.0, None, 500);
+    assert!(r.status.success(), "{}\n{}", r.stderr, r.sim_log);
+    let fci = r.fci.clone().unwrap_or_else(|| panic!("no FCI summary: {}", r.stderr));
+    let t = &r.twists;
+    let span = t.last().map_or(0.0, |l| l.t) - t.first().map_or(0.0, |f| f.t);
+    let twist_rate_hz = if span > 0.0 { (t.len() - 1) as f64 / span } else { 0.0 };
+    let configured = mocas_host::robot::control::BaseLimits::default().max_deceleration[0];
+    let min_vy = t.iter().map(|r| r.v[1]).fold(f64::INFINITY, f64::min);
+    let final_y = r
+        .lines
+        .iter()
+        .rev()
+        .find_map(|l| l["base_pose"][1].as_f64())
+        .unwrap_or(0.0);
+    // Away from a push on the +y side is −y: the twist and the odometry
+    // both say so.
+    let push_moved_base_away = min_vy < -0.05 && final_y < -0.05;
+    // From the first line with the taxel's planar force ≥ 5 N to the first
+    // line after it whose twist differs from the twist then (the drive's
+    // lines at 500 Hz: 2 ms resolution).
+    let force = |l: &serde_json::Value| {
+        let fx = l["wrench"][0].as_f64().unwrap_or(0.0);
+        let fy = l["wrench"][1].as_f64().unwrap_or(0.0);
+        fx.hypot(fy)
+    };
+    // The crossing: below 5 N, then at or above it. The push starts at 3 s
+    // so that start-up (odometry and tactile data fresh for 0.5 s) is over:
+    // the safety state then is in the report.
+    let contact = (1..r.lines.len()).find(|&i| force(&r.lines[i - 1]) < 5.0 && force(&r.lines[i]) >= 5.0);
+    let contact_safety = contact.map(|i| safety_of(&r.lines[i]).0);
+    let contact_t_s = contact.and_then(|i| r.lines[i]["t_s"].as_f64());
+    let contact_to_twist_ms = contact.and_then(|i| {
+        let t0 = r.lines[i]["t_s"].as_f64()?;
+        let twist0 = r.lines[i]["twist"].clone();
+        r.lines[i..]
+            .iter()
+            .find(|l| l["twist"] != twist0)
+            .and_then(|l| l["t_s"].as_f64())
+            .map(|t1| ((t1 - t0) * 1000.0).max(0.0))
+    });
+    let report = serde_json::json!({
+        "fci_cycles": fci["cycles"],
+        "fci_success_rate": fci["success_rate_mean"],
+        "fci_success_rate_min": fci["success_rate_min"],
+        "loop_period_p50_us": fci["period_p50_us"],
+        "loop_period_p99_us": fci["period_p99_us"],
+        "loop_period_max_us": fci["period_max_us"],
+        "twist_rate_hz": (twist_rate_hz * 10.0).round() / 10.0,
+        "twists": t.len(),
+        "stop_decel_max_mps2": (max_decel(t) * 1000.0).round() / 1000.0,
+        "configured_decel_mps2": configured,
+        "push_moved_base_away": push_moved_base_away,
+        "min_vy_mps": (min_vy * 1000.0).round() / 1000.0,
+        "final_base_y_m": (final_y * 1000.0).round() / 1000.0,
+        "contact_to_twist_ms": contact_to_twist_ms.map(|ms| (ms * 10.0).round() / 10.0),
+        "contact_t_s": contact_t_s,
+        "contact_safety": contact_safety,
+        "ramp_stop_seen": r.lines.iter().any(|l| safety_of(l) == ("stopped".into(), "tactile_stale".into())),
+        "realtime": fci["realtime"],
+    });
+    println!("ROBOT_REPORT {report}");
+}

@@ -45,6 +45,7 @@ fn main() -> ExitCode {
         Some("setup") => setup(),
         Some("firmware") => firmware().map(|elf| println!("{}", elf.display())),
         Some("hil-report") => hil_report(),
+        Some("robot-report") => robot_report(),
         Some("flash") => flash(&args[1..]),
         _ => Err(usage()),
     };
@@ -58,7 +59,7 @@ fn main() -> ExitCode {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test | setup | firmware | hil-report | flash [--port P] | fuzz [SECONDS] | avr-check>"
+    "usage: cargo xtask <test | setup | firmware | hil-report | robot-report | flash [--port P] | fuzz [SECONDS] | avr-check>"
         .to_string()
 }
 
@@ -301,6 +302,47 @@ fn test_all() -> Result {
     fuzz(30)?;
     eprintln!("==> all checks passed");
     Ok(())
+}
+
+/// The FR3 on franka-sim and the base double for 10 s with a scripted push
+/// (host/tests/robot_fr3.rs, `robot_report`); prints the report's JSON
+/// object as the last line. Needs root (network namespaces).
+fn robot_report() -> Result {
+    setup()?;
+    eprintln!("==> robot report (10 s of the FR3 on franka-sim and the base double)");
+    let output = cargo(&[
+        "test",
+        "-p",
+        "mocas-host",
+        "--test",
+        "robot_fr3",
+        "--locked",
+        "--",
+        "--ignored",
+        "--exact",
+        "robot_report",
+        "--nocapture",
+        "--test-threads=1",
+    ])
+    .stderr(std::process::Stdio::inherit())
+    .output()
+    .map_err(|e| format!("robot report: could not start cargo: {e}"))?;
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let report = stdout
+        .lines()
+        .filter_map(|l| l.find("ROBOT_REPORT ").map(|i| &l[i + "ROBOT_REPORT ".len()..]))
+        .next_back()
+        .map(str::to_string);
+    for line in stdout.lines().filter(|l| !l.contains("ROBOT_REPORT ")) {
+        eprintln!("{line}");
+    }
+    match (output.status.success(), report) {
+        (true, Some(report)) => {
+            println!("{report}");
+            Ok(())
+        }
+        (_, _) => Err(format!("robot report failed ({})", output.status)),
+    }
 }
 
 fn avr_check() -> Result {

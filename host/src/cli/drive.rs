@@ -81,6 +81,8 @@ impl FciHandles {
             "fci": {
                 "cycles": cycles,
                 "success_rate": s.success_rate(),
+                "success_rate_mean": s.mean_success_rate(),
+                "success_rate_min": s.min_success_rate(),
                 "cycles_with_loss": lossy,
                 "period_p50_us": s.period_quantile_us(0.5),
                 "period_p99_us": s.period_quantile_us(0.99),

@@ -299,6 +299,10 @@ pub struct FciStats {
     pub lossy_cycles: AtomicU64,
     /// Largest host-measured period, µs.
     pub max_period_us: AtomicU64,
+    /// Sum over cycles of the success rate, in millionths.
+    success_ppm_sum: AtomicU64,
+    /// Smallest success rate seen, in millionths.
+    success_ppm_min: AtomicU64,
     bins: Box<[AtomicU32]>,
     /// Set while the torque loop runs.
     pub running: AtomicBool,
@@ -311,6 +315,8 @@ impl Default for FciStats {
             success_rate_bits: AtomicU64::new(0),
             lossy_cycles: AtomicU64::new(0),
             max_period_us: AtomicU64::new(0),
+            success_ppm_sum: AtomicU64::new(0),
+            success_ppm_min: AtomicU64::new(u64::MAX),
             bins: (0..PERIOD_BINS).map(|_| AtomicU32::new(0)).collect(),
             running: AtomicBool::new(false),
         }
@@ -326,6 +332,9 @@ impl FciStats {
         if success_rate < 1.0 {
             self.lossy_cycles.fetch_add(1, Ordering::Relaxed);
         }
+        let ppm = (success_rate.clamp(0.0, 1.0) * 1e6).round() as u64;
+        self.success_ppm_sum.fetch_add(ppm, Ordering::Relaxed);
+        self.success_ppm_min.fetch_min(ppm, Ordering::Relaxed);
         if let Some(us) = period_us {
             self.max_period_us.fetch_max(us, Ordering::Relaxed);
             let bin = ((us / BIN_US) as usize).min(PERIOD_BINS - 1);
@@ -336,6 +345,21 @@ impl FciStats {
     /// The robot's newest `control_command_success_rate`.
     pub fn success_rate(&self) -> f64 {
         f64::from_bits(self.success_rate_bits.load(Ordering::Relaxed))
+    }
+
+    /// The robot's success rate averaged over every cycle so far (`None`
+    /// before the first).
+    pub fn mean_success_rate(&self) -> Option<f64> {
+        let n = self.cycles.load(Ordering::Relaxed);
+        (n > 0).then(|| self.success_ppm_sum.load(Ordering::Relaxed) as f64 / 1e6 / n as f64)
+    }
+
+    /// The smallest success rate seen (`None` before the first cycle).
+    pub fn min_success_rate(&self) -> Option<f64> {
+        match self.success_ppm_min.load(Ordering::Relaxed) {
+            u64::MAX => None,
+            ppm => Some(ppm as f64 / 1e6),
+        }
     }
 
     /// The `p` quantile (0–1) of the host-measured period, µs (upper edge
@@ -722,6 +746,8 @@ mod tests {
         assert_eq!(stats.max_period_us.load(Ordering::Relaxed), 4321);
         assert_eq!(stats.lossy_cycles.load(Ordering::Relaxed), 1);
         assert_eq!(stats.cycles.load(Ordering::Relaxed), 100);
+        assert!((stats.mean_success_rate().unwrap() - (99.0 + 0.97) / 100.0).abs() < 1e-9);
+        assert_eq!(stats.min_success_rate(), Some(0.97));
         // Longer than the last bin lands in it.
         stats.record(Some(1_000_000), 1.0);
         assert_eq!(stats.period_quantile_us(1.0), Some(PERIOD_BINS as u64 * BIN_US));
