@@ -677,6 +677,14 @@ mod tests {
     }
 
     #[test]
+    fn the_protocol_picks_the_fci_version() {
+        // The Panda/FER speaks v5 and nothing else; auto tries v10 first.
+        assert_eq!(FciProtocol::Panda.policy(), VersionPolicy::Exact(FciVersion::V5));
+        assert_eq!(FciProtocol::Fr3.policy(), VersionPolicy::Exact(FciVersion::V10));
+        assert_eq!(FciProtocol::Auto.policy(), VersionPolicy::Auto);
+    }
+
+    #[test]
     fn faults_are_sorted_by_cause() {
         let reflex = FrankaError::Control(franka::ControlException::new("cartesian_reflex"));
         assert_eq!(classify(&reflex).kind, FciFaultKind::Reflex);

@@ -105,9 +105,14 @@ pub fn build_mjcf(venv: &Path, dir: &Path) -> PathBuf {
     out
 }
 
+/// One franka-sim at a time per test binary: MuJoCo at 1 kHz takes most of
+/// a core, and two at once on a small machine fall far behind real time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// A running franka-sim FR3 server in its own namespace.
 pub struct FrankaSim {
     pub ns: Namespace,
+    _turn: std::sync::MutexGuard<'static, ()>,
     child: Option<Child>,
     pub log: PathBuf,
     _dir: tempfile::TempDir,
@@ -116,6 +121,9 @@ pub struct FrankaSim {
 impl FrankaSim {
     /// Starts the server and waits (≤ 30 s) until it listens.
     pub fn start() -> FrankaSim {
+        // A test that failed while holding the turn poisons it; the next
+        // may still run.
+        let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         let venv = venv();
         let dir = tempfile::tempdir().unwrap();
         let mjcf = build_mjcf(&venv, dir.path());
@@ -134,6 +142,7 @@ impl FrankaSim {
             .expect("start franka-sim");
         let sim = FrankaSim {
             ns,
+            _turn: turn,
             child: Some(child),
             log,
             _dir: dir,
