@@ -7,7 +7,7 @@ collision element is dropped (the URDF names meshes that the package does not
 ship), so the arm has inertias and joints but no geometry, and franka-sim's
 self-collision check finds no link pairs to watch (it is off). MuJoCo's URDF
 import keeps joint ranges and friction from `<limit>`/`<dynamics>`; armature
-and damping are set as in the online model (below).
+and damping are Menagerie's FR3 model's (below).
 
 Usage: fr3_mjcf.py OUT.xml   (run with the franka-sim venv's python)
 """
@@ -39,13 +39,13 @@ def main() -> int:
     tree.write(stripped)
     spec = mujoco.MjSpec.from_file(str(stripped))
     # The URDF's joints carry no rotor inertia: link 7's own inertia about
-    # its axis is 5.6e-7 kg·m², so the smallest torque spins it. The model
-    # franka-sim fetches online (MuJoCo Menagerie's FR3) gives every joint
-    # armature 0.1 kg·m² and damping 1 N·m·s/rad; so does this one, and it
-    # keeps the URDF's joint ranges as limits.
+    # its axis is 5.6e-7 kg·m², so the smallest torque spins it. MuJoCo
+    # Menagerie's franka_fr3/fr3.xml gives joints 1-4 armature 0.195 kg·m²,
+    # joints 5-7 0.074, and every joint damping 0.21 N·m·s/rad; so does this
+    # model (the URDF's friction stays). The URDF's joint ranges are limits.
     for joint in spec.joints:
-        joint.armature = 0.1
-        joint.damping = 1.0
+        joint.armature = 0.195 if joint.name in ("joint1", "joint2", "joint3", "joint4") else 0.074
+        joint.damping = 0.21
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
     spec.compile()
     out.write_text(spec.to_xml())
