@@ -288,12 +288,16 @@ pub fn weighted_solution(
     // Near a singularity Λ⁻¹ loses rank: the damped inverse keeps Λ and
     // the solution bounded (threshold SINGULAR_THRESHOLD).
     let lambda = damped_inverse(&lambda_inv, SINGULAR_THRESHOLD)?;
-    let a = w_inv * mass_inv * jacobian.transpose(); // W⁻¹ M⁻¹ Jᵀ
-                                                     // (J M⁻¹ W⁻¹ M⁻¹ Jᵀ)⁻¹: its matrix is Λ⁻¹ reweighted by H (for H = ηI
-                                                     // exactly Λ⁻¹/η²), so the threshold is scaled by the same factor (the
-                                                     // ratio of traces) to damp in the same poses as Λ.
+    // W⁻¹ M⁻¹ Jᵀ
+    let a = w_inv * mass_inv * jacobian.transpose();
+    // (J M⁻¹ W⁻¹ M⁻¹ Jᵀ)⁻¹ = (J A Jᵀ)⁻¹ with A = H⁻¹ M H⁻¹ seen through
+    // M⁻¹: the eigenvalues of M^½ A M^½ lie in [1/η_max², 1/η_min²], so
+    // wherever Λ⁻¹'s are ≥ ε, this matrix's are ≥ ε/η_max². Damping it
+    // below that threshold keeps the solution exact wherever Λ is (and for
+    // H = ηI the two thresholds are the same pose).
     let lambda_w_inv: Matrix6 = jm * a;
-    let scale = lambda_w_inv.trace() / lambda_inv.trace();
+    let eta_max = eta_base.abs().max(eta_arm.abs()).max(1e-9);
+    let scale = 1.0 / (eta_max * eta_max);
     let lambda_w = damped_inverse(&lambda_w_inv, SINGULAR_THRESHOLD * scale)?;
     let nullspace = BodyMatrix::identity() - a * lambda_w * jm;
     let tau_c = a * lambda_w * lambda_inv * force + nullspace * tau0;
