@@ -80,9 +80,55 @@ impl FoamTaxel {
     }
 }
 
+/// Creep of the foam under a held load: viscoelastic PU foam keeps
+/// compressing for a while at a constant force and recovers as slowly when
+/// released. Modelled as an extra force-equivalent compression `s` that
+/// follows `fraction · F` with time constant `time_constant_s` (a first-order
+/// Kelvin–Voigt element). The paper gives no creep figure; both numbers are
+/// inputs (default: none).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Creep {
+    /// Extra compression after a long hold, as a fraction of the force.
+    pub fraction: f64,
+    /// How fast it creeps and recovers, s.
+    pub time_constant_s: f64,
+}
+
+impl Creep {
+    /// The creep state after `dt_s` at `force_n`, from `state_n`.
+    pub fn step(&self, state_n: f64, force_n: f64, dt_s: f64) -> f64 {
+        if !(self.fraction.is_finite() && self.time_constant_s.is_finite() && self.time_constant_s > 0.0) {
+            return 0.0;
+        }
+        let f = if force_n.is_finite() { force_n.max(0.0) } else { 0.0 };
+        let target = self.fraction * f;
+        let k = 1.0 - (-dt_s.max(0.0) / self.time_constant_s).exp();
+        state_n + (target - state_n) * k
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn creep_rises_under_load_and_recovers() {
+        let c = Creep {
+            fraction: 0.05,
+            time_constant_s: 20.0,
+        };
+        let mut s = 0.0;
+        for _ in 0..60_000 {
+            s = c.step(s, 20.0, 0.001);
+        }
+        // 1 − e^(−3) of the full 1 N after three time constants.
+        assert!((s - 1.0 * (1.0 - (-3.0f64).exp())).abs() < 1e-3, "{s}");
+        for _ in 0..60_000 {
+            s = c.step(s, 0.0, 0.001);
+        }
+        assert!(s < 0.05 && s > 0.0);
+        assert_eq!(Creep::default().step(3.0, 20.0, 1.0), 0.0);
+    }
 
     #[test]
     fn reaches_the_papers_deformation_at_100_n() {

@@ -5,10 +5,12 @@
 //! firmware-in-the-loop harness (which drives the byte-level interface from
 //! simavr's TWI).
 
+pub mod drift;
 pub mod foam;
 pub mod mpr121;
 
-pub use foam::FoamTaxel;
+pub use drift::{DriftModel, ElectrodeDrift, ElectrodeFault};
+pub use foam::{Creep, FoamTaxel};
 pub use mpr121::{BusFaultMode, ChipBehaviour, VirtualMpr121};
 
 use embedded_hal::i2c::{self, ErrorKind, ErrorType, I2c, NoAcknowledgeSource, Operation};
@@ -31,6 +33,9 @@ pub struct SimSensor {
     chip: VirtualMpr121,
     taxels: [FoamTaxel; 12],
     forces_n: [f64; 12],
+    creep: Creep,
+    creep_n: [f64; 12],
+    creep_at_us: u64,
 }
 
 impl SimSensor {
@@ -47,6 +52,9 @@ impl SimSensor {
             chip: VirtualMpr121::with_behaviour(taxel.capacitance_pf(0.0), noise_counts, seed, behaviour),
             taxels: [taxel; 12],
             forces_n: [0.0; 12],
+            creep: Creep::default(),
+            creep_n: [0.0; 12],
+            creep_at_us: 0,
         }
     }
 
@@ -69,9 +77,25 @@ impl SimSensor {
     pub fn set_force(&mut self, electrode: usize, force_n: f64) {
         if electrode < 12 {
             self.forces_n[electrode] = force_n;
-            let c = self.taxels[electrode].capacitance_pf(force_n);
-            self.chip.set_capacitance_pf(electrode, c);
+            self.update_capacitance(electrode);
         }
+    }
+
+    fn update_capacitance(&mut self, electrode: usize) {
+        let f = self.forces_n[electrode];
+        let f = if f.is_finite() { f.max(0.0) } else { 0.0 };
+        let c = self.taxels[electrode].capacitance_pf(f + self.creep_n[electrode]);
+        self.chip.set_capacitance_pf(electrode, c);
+    }
+
+    /// Sets the foam's creep (see [`Creep`]; default none).
+    pub fn set_creep(&mut self, creep: Creep) {
+        self.creep = creep;
+    }
+
+    /// The creep's force-equivalent compression per electrode now, N.
+    pub fn creep_n(&self) -> &[f64; 12] {
+        &self.creep_n
     }
 
     /// The forces applied now.
@@ -79,8 +103,18 @@ impl SimSensor {
         &self.forces_n
     }
 
-    /// Advances the chip's clock.
+    /// Advances the foam's creep and the chip's clock.
     pub fn advance_to(&mut self, now_us: u64) {
+        if now_us > self.creep_at_us {
+            if self.creep.fraction != 0.0 || self.creep_n.iter().any(|&s| s != 0.0) {
+                let dt = (now_us - self.creep_at_us) as f64 * 1e-6;
+                for e in 0..12 {
+                    self.creep_n[e] = self.creep.step(self.creep_n[e], self.forces_n[e], dt);
+                    self.update_capacitance(e);
+                }
+            }
+            self.creep_at_us = now_us;
+        }
         self.chip.advance_to(now_us);
     }
 

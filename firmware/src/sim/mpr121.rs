@@ -36,6 +36,7 @@
 //! pins beyond their registers, PWM, the IRQ pin, and voltage compliance of
 //! the charge source above VDD − 0.7 V (data only clips at the ADC's 1023).
 
+use super::drift::{DriftModel, ElectrodeFault};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 
@@ -359,6 +360,8 @@ pub struct VirtualMpr121 {
     debounce: [Debounce; 12],
     fault: BusFaultMode,
     over_current: bool,
+    drift: DriftModel,
+    electrode_faults: [ElectrodeFault; 12],
     /// Every register write the chip accepted, in order.
     pub accepted_writes: Vec<(u8, u8)>,
     /// Writes ignored (read-only registers, or configuration in run mode).
@@ -414,6 +417,8 @@ impl VirtualMpr121 {
             debounce: [Debounce::default(); 12],
             fault: BusFaultMode::None,
             over_current: false,
+            drift: DriftModel::default(),
+            electrode_faults: [ElectrodeFault::None; 12],
             accepted_writes: Vec::new(),
             ignored_writes: Vec::new(),
             transactions: 0,
@@ -748,10 +753,40 @@ impl VirtualMpr121 {
         1024.0 * current_ua * time_us / (capacitance_pf * VDD_VOLTS)
     }
 
-    /// The first-level result for electrode `e`: the ADC reading, 0..1023.
-    fn sample(&self, e: usize) -> f64 {
-        let (i, t) = self.charge(e);
-        Self::ideal_counts(i, t, self.capacitance_pf[e]).clamp(0.0, 1023.0)
+    /// Sets the drift of the electrodes' readings (see [`DriftModel`]).
+    pub fn set_drift(&mut self, drift: DriftModel) {
+        self.drift = drift;
+    }
+
+    /// The drift in force.
+    pub fn drift(&self) -> &DriftModel {
+        &self.drift
+    }
+
+    /// Injects (or with [`ElectrodeFault::None`] clears) a fault of one
+    /// electrode (0..12).
+    pub fn set_electrode_fault(&mut self, electrode: usize, fault: ElectrodeFault) {
+        if let Some(f) = self.electrode_faults.get_mut(electrode) {
+            *f = fault;
+        }
+    }
+
+    /// The fault of `electrode`.
+    pub fn electrode_fault(&self, electrode: usize) -> ElectrodeFault {
+        self.electrode_faults.get(electrode).copied().unwrap_or_default()
+    }
+
+    /// The first-level result for electrode `e` at `t` µs: the ADC reading,
+    /// 0..1023, with the electrode's drift and fault.
+    fn sample(&self, e: usize, t: f64) -> f64 {
+        let (i, time) = self.charge(e);
+        let c = match self.electrode_faults[e] {
+            ElectrodeFault::Open { pf } if pf.is_finite() && pf > 0.0 => pf,
+            ElectrodeFault::Open { .. } => 1e-3,
+            ElectrodeFault::ShortToGround => return 0.0,
+            _ => self.capacitance_pf[e],
+        };
+        (Self::ideal_counts(i, time, c) + self.drift.offset_counts(e, t * 1e-6)).clamp(0.0, 1023.0)
     }
 
     /// One conversion cycle at time `t`: every enabled electrode sampled,
@@ -774,18 +809,26 @@ impl VirtualMpr121 {
         self.window_at = (self.window_at + 1) % MAX_SFI;
         let mut data = [0u16; 12];
         for (e, d) in data.iter_mut().enumerate().take(n) {
-            self.window[e][slot] = self.sample(e);
+            let at = reg::FILTERED_DATA as usize + 2 * e;
+            if self.electrode_faults[e] == ElectrodeFault::Stuck {
+                *d = u16::from(self.regs[at]) | (u16::from(self.regs[at + 1] & 0x03) << 8);
+                continue;
+            }
+            self.window[e][slot] = self.sample(e, t);
             let mut sum = 0.0;
             for j in 0..self.window_len {
                 sum += self.window[e][(slot + MAX_SFI - j) % MAX_SFI];
             }
-            let noise = if self.noise_counts > 0.0 {
-                self.gaussian() * self.noise_counts
-            } else {
-                0.0
+            let sigma = match self.electrode_faults[e] {
+                ElectrodeFault::Noisy { counts } if counts.is_finite() => {
+                    (self.noise_counts * self.noise_counts + counts * counts).sqrt()
+                }
+                // No charge reaches the ADC: 0 V reads 0, without noise.
+                ElectrodeFault::ShortToGround => 0.0,
+                _ => self.noise_counts,
             };
+            let noise = if sigma > 0.0 { self.gaussian() * sigma } else { 0.0 };
             *d = (sum / self.window_len as f64 + noise).round().clamp(0.0, 1023.0) as u16;
-            let at = reg::FILTERED_DATA as usize + 2 * e;
             self.regs[at] = (*d & 0xFF) as u8;
             self.regs[at + 1] = (*d >> 8) as u8;
         }
