@@ -210,6 +210,10 @@ impl Bridge {
         let settings = FeedSettings {
             period: seconds(1.0 / config.controller.rate_hz),
             staleness: seconds(config.controller.staleness_ms / 1000.0),
+            blind: Some(crate::cover::BlindLimit::new(
+                &config.geometry,
+                config.cover.blind_speed_m_s,
+            )),
         };
         let (state_tx, tactile) = watch::channel(TactileState::default());
         let (notices, _) = broadcast::channel(64);
@@ -217,6 +221,7 @@ impl Bridge {
         let every_sample_tx = every_sample.clone();
         let mut decoder = FrameDecoder::new(config.calibration.clone(), WrenchMap::new(&config.geometry));
         decoder.set_staleness(settings.staleness);
+        decoder.set_cover(config.cover.clone());
         let commands = link.sender();
         let notice_tx = notices.clone();
         let staleness = settings.staleness;
@@ -260,6 +265,12 @@ impl Bridge {
                                 let _ = notice_tx.send(n);
                             },
                         );
+                        if decoder.take_recapture_request() {
+                            tracing::warn!(
+                                "the cover was not at rest after its baseline capture; asking the board for another"
+                            );
+                            let _ = commands.send(command_frame(&Command::RecaptureBaseline));
+                        }
                         if decoder.needs_hello() && !decoder.health().incompatible {
                             if decoder.health().ignored > ignored && !told {
                                 tracing::warn!(

@@ -262,6 +262,13 @@ impl Calibration {
     /// Forces for the deltas of one sample.
     #[inline]
     pub fn forces(&self, deltas: &[i16; TAXELS]) -> [f64; TAXELS] {
+        self.forces_counts(&deltas.map(f64::from))
+    }
+
+    /// Forces for counts that need not be whole (deltas less a tracked
+    /// baseline offset).
+    #[inline]
+    pub fn forces_counts(&self, deltas: &[f64; TAXELS]) -> [f64; TAXELS] {
         let mut out = [0.0; TAXELS];
         let finish = |counts: f64, f: f64| {
             if counts.abs() <= self.deadband_counts {
@@ -273,13 +280,13 @@ impl Calibration {
         match &self.linear {
             Some(linear) => {
                 for ((o, d), (g, b)) in out.iter_mut().zip(deltas).zip(linear) {
-                    let c = f64::from(*d);
+                    let c = *d;
                     *o = finish(c, g * c + b);
                 }
             }
             None => {
                 for ((o, d), m) in out.iter_mut().zip(deltas).zip(&self.models) {
-                    let c = f64::from(*d);
+                    let c = *d;
                     let f = m.eval(c);
                     *o = if f.is_finite() { finish(c, f) } else { 0.0 };
                 }

@@ -150,6 +150,7 @@ struct ConfigFile {
     #[cfg(feature = "ros2")]
     ros2: crate::output::ros2::Ros2Config,
     record: crate::output::record::RecordConfig,
+    cover: crate::cover::CoverSettings,
 }
 
 /// The validated configuration.
@@ -170,6 +171,8 @@ pub struct Config {
     pub ros2: crate::output::ros2::Ros2Config,
     /// `[record]`: compression, chunk interval, caps of recordings.
     pub record: crate::output::record::RecordOptions,
+    /// `[cover]`: baseline tracking, taxel health, blind speed.
+    pub cover: crate::cover::CoverSettings,
 }
 
 impl Default for Config {
@@ -326,7 +329,9 @@ impl Config {
             }
             other => err("record".into(), other.to_string()),
         })?;
+        check.cover(&raw.cover)?;
         Ok(Config {
+            cover: raw.cover,
             record,
             #[cfg(feature = "ros2")]
             ros2: raw.ros2,
@@ -744,6 +749,124 @@ impl<E: Fn(String, String) -> ConfigError> Ranges<'_, E> {
             .trim_end()
             .to_string(),
         ))
+    }
+
+    fn cover(&self, c: &crate::cover::CoverSettings) -> Result<(), ConfigError> {
+        let counts = |max: f64| Range {
+            min: 0.0,
+            max,
+            unit: "counts",
+        };
+        let seconds = |min: f64, max: f64| Range { min, max, unit: "s" };
+        self.f64("cover.rest_band_counts", c.rest_band_counts, counts(100.0))?;
+        self.f64(
+            "cover.tracking_hz",
+            c.tracking_hz,
+            Range {
+                min: 1e-4,
+                max: 10.0,
+                unit: "Hz",
+            },
+        )?;
+        self.f64(
+            "cover.max_rate_counts_per_s",
+            c.max_rate_counts_per_s,
+            Range {
+                min: 0.0,
+                max: 100.0,
+                unit: "counts/s",
+            },
+        )?;
+        self.f64(
+            "cover.max_extrapolation_counts",
+            c.max_extrapolation_counts,
+            counts(1023.0),
+        )?;
+        self.f64(
+            "cover.creep_allowance",
+            c.creep_allowance,
+            Range {
+                min: 0.0,
+                max: 1.0,
+                unit: "",
+            },
+        )?;
+        self.f64(
+            "cover.drift_curvature_counts_per_s2",
+            c.drift_curvature_counts_per_s2,
+            Range {
+                min: 0.0,
+                max: 100.0,
+                unit: "counts/s²",
+            },
+        )?;
+        self.f64(
+            "cover.release_rate_counts_per_s",
+            c.release_rate_counts_per_s,
+            Range {
+                min: 0.0,
+                max: 1000.0,
+                unit: "counts/s",
+            },
+        )?;
+        self.f64("cover.flat_s", c.flat_s, seconds(0.01, 3600.0))?;
+        self.f64("cover.flat_band_counts", c.flat_band_counts, counts(100.0))?;
+        self.f64("cover.step_max_counts", c.step_max_counts, counts(1023.0))?;
+        self.f64("cover.open_counts", c.open_counts, counts(1023.0))?;
+        self.f64("cover.short_counts", c.short_counts, counts(1023.0))?;
+        self.u64(
+            "cover.fault_samples",
+            u64::from(c.fault_samples),
+            Range {
+                min: 1,
+                max: 100_000,
+                unit: "samples",
+            },
+        )?;
+        self.u64(
+            "cover.stuck_samples",
+            u64::from(c.stuck_samples),
+            Range {
+                min: 2,
+                max: 1_000_000,
+                unit: "samples",
+            },
+        )?;
+        self.f64("cover.stuck_min_noise_counts", c.stuck_min_noise_counts, counts(100.0))?;
+        self.f64("cover.noise_window_s", c.noise_window_s, seconds(0.001, 3600.0))?;
+        self.f64(
+            "cover.noisy_factor",
+            c.noisy_factor,
+            Range {
+                min: 1.0,
+                max: 1000.0,
+                unit: "",
+            },
+        )?;
+        self.f64("cover.noisy_min_counts", c.noisy_min_counts, counts(1023.0))?;
+        self.f64("cover.learn_s", c.learn_s, seconds(0.01, 3600.0))?;
+        self.f64("cover.start_check_s", c.start_check_s, seconds(0.0, 3600.0))?;
+        self.f64("cover.start_span_counts", c.start_span_counts, counts(1023.0))?;
+        self.u64(
+            "cover.start_retries",
+            u64::from(c.start_retries),
+            Range {
+                min: 0,
+                max: 100,
+                unit: "",
+            },
+        )?;
+        self.f64("cover.start_clear_s", c.start_clear_s, seconds(0.0, 86_400.0))?;
+        self.f64("cover.clear_s", c.clear_s, seconds(0.0, 3600.0))?;
+        self.f64(
+            "cover.blind_speed_m_s",
+            c.blind_speed_m_s,
+            Range {
+                min: 0.0,
+                max: 10.0,
+                unit: "m/s",
+            },
+        )
     }
 
     fn u64(&self, key: &str, value: u64, range: Range<u64>) -> Result<(), ConfigError> {

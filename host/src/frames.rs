@@ -3,6 +3,7 @@
 
 use crate::calibration::Calibration;
 use crate::clock::{Arrival, ClockMap, ClockSettings};
+use crate::cover::{Cover, CoverSettings};
 use crate::geometry::WrenchMap;
 use crate::tactile::{FrameErrors, Health, TactileSample, TAXELS};
 use mocas_protocol::frame::MAX_DEVICE_BODY_LEN;
@@ -45,6 +46,7 @@ pub struct FrameDecoder {
     epoch: Instant,
     staleness: Duration,
     rate_window: (Instant, u64),
+    cover: Cover,
 }
 
 impl FrameDecoder {
@@ -68,7 +70,26 @@ impl FrameDecoder {
             epoch: now,
             staleness: Duration::from_millis(20),
             rate_window: (now, 0),
+            cover: Cover::new(CoverSettings::default()),
         }
+    }
+
+    /// Baseline tracking and taxel health with these settings (default:
+    /// [`CoverSettings::default`]).
+    pub fn set_cover(&mut self, settings: CoverSettings) {
+        self.cover = Cover::new(settings);
+    }
+
+    /// Replaces the calibration.
+    pub fn set_calibration(&mut self, calibration: Calibration) {
+        self.calibration = calibration;
+    }
+
+    /// Whether the cover stage wants a new baseline capture (the cover was
+    /// not at rest after one); asking clears it. The caller sends
+    /// `RecaptureBaseline`.
+    pub fn take_recapture_request(&mut self) -> bool {
+        self.cover.take_recapture_request()
     }
 
     /// Samples older than this when decoded count as
@@ -106,6 +127,7 @@ impl FrameDecoder {
     }
 
     fn restart(&mut self) {
+        self.cover.reset();
         self.sequence = Sequence::default();
         self.clock.reset();
         self.hello = false;
@@ -146,6 +168,9 @@ impl FrameDecoder {
                     });
                     let behind = self.sequence.track(&mut self.health, &sample) || mapping.kind == Arrival::Behind;
                     let mut s = Self::calibrate(&self.calibration, &self.wrench, &sample, at);
+                    let counts = self.cover.process(&sample, behind);
+                    s.forces_n = self.calibration.forces_counts(&counts);
+                    s.wrench = self.wrench.wrench(&s.forces_n);
                     s.taken = taken;
                     s.behind = behind;
                     if !behind {
@@ -162,6 +187,7 @@ impl FrameDecoder {
                     self.health.incompatible = !ok;
                     self.hello = ok;
                     self.health.awaiting_hello = false;
+                    self.cover.on_out_of_range(info.sensor.out_of_range);
                     if !ok {
                         on_notice(Notice::Incompatible {
                             protocol_version: info.protocol_version,
@@ -172,6 +198,7 @@ impl FrameDecoder {
                     on_notice(Notice::Hello(info));
                 }
                 DeviceMessage::Event(event) => {
+                    self.cover.on_event(&event);
                     if matches!(event, Event::BusFault { .. }) {
                         self.health.bus_faults += 1;
                     }
@@ -187,6 +214,7 @@ impl FrameDecoder {
             }
         }
         self.deframer = deframer;
+        self.health.cover.clone_from(self.cover.health());
         self.health.clock_synced = self.clock.synced(host_ns);
         self.health.clock_drift_ppm = self.clock.drift_ppm();
         let stats = self.deframer.stats();

@@ -19,6 +19,7 @@ pub mod calibration;
 pub mod clock;
 pub mod config;
 pub mod control;
+pub mod cover;
 pub mod frames;
 pub mod geometry;
 pub mod link;

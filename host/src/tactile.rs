@@ -104,6 +104,93 @@ pub struct Health {
     /// The device clock's drift against the host's, ppm (positive: the
     /// device runs slow).
     pub clock_drift_ppm: f64,
+    /// Each taxel's health, baseline offset and age.
+    pub cover: CoverHealth,
+}
+
+/// What is known about one taxel.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaxelCondition {
+    /// Healthy: its force is used.
+    #[default]
+    Ok,
+    /// Open or broken electrode, unplugged cable: the reading rose far
+    /// above the baseline (a large negative delta) or reached the ADC's top.
+    Open,
+    /// Shorted: the reading is 0 (or the delta impossibly large).
+    Shorted,
+    /// At an end of the ADC's range (0 or 1023): its force is a bound only.
+    Saturated,
+    /// The reading has not changed at all for longer than noise allows.
+    Stuck,
+    /// Noise far above the level learned at rest.
+    Noisy,
+    /// The chip reports the electrode out of range (auto-configuration).
+    OutOfRange,
+    /// The cover was touched while its baseline was captured, and retries
+    /// did not help: the baseline may hold a push.
+    TouchedAtStart,
+}
+
+impl TaxelCondition {
+    /// Whether the taxel's force can be used.
+    pub fn healthy(self) -> bool {
+        self == TaxelCondition::Ok
+    }
+
+    /// A short label.
+    pub fn label(self) -> &'static str {
+        match self {
+            TaxelCondition::Ok => "ok",
+            TaxelCondition::Open => "open",
+            TaxelCondition::Shorted => "shorted",
+            TaxelCondition::Saturated => "saturated",
+            TaxelCondition::Stuck => "stuck",
+            TaxelCondition::Noisy => "noisy",
+            TaxelCondition::OutOfRange => "out_of_range",
+            TaxelCondition::TouchedAtStart => "touched_at_start",
+        }
+    }
+}
+
+/// One taxel's health and baseline tracking.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct TaxelHealth {
+    /// Its condition.
+    pub condition: TaxelCondition,
+    /// The host's correction to the device's baseline, counts (subtracted
+    /// from the delta; positive: the reading fell since the capture).
+    pub offset_counts: f64,
+    /// Time since the offset was last corrected at rest, s.
+    pub offset_age_s: f64,
+    /// The drift rate the tracker follows, counts a minute.
+    pub drift_counts_per_min: f64,
+    /// Noise now (from sample-to-sample changes), counts.
+    pub noise_counts: f64,
+    /// The noise learned at rest after the capture, counts (0 until learned).
+    pub learned_noise_counts: f64,
+    /// Faults reported on this taxel since start.
+    pub faults: u32,
+}
+
+/// The cover's health: per taxel, and which taxels leave their side blind.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct CoverHealth {
+    /// T1 first.
+    pub taxels: [TaxelHealth; TAXELS],
+    /// Bit i: taxel i is not healthy; its force is not used and the base
+    /// may move towards it only at the blind speed.
+    pub blind: u16,
+    /// Baseline tracking is running (a baseline is locked).
+    pub tracking: bool,
+    /// Baseline recaptures the host asked for because the cover was not at
+    /// rest after a capture.
+    pub recaptures_requested: u32,
+    /// Capture attempts the device discarded because the cover moved.
+    pub not_at_rest_captures: u32,
+    /// Level shifts taken into the offset (a flat reading off rest).
+    pub rezeros: u32,
 }
 
 /// One calibrated sample.

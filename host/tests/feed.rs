@@ -29,6 +29,7 @@ fn state(received: Instant, fx: f64, link_up: bool, invalid: bool) -> TactileSta
 const SETTINGS: FeedSettings = FeedSettings {
     period: Duration::from_millis(1),
     staleness: Duration::from_millis(20),
+    blind: None,
 };
 
 #[test]
@@ -188,6 +189,7 @@ async fn the_feed_runs_on_any_period_without_panicking() {
         let settings = FeedSettings {
             period,
             staleness: Duration::MAX,
+            blind: None,
         };
         let c = Box::new(BaseAdmittance::new(AdmittanceConfig::default()));
         let feed = tokio::spawn(async move { run_feed(c, rx, &out_tx, settings).await });

@@ -114,6 +114,9 @@ pub enum Experiment {
     /// to the base command through the whole chain, and false triggers
     /// from the chip's noise.
     Reaction,
+    /// A working day of the cover: 30 min of drift, creep, held pushes and
+    /// taxel faults, through the whole chain in fast simulated time.
+    Drift,
 }
 
 impl Experiment {
@@ -124,6 +127,7 @@ impl Experiment {
             Experiment::FollowMeDemo => "follow-me-demo",
             Experiment::Collision => "collision",
             Experiment::Reaction => "reaction",
+            Experiment::Drift => "drift",
         }
     }
 }
@@ -223,10 +227,13 @@ pub enum Cmd {
         /// (default 10000).
         #[arg(long)]
         trials: Option<usize>,
-        /// `reaction` only: seed of the phases and the chip's noise
-        /// (default 1).
+        /// `reaction` and `drift`: seed of the phases, the drift and the
+        /// chip's noise (default 1).
         #[arg(long)]
         seed: Option<u64>,
+        /// `drift` only: simulated time, s (200 to 86400; default 1800).
+        #[arg(long)]
+        duration_s: Option<f64>,
     },
     /// Fit a calibration from force-rig data (CSV `trial,taxel,force_n,counts`)
     /// and write the TOML `mocas run --config` reads.

@@ -23,6 +23,7 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
         Experiment::FollowMeDemo => (experiments::follow_me_demo(gains), "Expanded follow-me controller"),
         Experiment::Collision => (experiments::collision(gains), "Unexpected collision at T1"),
         Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),
+        Experiment::Drift => anyhow::bail!("`sim drift` has its own runner"),
     };
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let csv = out.join(format!("{name}.csv"));
@@ -128,4 +129,66 @@ fn print_reaction(report: &ReactionReport, seconds: f64) {
         "  first_change_p99_ms {:.3}, change_10mmps_p99_ms {:.3}",
         report.first_change_p99_ms, report.change_10mmps_p99_ms
     );
+}
+
+/// `mocas sim drift`: a working day of the cover through the whole chain;
+/// the figures to stderr, with `json` one JSON object as the last line of
+/// stdout.
+pub fn drift(config: Option<&Path>, seed: u64, duration_s: f64, json: bool) -> Result<()> {
+    use mocas_firmware::sim::Creep;
+    use mocas_host::sim::drift::{run, DriftRanges, Scenario};
+    if !(duration_s.is_finite() && (200.0..=86_400.0).contains(&duration_s)) {
+        anyhow::bail!("--duration-s {duration_s}: must be 200 to 86400 s");
+    }
+    let config = load_config(config)?;
+    let ranges = DriftRanges::default();
+    // Ours: 4 % more compression after a long hold, 20 s to creep.
+    let creep = Creep {
+        fraction: 0.04,
+        time_constant_s: 20.0,
+    };
+    let mut scenario = Scenario::compressed(seed, &ranges, creep, duration_s);
+    scenario.cover = config.cover.clone();
+    let started = Instant::now();
+    let outcome = run(&scenario);
+    let wall = started.elapsed().as_secs_f64();
+    eprintln!(
+        "drift: {:.0} s simulated in {wall:.1} s (seed {seed}); drift up to {:.1} counts",
+        outcome.simulated_s, outcome.max_drift_counts
+    );
+    eprintln!(
+        "  phantom force at rest: max {:.3} N; base speed at rest: max {:.4} m/s",
+        outcome.max_phantom_force_n, outcome.max_rest_base_speed_m_s
+    );
+    for l in &outcome.leans {
+        eprintln!(
+            "  lean on {}: applied {:.2} N, read {:.2} N at the end ({:.1} %)",
+            l.taxel, l.applied_n, l.read_n, l.error_pct
+        );
+    }
+    for f in &outcome.faults {
+        eprintln!(
+            "  {} {}: reported {} after {} ms, base towards it at most {:.3} m/s, healthy again {} ms after the fault ended",
+            f.taxel,
+            f.fault,
+            f.reported.as_deref().unwrap_or("never"),
+            f.detect_ms.map_or("-".into(), |d| format!("{d:.0}")),
+            f.max_speed_towards_m_s,
+            f.clear_ms.map_or("-".into(), |d| format!("{d:.0}")),
+        );
+    }
+    eprintln!(
+        "  false fault reports: {}; recaptures asked: {}; level shifts taken in: {}",
+        outcome.false_fault_reports, outcome.recaptures_requested, outcome.rezeros
+    );
+    if json {
+        let mut v = serde_json::to_value(&outcome)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("experiment".into(), "drift".into());
+            o.insert("seed".into(), seed.into());
+            o.insert("wall_s".into(), wall.into());
+        }
+        println!("{v}");
+    }
+    Ok(())
 }

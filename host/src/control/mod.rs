@@ -48,6 +48,11 @@ pub struct ControlOutput {
     pub device_time_us: Option<u32>,
     /// Its age when the step ran, by the device's clock, ms.
     pub data_age_ms: Option<f64>,
+    /// Taxels not healthy (bit i: taxel i): their sides are blind.
+    pub blind_taxels: u16,
+    /// The base velocity was limited to the blind speed towards a blind
+    /// side.
+    pub blind_limited: bool,
     /// When the step ran.
     #[serde(skip)]
     pub at: Option<Instant>,
@@ -80,6 +85,9 @@ pub struct FeedSettings {
     pub period: Duration,
     /// Samples older than this are stale.
     pub staleness: Duration,
+    /// The base's speed towards a side with an unhealthy taxel (`None`: no
+    /// limit).
+    pub blind: Option<crate::cover::BlindLimit>,
 }
 
 /// Added to every sample's age before it is judged. The clock map places a
@@ -129,6 +137,12 @@ pub fn feed_step(
             out
         }
     };
+    // Degraded coverage: towards a side whose taxel is not healthy the base
+    // moves at the blind speed at most (docs/host.md).
+    out.blind_taxels = state.health.cover.blind;
+    if let Some(limit) = &settings.blind {
+        out.blind_limited = limit.apply(&mut out.base_velocity, out.blind_taxels);
+    }
     out.step = step;
     out.at = Some(now);
     out

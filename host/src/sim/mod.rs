@@ -2,6 +2,7 @@
 //! firmware logic and the virtual MPR121.
 
 pub mod board;
+pub mod drift;
 pub mod experiments;
 pub mod plot;
 pub mod reaction;
