@@ -162,3 +162,25 @@ fn shows_the_robot_and_the_safety_state_under_tmux() {
     assert!(screen.contains("STALE"), "odometry should be stale: {screen}");
     assert!(screen.contains("arm q"), "{screen}");
 }
+
+#[test]
+fn shows_a_blind_taxel_and_the_slowed_base() {
+    let mut state = pushed_t6();
+    state.health.cover.tracking = true;
+    state.health.cover.taxels[1].condition = mocas_host::tactile::TaxelCondition::Open;
+    state.health.cover.taxels[1].offset_counts = -4.5;
+    state.health.cover.blind = 1 << 1;
+    let control = ControlOutput {
+        blind_taxels: 1 << 1,
+        blind_limited: true,
+        ..ControlOutput::default()
+    };
+    let text = screen(&state, &control);
+    assert!(text.contains("T2 OPEN"), "{text}");
+    assert!(text.contains("BLIND: T2 open"), "{text}");
+    assert!(text.contains("base slowed towards the blind side"), "{text}");
+    assert!(text.contains("baseline    tracked ≤4.5 counts"), "{text}");
+    // A healthy cover shows none of it.
+    let text = screen(&pushed_t6(), &ControlOutput::default());
+    assert!(!text.contains("BLIND") && !text.contains("OPEN"), "{text}");
+}

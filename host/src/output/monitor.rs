@@ -101,11 +101,27 @@ fn draw_cover(frame: &mut Frame<'_>, area: Rect, layout: &Layout, state: &Tactil
                 });
             }
             ctx.layer();
-            for (t, f) in layout.taxel.iter().zip(forces.iter()) {
+            for (i, (t, f)) in layout.taxel.iter().zip(forces.iter()).enumerate() {
                 let (x, y) = (-t.y_m, t.x_m);
                 // Labels sit just outside the outline.
                 let (lx, ly) = (x * 1.18 - 0.05, y * 1.12);
-                let colour = force_colour(*f);
+                let condition = state
+                    .health
+                    .cover
+                    .taxels
+                    .get(i)
+                    .map(|h| h.condition)
+                    .unwrap_or_default();
+                let colour = if condition.healthy() {
+                    force_colour(*f)
+                } else {
+                    Color::LightMagenta
+                };
+                let label = if condition.healthy() {
+                    format!("{} {:4.1}N", t.name, f)
+                } else {
+                    format!("{} {}", t.name, condition.label().to_uppercase())
+                };
                 ctx.draw(&Rectangle {
                     x: x - 0.03,
                     y: y - 0.03,
@@ -113,14 +129,7 @@ fn draw_cover(frame: &mut Frame<'_>, area: Rect, layout: &Layout, state: &Tactil
                     height: 0.06,
                     color: colour,
                 });
-                ctx.print(
-                    lx,
-                    ly,
-                    Line::from(Span::styled(
-                        format!("{} {:4.1}N", t.name, f),
-                        Style::default().fg(colour),
-                    )),
-                );
+                ctx.print(lx, ly, Line::from(Span::styled(label, Style::default().fg(colour))));
             }
         });
     frame.render_widget(canvas, area);
@@ -177,6 +186,32 @@ fn draw_status(frame: &mut Frame<'_>, area: Rect, state: &TactileState, control:
             "STALE: base stopped",
             Style::default().fg(Color::Red).bold(),
         )));
+    }
+    let blind: Vec<String> = h
+        .cover
+        .taxels
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| !t.condition.healthy())
+        .map(|(i, t)| format!("T{} {}", i + 1, t.condition.label()))
+        .collect();
+    let worst_offset = h.cover.taxels.iter().map(|t| t.offset_counts.abs()).fold(0.0, f64::max);
+    lines.push(Line::from(format!(
+        "baseline    {} ≤{:.1} counts",
+        if h.cover.tracking { "tracked" } else { "fixed" },
+        worst_offset
+    )));
+    if !blind.is_empty() {
+        lines.push(Line::from(Span::styled(
+            format!("BLIND: {}", blind.join(", ")),
+            Style::default().fg(Color::LightMagenta).bold(),
+        )));
+        if control.blind_limited {
+            lines.push(Line::from(Span::styled(
+                "base slowed towards the blind side",
+                Style::default().fg(Color::LightMagenta),
+            )));
+        }
     }
     if h.incompatible {
         lines.push(Line::from(Span::styled(

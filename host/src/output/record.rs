@@ -61,7 +61,7 @@ pub const CONTROL_TOPIC: &str = "/mocas/control";
 
 const FORCES_SCHEMA: &str = r#"{"type":"object","title":"mocas.TaxelForces","properties":{"sequence":{"type":"integer"},"device_time_us":{"type":"integer"},"invalid":{"type":"boolean"},"deltas":{"type":"array","items":{"type":"integer"}},"forces_n":{"type":"array","items":{"type":"number"}}}}"#;
 const WRENCH_SCHEMA: &str = r#"{"type":"object","title":"mocas.Wrench","properties":{"sequence":{"type":"integer"},"fx":{"type":"number"},"fy":{"type":"number"},"mz":{"type":"number"}}}"#;
-const HEALTH_SCHEMA: &str = r#"{"type":"object","title":"mocas.Health","properties":{"link_up":{"type":"boolean"},"frames":{"type":"integer"},"lost":{"type":"integer"},"device_dropped":{"type":"integer"},"frame_rate_hz":{"type":"number"}}}"#;
+const HEALTH_SCHEMA: &str = r#"{"type":"object","title":"mocas.Health","properties":{"link_up":{"type":"boolean"},"frames":{"type":"integer"},"lost":{"type":"integer"},"device_dropped":{"type":"integer"},"frame_rate_hz":{"type":"number"},"cover":{"type":"object","properties":{"blind":{"type":"integer"},"tracking":{"type":"boolean"},"taxels":{"type":"array","items":{"type":"object","properties":{"condition":{"type":"string"},"offset_counts":{"type":"number"},"offset_age_s":{"type":"number"},"drift_counts_per_min":{"type":"number"},"noise_counts":{"type":"number"}}}}}}}}"#;
 const CONTROL_SCHEMA: &str = r#"{"type":"object","title":"mocas.Control","properties":{"base_velocity":{"type":"array","items":{"type":"number"}},"arm_torque":{"type":["array","null"],"items":{"type":"number"}},"stale":{"type":"boolean"}}}"#;
 
 /// zstd level of the chunks.

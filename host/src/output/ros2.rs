@@ -242,22 +242,31 @@ struct PublishCounts {
     errors: u64,
 }
 
+/// The diagnostics of a health: one status for the link and sensor, then
+/// one per taxel (`mocas: taxel T1` …) with its condition, baseline offset
+/// and age, drift rate and noise.
 fn diagnostics(h: &Health, counts: PublishCounts) -> DiagnosticArray {
+    let blind: Vec<String> = (0..TAXELS)
+        .filter(|i| h.cover.blind & (1 << i) != 0)
+        .map(|i| format!("T{}", i + 1))
+        .collect();
     let level = if !h.link_up || h.incompatible {
         2
-    } else if h.lost > 0 || h.errors.total() > 0 {
+    } else if h.lost > 0 || h.errors.total() > 0 || !blind.is_empty() {
         1
     } else {
         0
     };
     let message = if !h.link_up {
-        "link down"
+        "link down".to_string()
     } else if h.incompatible {
-        "incompatible device"
+        "incompatible device".to_string()
+    } else if !blind.is_empty() {
+        format!("blind towards {}", blind.join(", "))
     } else if level == 1 {
-        "frames lost or damaged"
+        "frames lost or damaged".to_string()
     } else {
-        "ok"
+        "ok".to_string()
     };
     let kv = |k: &str, v: String| KeyValue {
         key: k.into(),
@@ -268,10 +277,10 @@ fn diagnostics(h: &Health, counts: PublishCounts) -> DiagnosticArray {
             stamp: now(),
             frame_id: String::new(),
         },
-        status: vec![DiagnosticStatus {
+        status: std::iter::once(DiagnosticStatus {
             level,
             name: "mocas: tactile cover".into(),
-            message: message.into(),
+            message,
             hardware_id: "touch-board".into(),
             values: vec![
                 kv("frame_rate_hz", format!("{:.1}", h.frame_rate_hz)),
@@ -284,8 +293,35 @@ fn diagnostics(h: &Health, counts: PublishCounts) -> DiagnosticArray {
                 kv("ros2_published", counts.published.to_string()),
                 kv("ros2_dropped", counts.dropped.to_string()),
                 kv("ros2_publish_errors", counts.errors.to_string()),
+                kv("baseline_tracking", h.cover.tracking.to_string()),
+                kv("blind_taxels", blind.join(",")),
+                kv("recaptures_requested", h.cover.recaptures_requested.to_string()),
+                kv("not_at_rest_captures", h.cover.not_at_rest_captures.to_string()),
+                kv("level_shifts", h.cover.rezeros.to_string()),
             ],
-        }],
+        })
+        .chain(h.cover.taxels.iter().enumerate().map(|(i, t)| {
+            use crate::tactile::TaxelCondition as C;
+            DiagnosticStatus {
+                level: match t.condition {
+                    C::Ok => 0,
+                    C::Open | C::Shorted => 2,
+                    _ => 1,
+                },
+                name: format!("mocas: taxel T{}", i + 1),
+                message: t.condition.label().into(),
+                hardware_id: "touch-board".into(),
+                values: vec![
+                    kv("offset_counts", format!("{:.2}", t.offset_counts)),
+                    kv("offset_age_s", format!("{:.1}", t.offset_age_s)),
+                    kv("drift_counts_per_min", format!("{:.2}", t.drift_counts_per_min)),
+                    kv("noise_counts", format!("{:.2}", t.noise_counts)),
+                    kv("learned_noise_counts", format!("{:.2}", t.learned_noise_counts)),
+                    kv("faults", t.faults.to_string()),
+                ],
+            }
+        }))
+        .collect(),
     }
 }
 
@@ -443,5 +479,37 @@ pub async fn publish(
                 let _ = diag.publish(diagnostics(&h, counts));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tactile::TaxelCondition;
+
+    #[test]
+    fn diagnostics_carry_each_taxels_health() {
+        let mut h = Health {
+            link_up: true,
+            ..Health::default()
+        };
+        assert_eq!(diagnostics(&h, PublishCounts::default()).status.len(), 1 + TAXELS);
+        assert_eq!(diagnostics(&h, PublishCounts::default()).status[0].level, 0);
+        h.cover.taxels[1].condition = TaxelCondition::Open;
+        h.cover.taxels[1].offset_counts = -3.25;
+        h.cover.blind = 1 << 1;
+        let d = diagnostics(&h, PublishCounts::default());
+        assert_eq!(d.status[0].level, 1);
+        assert_eq!(d.status[0].message, "blind towards T2");
+        let t2 = &d.status[2];
+        assert_eq!(
+            (t2.name.as_str(), t2.level, t2.message.as_str()),
+            ("mocas: taxel T2", 2, "open")
+        );
+        assert!(t2
+            .values
+            .iter()
+            .any(|kv| kv.key == "offset_counts" && kv.value == "-3.25"));
+        assert_eq!(d.status[3].level, 0);
     }
 }
