@@ -32,9 +32,12 @@
 //! - noisy: noise (from sample-to-sample changes over `noise_window_s`)
 //!   above `noisy_factor` × the learned noise and above `noisy_min_counts`;
 //! - out of range: the chip's out-of-range bits (hello, event);
-//! - touched at start: for `start_check_s` after a capture a taxel's
-//!   low-pass moved more than `start_span_counts` or left the rest band:
-//!   the host asks for a new capture, at most `start_retries` times, then
+//! - touched at start: over `start_check_s` after a capture a taxel's
+//!   low-pass moved more than `start_span_counts` within the rest band
+//!   (a resting hand's sway) or fell below it (a load the capture held was
+//!   released), and never rose above it (a push that began after the
+//!   capture says nothing about it): judged at the end of the check, the
+//!   host asks for a new capture, at most `start_retries` times, then
 //!   reports the taxel until it is released (a downward level shift) or at
 //!   rest for `start_clear_s`.
 //!
@@ -187,6 +190,12 @@ struct Taxel {
     held_s: f64,
     start_min: f64,
     start_max: f64,
+    /// Pushed during the start check (a new contact: the check cannot
+    /// judge the capture).
+    start_pushed: bool,
+    /// Fell below the band during the start check (a load the capture held
+    /// was released).
+    start_released: bool,
     touched_at_start: bool,
     rest_since_s: f64,
     faults: u32,
@@ -240,6 +249,7 @@ pub struct Cover {
     /// When the baseline in use was locked (or first seen locked).
     locked_at_s: f64,
     retries: u32,
+    start_judged: bool,
     recapture: bool,
     not_at_rest_run: u32,
     health: CoverHealth,
@@ -259,6 +269,7 @@ impl Cover {
             captured_at_s: None,
             locked_at_s: 0.0,
             retries: 0,
+            start_judged: false,
             recapture: false,
             not_at_rest_run: 0,
             health: CoverHealth::default(),
@@ -306,6 +317,7 @@ impl Cover {
                 self.locked_at_s = self.t_s;
                 self.not_at_rest_run = 0;
                 self.captured_at_s = Some(self.t_s);
+                self.start_judged = false;
                 for t in &mut self.taxels {
                     // The device's new baseline holds whatever drift there
                     // was; the drift rate is the cover's and stays.
@@ -320,6 +332,8 @@ impl Cover {
                     t.flat_since_s = self.t_s;
                     t.start_min = 0.0;
                     t.start_max = 0.0;
+                    t.start_pushed = false;
+                    t.start_released = false;
                     t.rest_since_s = self.t_s;
                     t.open_run = 0;
                     t.short_run = 0;
@@ -390,6 +404,11 @@ impl Cover {
         let now = self.t_s;
         let since_capture = self.captured_at_s.map(|at| now - at);
         let checking = since_capture.is_some_and(|d| d <= s.start_check_s);
+        // The check is judged once, at its end.
+        let judge = !self.start_judged && since_capture.is_some_and(|d| d > s.start_check_s);
+        if judge {
+            self.start_judged = true;
+        }
         let learning = now - self.locked_at_s <= s.learn_s;
         let gate_k = (dt / GATE_TAU_S).min(1.0);
         let slow_k = (dt / SLOW_TAU_S).min(1.0);
@@ -491,13 +510,22 @@ impl Cover {
                 continue;
             }
             if checking {
-                t.start_min = t.start_min.min(t.lp);
-                t.start_max = t.start_max.max(t.lp);
-                if t.start_max - t.start_min > s.start_span_counts || t.lp.abs() > s.rest_band_counts {
-                    touched_now = true;
-                    if self.retries >= s.start_retries {
-                        t.touched_at_start = true;
-                    }
+                // A hand that was on the cover at the capture moves about
+                // the rest level (sway) or leaves it downwards (released);
+                // a push that starts after the capture rises above it.
+                if t.lp > s.rest_band_counts {
+                    t.start_pushed = true;
+                } else if t.lp < -s.rest_band_counts {
+                    t.start_released = true;
+                } else {
+                    t.start_min = t.start_min.min(t.lp);
+                    t.start_max = t.start_max.max(t.lp);
+                }
+            }
+            if judge && !t.start_pushed && (t.start_released || t.start_max - t.start_min > s.start_span_counts) {
+                touched_now = true;
+                if self.retries >= s.start_retries {
+                    t.touched_at_start = true;
                 }
             }
             let at_rest = t.lp.abs() <= t.band(&s);
