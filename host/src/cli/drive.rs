@@ -139,6 +139,10 @@ impl Drive {
                 staleness: Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
                 safety: robot.safety.clone(),
                 limits: robot.limits.clone(),
+                blind: Some(mocas_host::cover::BlindLimit::new(
+                    &config.geometry,
+                    config.cover.blind_speed_m_s,
+                )),
             };
             let (mut robot_loop, reports) =
                 RobotLoop::new(controller, Box::new(base), reader, controls.clone(), settings);

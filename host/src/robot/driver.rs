@@ -143,6 +143,9 @@ pub struct LoopSettings {
     pub safety: SafetyConfig,
     /// The base's limits.
     pub limits: BaseLimits,
+    /// The base's speed towards a side with an unhealthy taxel (`None`: no
+    /// limit); see [`crate::cover::BlindLimit`].
+    pub blind: Option<crate::cover::BlindLimit>,
 }
 
 /// The controller, the safety machine and the base, one period at a time.
@@ -155,6 +158,7 @@ pub struct RobotLoop {
     controls: Arc<LoopControls>,
     report: SeqWriter<RobotReport>,
     staleness: Duration,
+    blind: Option<crate::cover::BlindLimit>,
     odometry_timeout: Duration,
     cycles: u64,
     last: Decision,
@@ -189,6 +193,7 @@ impl RobotLoop {
                 controls,
                 report,
                 staleness: settings.staleness,
+                blind: settings.blind,
                 odometry_timeout,
                 cycles: 0,
                 last,
@@ -244,11 +249,15 @@ impl RobotLoop {
             self.controller.halt();
         }
         let command = self.controller.step(&state, &wrench, dt);
-        let wanted = if decision.base_follows {
+        let mut wanted = if decision.base_follows {
             command.base_twist
         } else {
             [0.0; 3]
         };
+        // Degraded coverage, as in the controller feed (docs/host.md).
+        if let (Some(limit), Some(t)) = (&self.blind, tactile) {
+            limit.apply(&mut wanted, t.blind);
+        }
         let twist = self.shaper.next(&wanted, dt);
         self.base.write(&twist, now, dt);
         self.cycles += 1;
@@ -360,7 +369,45 @@ mod tests {
             device_time_us: 0,
             wrench: [0.0, fy, 0.0],
             forces_n: [0.0; TAXELS],
+            blind: 0,
         }
+    }
+
+    #[test]
+    fn the_base_moves_towards_a_blind_side_at_the_blind_speed_only() {
+        let (mut tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        controls.enabled.store(true, Ordering::Release);
+        let settings = LoopSettings {
+            staleness: Duration::from_millis(20),
+            safety: SafetyConfig::default(),
+            limits: BaseLimits::default(),
+            blind: Some(crate::cover::BlindLimit::new(&crate::geometry::Layout::default(), 0.1)),
+        };
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
+        let (mut l, _reports) = RobotLoop::new(
+            controller,
+            Box::new(SimBase::default()),
+            reader,
+            controls.clone(),
+            settings,
+        );
+        let mut arm = SimArm::ready();
+        let t0 = Instant::now();
+        let mut fastest: f64 = 0.0;
+        for k in 0..2000 {
+            let now = t0 + Duration::from_millis(k);
+            // A push to −y (towards the right side) with T9 (right) blind.
+            let mut input = push(now, -40.0);
+            input.blind = 1 << 8;
+            tactile.write(&input);
+            let a = arm.read(now);
+            let (cmd, _) = l.cycle_at(Some(&a), ArmHealth::Ok, now, 0.001);
+            arm.write(&cmd.arm_torque, 0.001);
+            fastest = fastest.max(-cmd.base_twist[1]);
+        }
+        // Unlimited, the same push drives the base past 0.3 m/s.
+        assert!(fastest <= 0.1 + 1e-9 && fastest > 0.05, "{fastest}");
     }
 
     #[test]
@@ -371,6 +418,7 @@ mod tests {
             staleness: Duration::from_millis(20),
             safety: SafetyConfig::default(),
             limits: BaseLimits::default(),
+            blind: None,
         };
         let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
         let (mut l, mut reports) = RobotLoop::new(
@@ -483,6 +531,7 @@ mod tests {
                 ..SafetyConfig::default()
             },
             limits: BaseLimits::default(),
+            blind: None,
         };
         tactile.write(&push(Instant::now(), -40.0));
         let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);

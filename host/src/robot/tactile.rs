@@ -24,6 +24,8 @@ pub struct TactileInput {
     pub wrench: [f64; 3],
     /// Per-taxel forces, N.
     pub forces_n: [f64; TAXELS],
+    /// Taxels not healthy (bit i: taxel i): their sides are blind.
+    pub blind: u16,
 }
 
 impl TactileInput {
@@ -40,6 +42,7 @@ impl TactileInput {
                 device_time_us: s.device_time_us,
                 wrench: s.wrench.to_array(),
                 forces_n: s.forces_n,
+                blind: h.cover.blind,
             },
             None => TactileInput {
                 usable,
@@ -49,6 +52,7 @@ impl TactileInput {
                 device_time_us: 0,
                 wrench: [0.0; 3],
                 forces_n: [0.0; TAXELS],
+                blind: h.cover.blind,
             },
         }
     }
@@ -74,7 +78,7 @@ impl Words for TactileInput {
     const WORDS: usize = FORCES + TAXELS;
 
     fn store(&self, w: &mut [u64]) {
-        w[FLAGS] = self.usable as u64 | (self.invalid as u64) << 1;
+        w[FLAGS] = self.usable as u64 | (self.invalid as u64) << 1 | u64::from(self.blind) << 16;
         w[TAKEN] = instant_to_ns(self.taken);
         w[IDS] = self.sequence as u64 | (self.device_time_us as u64) << 32;
         put_f64(w, WRENCH, &self.wrench);
@@ -85,6 +89,7 @@ impl Words for TactileInput {
         TactileInput {
             usable: w[FLAGS] & 1 == 1,
             invalid: w[FLAGS] & 2 == 2,
+            blind: (w[FLAGS] >> 16) as u16,
             taken: ns_to_instant(w[TAKEN]),
             sequence: w[IDS] as u32,
             device_time_us: (w[IDS] >> 32) as u32,
@@ -135,6 +140,7 @@ mod tests {
             device_time_us: 0x1234_5678,
             wrench: [-1.5, 2.0, 0.25],
             forces_n: [3.0; TAXELS],
+            blind: 0x0402,
         };
         w.write(&v);
         let got = r.read().unwrap();
