@@ -227,7 +227,9 @@ impl Taxel {
         self.peak = self.peak.max(level);
         let t = now - since;
         let allowance = s.creep_allowance * self.peak + 0.5 * s.drift_curvature_counts_per_s2 * t * t;
-        self.allowance = self.allowance.max(allowance.min(s.max_extrapolation_counts));
+        // At most the band again: a new push right after a heavy one must
+        // still show.
+        self.allowance = self.allowance.max(allowance.min(s.rest_band_counts));
     }
 }
 
@@ -391,8 +393,7 @@ impl Cover {
                 // Within the allowance after a release the reading is the
                 // tracker's own uncertainty, not a push.
                 let band = t.band(&self.settings);
-                let uncertain = self.settings.tracking
-                    && ((t.released && c.abs() <= band) || (t.step.is_some() && t.lp.abs() <= band));
+                let uncertain = self.settings.tracking && (t.released || t.step.is_some()) && c.abs() <= band;
                 *o = if uncertain { 0.0 } else { c };
             }
         }

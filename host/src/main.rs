@@ -75,12 +75,9 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
             duration_s,
         } => match experiment {
             Experiment::Reaction if duration_s.is_none() => sim::reaction(config.as_deref(), json, trials, seed),
-            Experiment::Drift if trials.is_none() => sim::drift(
-                config.as_deref(),
-                seed.unwrap_or(1),
-                duration_s.unwrap_or(1800.0),
-                json,
-            ),
+            Experiment::Drift if trials.is_none() => {
+                sim::drift(config.as_deref(), seed.unwrap_or(1), duration_s.unwrap_or(1800.0), json)
+            }
             _ if trials.is_some() || seed.is_some() || duration_s.is_some() => Err(anyhow::anyhow!(
                 "--trials apply to `mocas sim reaction` only, --seed to `reaction` and `drift`, --duration-s to `drift`"
             )),

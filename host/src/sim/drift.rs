@@ -316,7 +316,8 @@ pub struct Outcome {
     pub max_phantom_sample_n: f64,
     /// Samples (taxel × sample) with any force on such a taxel.
     pub phantom_samples: u64,
-    /// Largest base speed while nobody touched the cover, m/s.
+    /// Largest base speed while nobody touched the cover for 5 s and no
+    /// fault was injected, m/s.
     pub max_rest_base_speed_m_s: f64,
     /// How far the base moved meanwhile, m (path length).
     pub rest_base_travel_m: f64,
@@ -526,7 +527,8 @@ pub fn run(scenario: &Scenario) -> Outcome {
         let speed = out.base_velocity[0]
             .hypot(out.base_velocity[1])
             .hypot(out.base_velocity[2]);
-        if t - touched_at > 5.0 && touched_reported.is_none() {
+        let faulty = scenario.faults.iter().any(|f| t >= f.start_s && t < f.end_s + 2.0);
+        if t - touched_at > 5.0 && touched_reported.is_none() && !faulty {
             rest_speed = rest_speed.max(speed);
             rest_travel += out.base_velocity[0].hypot(out.base_velocity[1]) * 1e-3;
         }

@@ -432,6 +432,7 @@ fn contact_trial(chain: &mut Chain, profile: Profile, rng: &mut Rng, options: &R
     let settings = FeedSettings {
         period: options.control_period,
         staleness: options.staleness,
+        blind: None,
     };
     let mut previous: Option<[f64; 3]> = None;
     let mut before = [0.0; 3];
@@ -505,6 +506,7 @@ fn idle_trial(chain: &mut Chain, rng: &mut Rng, options: &ReactionOptions) -> bo
     let settings = FeedSettings {
         period: options.control_period,
         staleness: options.staleness,
+        blind: None,
     };
     let mut moved = false;
     for k in 0..options.idle_ticks {
@@ -527,6 +529,7 @@ fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, Stri
     let settings = FeedSettings {
         period: options.control_period,
         staleness: options.staleness,
+        blind: None,
     };
     let mut probe = BaseAdmittance::new(options.admittance.clone());
     for ms in 1..=3000u32 {
