@@ -424,6 +424,12 @@ fn contact_trial(chain: &mut Chain, profile: Profile, rng: &mut Rng, options: &R
     // transport delay, say) leaves the chip's phase at each start as it
     // was and the runs compare trial by trial.
     let start_us = ((chain.now_us + 3000.0) / 50_000.0).ceil() * 50_000.0 + rng.unit() * 1000.0;
+    // Each push meets a cover at rest, as a protective device's response
+    // time is measured: the cover stage's state after the last trial's
+    // release (its allowance band, which silences small readings for a
+    // while) would otherwise carry into this push 50 ms later. (A second
+    // push that soon after a release is seen later; docs/experiments.md.)
+    chain.decoder.set_cover(crate::cover::CoverSettings::default());
     let crossing_us = start_us + profile.crossing_s() * 1e6;
     let force = move |t: f64| profile.force((t - start_us) / 1e6);
     // The control ticks: a random phase, then every period.
