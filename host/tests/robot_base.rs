@@ -205,6 +205,11 @@ fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, s
 
 /// The same; with `enable_at`, the drive starts in hold and the double
 /// enables it through the service then (s of its clock).
+/// One drive and base double at a time: each run is timed in real time
+/// (a push at 1.5 s, an enable call at 2.5 s), and several of them at once
+/// on a small machine let a run miss its own timing.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn run_with(
     tag: &str,
     robot: &str,
@@ -214,6 +219,7 @@ fn run_with(
     sigterm_at: Option<f64>,
     enable_at: Option<f64>,
 ) -> Run {
+    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let ns = Namespace::create(tag);
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("mocas.toml");
