@@ -528,6 +528,7 @@ mod tests {
             staleness: Duration::from_secs(3600),
             safety: SafetyConfig {
                 fresh_for_s: 0.05,
+                recovery_interval_s: 0.1,
                 ..SafetyConfig::default()
             },
             limits: BaseLimits::default(),

@@ -13,7 +13,10 @@
 //!   down at its configured deceleration and is sent zero twists; the arm
 //!   keeps holding. It stays stopped until the cause has been gone for
 //!   `fresh_for_s`; an arm fault is recovered automatically at most
-//!   `max_recoveries` times, at least `recovery_interval_s` apart.
+//!   `max_recoveries` times, each attempt at least `recovery_interval_s`
+//!   after the fault began and after the attempt before (a lost
+//!   connection is not retried at once: the server that just went away is
+//!   rarely back within milliseconds, and each attempt uses one up).
 //! - **shutting down** (a signal): the base ramps down, zero twists go out
 //!   for `shutdown_zero_s` after it is at rest (the driver gets them), then
 //!   **done**: the arm is released and the process exits.
@@ -37,7 +40,8 @@ pub struct SafetyConfig {
     pub odometry_timeout_s: f64,
     /// At most this many automatic recoveries of the arm per run (0: none).
     pub max_recoveries: u32,
-    /// And at least this long (s) apart.
+    /// Each at least this long (s) after the fault began and after the
+    /// attempt before.
     pub recovery_interval_s: f64,
     /// On a signal: zero twists for at least this long (s) after the
     /// commanded twist is zero, and until the odometry shows the base
@@ -198,6 +202,7 @@ pub struct Safety {
     rest_since: Option<Instant>,
     recoveries: u32,
     last_recovery: Option<Instant>,
+    fault_began: Option<Instant>,
 }
 
 fn healthy_since(since: &mut Option<Instant>, healthy: bool, now: Instant) -> Duration {
@@ -222,6 +227,7 @@ impl Safety {
             rest_since: None,
             recoveries: 0,
             last_recovery: None,
+            fault_began: None,
         }
     }
 
@@ -248,6 +254,9 @@ impl Safety {
         if arm_settled {
             self.arm_faulted = false;
         }
+        if i.arm == ArmHealth::Ok {
+            self.fault_began = None;
+        }
         let arm_ok = i.arm == ArmHealth::Ok && !self.arm_faulted;
         let mut recover_arm = false;
         let state = if matches!(self.state, SafetyState::Done) {
@@ -269,9 +278,9 @@ impl Safety {
         } else if i.arm != ArmHealth::Ok || !arm_ok {
             if i.arm != ArmHealth::Ok {
                 let interval = Duration::from_secs_f64(self.config.recovery_interval_s);
-                let due = self
-                    .last_recovery
-                    .is_none_or(|t| i.now.saturating_duration_since(t) >= interval);
+                let began = *self.fault_began.get_or_insert(i.now);
+                let since = |t: Instant| i.now.saturating_duration_since(t) >= interval;
+                let due = since(began) && self.last_recovery.is_none_or(since);
                 if self.recoveries < self.config.max_recoveries && due {
                     recover_arm = true;
                     self.recoveries += 1;
@@ -421,7 +430,8 @@ mod tests {
                 attempts.push(k);
             }
         }
-        assert_eq!(attempts, vec![0, 1000]);
+        // Not at the fault's onset: a second after it, then a second later.
+        assert_eq!(attempts, vec![1000, 2000]);
         assert_eq!(s.recoveries(), 2);
         // Recovered: stays stopped (same cause) until settled.
         i.arm = ArmHealth::Ok;
