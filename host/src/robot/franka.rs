@@ -199,8 +199,14 @@ pub struct FciSample {
     pub dq: [f64; JOINTS],
     /// `tau_J`, measured joint torque, N·m.
     pub tau_j: [f64; JOINTS],
-    /// `tau_ext_hat_filtered`: the robot's filtered external torque
-    /// estimate, N·m (what follow-me feels).
+    /// The external joint torque in the seam's sign, `J_Aᵀ F` of the force
+    /// `F` a person applies to the arm, N·m (what follow-me feels): the
+    /// negated `tau_ext_hat_filtered`. Franka estimates the external
+    /// torque as the measured link-side torque less the model's
+    /// (`τ_J − τ_model`); at rest `τ_J = g − J_Aᵀ F`, so the estimate is
+    /// `−J_Aᵀ F`: the wrench the robot exerts, not the one it feels (as
+    /// reported on a Panda in libfranka issue #26: pulling the hand down
+    /// reads as a negative force along the downward axis).
     pub tau_ext: [f64; JOINTS],
     /// No current error and the robot in `Move`.
     pub valid: bool,
@@ -217,7 +223,7 @@ impl FciSample {
             q: state.q,
             dq: state.dq,
             tau_j: state.tau_J,
-            tau_ext: state.tau_ext_hat_filtered,
+            tau_ext: state.tau_ext_hat_filtered.map(|t| -t),
             valid: !state.current_errors.any() && state.robot_mode == RobotMode::Move,
             success_rate: state.control_command_success_rate,
             stamp,
@@ -674,6 +680,49 @@ mod tests {
         tau[3] = f64::INFINITY;
         let out = limit_torque_rate(&mut last, &tau, PERIOD);
         assert_eq!(out, [0.5; JOINTS]);
+    }
+
+    /// A person pulls the hand along the arm base's +y with 20 N, the arm
+    /// at rest: Franka's estimate is `−J_Aᵀ F`; the seam must hand
+    /// follow-me `+J_Aᵀ F`, so the base follows the pull, not against it.
+    #[test]
+    fn a_pull_on_the_hand_reaches_follow_me_with_the_sign_of_the_pull() {
+        use crate::control::whole_body::{ee_wrench_from_joint_torques, Gains};
+        use crate::model::whole_body::Mount;
+        use crate::robot::control::{LawKind, WholeBodyController};
+        use crate::robot::{BaseState, RobotState};
+        let q = crate::model::panda::Q_READY;
+        let jacobian = crate::model::kinematics::Kinematics::new(&q.into()).jacobian();
+        let pull = nalgebra::Vector6::new(0.0, 20.0, 0.0, 0.0, 0.0, 0.0);
+        let felt_by_franka = -(jacobian.transpose() * pull);
+        let state = franka::RobotState {
+            q,
+            tau_ext_hat_filtered: felt_by_franka.into(),
+            robot_mode: RobotMode::Move,
+            ..franka::RobotState::default()
+        };
+        let now = Instant::now();
+        let sample = FciSample::from_state(&state, now);
+        let arm = arm_state(&sample);
+        assert!(arm.valid);
+        let wrench = ee_wrench_from_joint_torques(&jacobian, &arm.tau_ext.into());
+        // Not exact: the least squares are damped (1e-6) near singularities.
+        assert!((wrench - pull).norm() < 1e-3, "{wrench}");
+        let mut controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
+        let robot = RobotState {
+            arm: Some(arm),
+            base: BaseState {
+                stamp: Some(now),
+                valid: true,
+                ..BaseState::default()
+            },
+            stamp: now,
+        };
+        let mut v = [0.0; 3];
+        for _ in 0..500 {
+            v = controller.step(&robot, &[0.0; 3], 0.001).base_twist;
+        }
+        assert!(v[1] > 0.05 && v[0].abs() < 0.5 * v[1], "{v:?}");
     }
 
     #[test]
