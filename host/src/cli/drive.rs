@@ -3,6 +3,10 @@
 //! `--duration`. Without `[arm]` the arm is simulated and the base is the
 //! real one over ROS 2.
 
+// Without ROS 2 there is no base to drive: `Drive::start` says so and what
+// the loop would need goes unused.
+#![cfg_attr(not(feature = "ros2"), allow(unused_imports, unused_variables, dead_code))]
+
 use super::common::{open_target, round, setup};
 use super::stop::Stop;
 use super::Session;
@@ -96,7 +100,15 @@ impl FciHandles {
 
 impl Drive {
     /// Starts the bridge, the base's ROS 2 side and the robot loop.
-    pub fn start(config: &Config, robot: &RobotConfig, port: Option<String>, enable: bool) -> Result<Drive> {
+    /// With `publish_cover`, the cover's ROS 2 topics (as `run --ros2`) go
+    /// out on the same DDS participant as the base's.
+    pub fn start(
+        config: &Config,
+        robot: &RobotConfig,
+        port: Option<String>,
+        enable: bool,
+        publish_cover: bool,
+    ) -> Result<Drive> {
         #[cfg(not(feature = "ros2"))]
         bail!("this build has no ROS 2 support (cargo feature `ros2`): the base cannot be driven");
         #[cfg(feature = "ros2")]
@@ -150,7 +162,12 @@ impl Drive {
                 config.ros2.domain_id,
                 config.ros2.networks
             );
+            let context = mocas_host::output::ros2::context(&config.ros2).map_err(anyhow::Error::msg)?;
+            if publish_cover {
+                super::ros2::start_on(context.clone(), config, &mut bridge);
+            }
             let base_task = tokio::spawn(mocas_host::robot::ros2::run(
+                context,
                 config.ros2.clone(),
                 robot.base.clone(),
                 link,
@@ -340,8 +357,7 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
     } = args;
     let (config, port, duration) = setup(session)?;
     let robot_config = load_robot(&robot)?;
-    let mut drive = Drive::start(&config, &robot_config, port, enable)?;
-    super::ros2::start(ros2, &config, &mut drive.bridge)?;
+    let mut drive = Drive::start(&config, &robot_config, port, enable, ros2)?;
     let failed = drive.bridge().failed();
     tokio::pin!(failed);
     let started = Instant::now();

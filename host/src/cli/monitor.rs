@@ -22,7 +22,10 @@ pub async fn monitor(session: Session, robot: Option<PathBuf>, enable: bool, sto
     let (drive, own) = match &robot {
         Some(path) => {
             let robot = super::drive::load_robot(path)?;
-            (Some(super::drive::Drive::start(&config, &robot, port, enable)?), None)
+            (
+                Some(super::drive::Drive::start(&config, &robot, port, enable, false)?),
+                None,
+            )
         }
         None => {
             let (spec, board) = open_target(port)?;

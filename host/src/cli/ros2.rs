@@ -12,6 +12,15 @@ pub fn start(on: bool, config: &Config, bridge: &mut Bridge) -> Result<()> {
     if !on {
         return Ok(());
     }
+    let context = mocas_host::output::ros2::context(&config.ros2).map_err(anyhow::Error::msg)?;
+    start_on(context, config, bridge);
+    Ok(())
+}
+
+/// Starts the publisher on a node of `context`, a participant the
+/// process already has.
+#[cfg(feature = "ros2")]
+pub fn start_on(context: ros2_client::Context, config: &Config, bridge: &mut Bridge) {
     let c = config.ros2.clone();
     eprintln!(
         "ROS 2: domain {}, namespace {}, networks {:?}",
@@ -20,11 +29,10 @@ pub fn start(on: bool, config: &Config, bridge: &mut Bridge) -> Result<()> {
     let tactile = bridge.tactile.clone();
     let samples = bridge.every_sample();
     bridge.spawn("ROS 2 publisher", async move {
-        if let Err(e) = mocas_host::output::ros2::publish(c, tactile, samples).await {
+        if let Err(e) = mocas_host::output::ros2::publish_on(context, c, tactile, samples).await {
             tracing::error!("ROS 2: {e}");
         }
     });
-    Ok(())
 }
 
 /// Without the `ros2` feature there is nothing to start.

@@ -337,8 +337,11 @@ fn split_name(name: &str, namespace: &str) -> Result<Name, String> {
     Name::new(&ns, &base).map_err(|e| format!("ROS 2 name {name}: {e}"))
 }
 
-/// A ROS 2 node and its context, loopback unless configured otherwise.
-pub fn node(config: &Ros2Config, name_suffix: &str) -> Result<(Context, ros2_client::Node), String> {
+/// The process's DDS participant as a ROS 2 context, loopback unless
+/// configured otherwise. One is enough for every node of a process (the
+/// cover's publisher and the base's side of `drive` share it): each
+/// participant costs its own discovery traffic and sockets.
+pub fn context(config: &Ros2Config) -> Result<Context, String> {
     let mut builder = DomainParticipantBuilder::new(config.domain_id);
     // 0.0.0.0 asks for every interface: RustDDS's own default. Anything
     // else is the one address every socket binds to (the patched RustDDS
@@ -347,14 +350,24 @@ pub fn node(config: &Ros2Config, name_suffix: &str) -> Result<(Context, ros2_cli
         builder = builder.with_only_networks(config.networks.clone());
     }
     let participant = builder.build().map_err(|e| format!("DDS participant: {e}"))?;
-    let context = Context::from_domain_participant(participant).map_err(|e| format!("ROS 2 context: {e}"))?;
-    let node = context
+    Context::from_domain_participant(participant).map_err(|e| format!("ROS 2 context: {e}"))
+}
+
+/// A node named `[ros2] node` + `name_suffix` on `context`.
+pub fn node_on(context: &Context, config: &Ros2Config, name_suffix: &str) -> Result<ros2_client::Node, String> {
+    context
         .new_node(
             NodeName::new(&config.namespace, &format!("{}{name_suffix}", config.node))
                 .map_err(|e| format!("node name: {e}"))?,
             NodeOptions::new().enable_rosout(false),
         )
-        .map_err(|e| format!("ROS 2 node: {e}"))?;
+        .map_err(|e| format!("ROS 2 node: {e}"))
+}
+
+/// A context of its own and one node on it.
+pub fn node(config: &Ros2Config, name_suffix: &str) -> Result<(Context, ros2_client::Node), String> {
+    let context = context(config)?;
+    let node = node_on(&context, config, name_suffix)?;
     Ok((context, node))
 }
 
@@ -417,10 +430,20 @@ pub fn stream_qos(reliability: StreamReliability) -> QosProfile {
 /// until either closes.
 pub async fn publish(
     config: Ros2Config,
+    tactile: watch::Receiver<TactileState>,
+    samples: broadcast::Receiver<TactileSample>,
+) -> Result<(), String> {
+    publish_on(context(&config)?, config, tactile, samples).await
+}
+
+/// [`publish`] on a node of `context`.
+pub async fn publish_on(
+    context: Context,
+    config: Ros2Config,
     mut tactile: watch::Receiver<TactileState>,
     mut samples: broadcast::Receiver<TactileSample>,
 ) -> Result<(), String> {
-    let (_context, mut node) = node(&config, "")?;
+    let mut node = node_on(&context, &config, "")?;
     let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
     tokio::spawn(spinner.spin());
     let topics = Topics::create(&node, &config)?;

@@ -401,16 +401,17 @@ pub fn base_qos() -> QosProfile {
     QosProfile::publisher_default()
 }
 
-/// Runs the base's DDS side on a node of `ros2` until `done` is set by the
-/// loop (it then publishes the last twist once more and returns).
+/// Runs the base's DDS side on a node of `context` until `done` is set by
+/// the loop (it then publishes the last twist once more and returns).
 pub async fn run(
+    context: ros2_client::Context,
     ros2: Ros2Config,
     config: Ros2BaseConfig,
     mut link: Ros2BaseLink,
     controls: Arc<LoopControls>,
     done: Arc<std::sync::atomic::AtomicBool>,
 ) -> Result<(), String> {
-    let (_context, mut node) = crate::output::ros2::node(&ros2, "_base")?;
+    let mut node = crate::output::ros2::node_on(&context, &ros2, "_base")?;
     let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
     tokio::spawn(spinner.spin());
     let ns = ros2.namespace.clone();
