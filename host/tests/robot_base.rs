@@ -449,15 +449,18 @@ fn stale_odometry_stops_the_base() {
     let t = &r.twists;
     let moving: Vec<&Received> = t.iter().filter(|r| speed(r) > 0.01).collect();
     assert!(!moving.is_empty(), "the base never moved");
-    let last_moving = moving.last().unwrap().t;
+    // The ramp's last steps may be slower than 0.01 m/s: the stop ends at
+    // the last twist that is not zero, and only zeros follow it.
+    let last_nonzero = t.iter().rfind(|r| speed(r) > 0.0).unwrap().t;
     println!(
-        "last moving twist at {last_moving:.2} s (odometry ended at 2.8 s); decel {:.3}",
+        "last non-zero twist at {last_nonzero:.2} s (odometry ended at 2.8 s); decel {:.3}",
         max_decel(t)
     );
     // Odometry times out after 0.2 s, the ramp takes at most 1.0/3.0 s.
-    assert!(last_moving < 2.8 + 0.2 + 0.34 + 0.3, "{last_moving}");
+    assert!(last_nonzero < 2.8 + 0.2 + 0.34 + 0.3, "{last_nonzero}");
     assert!(max_decel(t) <= 3.0 * 1.05);
-    assert!(t.iter().filter(|r| r.t > last_moving).all(|r| speed(r) == 0.0));
+    assert!(t.iter().filter(|r| r.t > last_nonzero).all(|r| speed(r) == 0.0));
+    assert!(t.iter().any(|r| r.t > last_nonzero), "no zero twist after the stop");
     assert!(r
         .drive_lines
         .iter()
