@@ -4,6 +4,7 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughpu
 use mocas_host::calibration::Calibration;
 use mocas_host::clock::{ClockMap, ClockSettings};
 use mocas_host::config::Config;
+use mocas_host::cover::{Cover, CoverSettings};
 use mocas_host::frames::FrameDecoder;
 use mocas_host::geometry::WrenchMap;
 use mocas_protocol::{
@@ -108,5 +109,52 @@ fn clock_map(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, pipeline, clock_map);
+/// The push on T1 at sample `k`, counts.
+type PushOf = fn(u32) -> i16;
+
+/// The cover stage (baseline tracking and health, `mocas_host::cover`)
+/// alone, one sample at a time, in its three regimes: at rest with noise
+/// and a slow drift (tracking every taxel), one taxel pushed (in contact:
+/// extrapolating), and just after a release (within the release
+/// allowance). A pseudo-random ±1 count of noise keeps the noise and
+/// stuck rules working as they do on a live cover.
+fn cover_stage(c: &mut Criterion) {
+    let mut group = c.benchmark_group("cover_stage");
+    let regimes: [(&str, PushOf); 3] = [
+        ("at_rest_drifting", |_| 0),
+        ("one_taxel_pushed", |k| if k > 2000 { 40 } else { 0 }),
+        ("releases_every_second", |k| if k % 1000 < 300 { 40 } else { 0 }),
+    ];
+    for (name, push) in regimes {
+        group.bench_function(name, |b| {
+            let mut cover = Cover::new(CoverSettings::default());
+            let mut k = 0u32;
+            let mut noise = 0x2545_f491_u32;
+            b.iter(|| {
+                k = k.wrapping_add(1);
+                let mut deltas = [0i16; 12];
+                for (i, d) in deltas.iter_mut().enumerate() {
+                    noise ^= noise << 13;
+                    noise ^= noise >> 17;
+                    noise ^= noise << 5;
+                    // A drift of one count every 4 s, per taxel, plus noise.
+                    let drift = ((k / 4000) as i16).wrapping_add(i as i16) % 8;
+                    *d = drift + (noise % 3) as i16 - 1;
+                }
+                deltas[0] += push(k);
+                let sample = Sample {
+                    sequence: k,
+                    timestamp_us: k.wrapping_mul(1000),
+                    status: StatusFlags::empty(),
+                    dropped_frames: 0,
+                    deltas,
+                };
+                cover.process(black_box(&sample), false)
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, pipeline, clock_map, cover_stage);
 criterion_main!(benches);
