@@ -5,187 +5,22 @@
 //! kinematic base. Needs root and iproute2.
 #![cfg(feature = "ros2")]
 
-use mocas_host::output::ros2::Time;
-use mocas_host::robot::ros2::{base_qos, name, Odometry, SetBoolRequest, SetBoolResponse, Twist, TwistStamped};
-use ros2_client::MessageTypeName;
-use std::io::Write;
-use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::process::Command;
+use std::time::Duration;
 
-struct Namespace(String);
+#[path = "support/netns.rs"]
+mod netns;
 
-impl Namespace {
-    fn create(tag: &str) -> Namespace {
-        let name = format!("mocas-base-{tag}-{}", std::process::id());
-        let ip = |args: &[&str]| {
-            let out = Command::new("ip")
-                .args(args)
-                .output()
-                .expect("iproute2's `ip` must be installed");
-            assert!(
-                out.status.success(),
-                "ip {args:?}: {} (this test needs root)",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        };
-        ip(&["netns", "add", &name]);
-        let ns = Namespace(name.clone());
-        ip(&["netns", "exec", &name, "ip", "link", "set", "lo", "up"]);
-        ip(&["netns", "exec", &name, "ip", "link", "set", "lo", "multicast", "on"]);
-        ip(&["netns", "exec", &name, "ip", "route", "add", "224.0.0.0/4", "dev", "lo"]);
-        ns
-    }
+#[path = "support/base_double.rs"]
+mod base_double;
 
-    fn command(&self, program: &Path) -> Command {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.0]).arg(program);
-        c
-    }
-}
+use base_double::{max_decel, speed, write_config, DoubleSpec, Drive, Received};
+use netns::{one_at_a_time, Namespace};
 
-impl Drop for Namespace {
-    fn drop(&mut self) {
-        let _ = Command::new("ip").args(["netns", "del", &self.0]).status();
-    }
-}
-
-/// One twist as the double received it.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-struct Received {
-    /// Received, s after the double started.
-    t: f64,
-    /// The header stamp (TwistStamped), s since the Unix epoch.
-    stamp: Option<f64>,
-    /// vx, vy, wz.
-    v: [f64; 3],
-}
-
-fn seconds(t: &Time) -> f64 {
-    t.sec as f64 + t.nanosec as f64 * 1e-9
-}
-
-/// The double itself: runs only when the test re-runs this binary with
-/// MOCAS_BASE_DOUBLE set (`config;stamped;duration_s;odometry_for_s;out;enable_at_s`,
-/// the last negative for never: then it calls the drive's enable service).
+/// The double itself: runs only when a test re-runs this binary as it.
 #[test]
 fn base_double_process() {
-    let Ok(spec) = std::env::var("MOCAS_BASE_DOUBLE") else {
-        return;
-    };
-    let parts: Vec<&str> = spec.split(';').collect();
-    let config = mocas_host::config::Config::load(Path::new(parts[0])).unwrap().ros2;
-    let stamped = parts[1] == "stamped";
-    let duration: f64 = parts[2].parse().unwrap();
-    let odometry_for: f64 = parts[3].parse().unwrap();
-    let out = parts[4].to_string();
-    let enable_at: f64 = parts[5].parse().unwrap();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.block_on(async move {
-        let (_context, mut node) = mocas_host::output::ros2::node(&config, "_base_double").unwrap();
-        let spinner = node.spinner().unwrap();
-        tokio::spawn(spinner.spin());
-        let defaults = mocas_host::robot::ros2::Ros2BaseConfig::default();
-        let twist_topic = node
-            .create_topic(
-                &name(&defaults.twist_topic, "/").unwrap(),
-                MessageTypeName::new("geometry_msgs", if stamped { "TwistStamped" } else { "Twist" }),
-                &base_qos(),
-            )
-            .unwrap();
-        let odom_topic = node
-            .create_topic(
-                &name(&defaults.odometry_topic, "/").unwrap(),
-                MessageTypeName::new("nav_msgs", "Odometry"),
-                &base_qos(),
-            )
-            .unwrap();
-        let odom = node.create_publisher::<Odometry>(&odom_topic, None).unwrap();
-        let plain = (!stamped).then(|| node.create_subscription::<Twist>(&twist_topic, None).unwrap());
-        let timed = stamped.then(|| node.create_subscription::<TwistStamped>(&twist_topic, None).unwrap());
-        let client = node
-            .create_client::<SetBoolRequest, SetBoolResponse>(
-                ros2_client::ServiceMapping::Enhanced,
-                &name("enable", "/mocas").unwrap(),
-                &ros2_client::ServiceTypeName::new("std_srvs", "SetBool"),
-                ros2_client::QosProfile::publisher_default(),
-                ros2_client::QosProfile::publisher_default(),
-            )
-            .unwrap();
-        let enable_call = async {
-            if enable_at < 0.0 {
-                return std::future::pending().await;
-            }
-            tokio::time::sleep(Duration::from_secs_f64(enable_at)).await;
-            let t = Instant::now();
-            let r = tokio::time::timeout(
-                Duration::from_secs(2),
-                client.async_call_service(SetBoolRequest { data: true }),
-            )
-            .await;
-            (t, r.ok().and_then(|r| r.ok()))
-        };
-        tokio::pin!(enable_call);
-        let mut enabled: Option<serde_json::Value> = None;
-        let started = Instant::now();
-        let mut pose = [0.0f64; 3];
-        let mut v = [0.0f64; 3];
-        let mut last = Instant::now();
-        let mut received = Vec::new();
-        let mut tick = tokio::time::interval(Duration::from_millis(20));
-        while started.elapsed().as_secs_f64() < duration {
-            tokio::select! {
-                _ = tick.tick() => {
-                    // The kinematic base: it does what it was told last.
-                    let dt = last.elapsed().as_secs_f64();
-                    last = Instant::now();
-                    let (s, c) = pose[2].sin_cos();
-                    pose[0] += (c * v[0] - s * v[1]) * dt;
-                    pose[1] += (s * v[0] + c * v[1]) * dt;
-                    pose[2] += v[2] * dt;
-                    if started.elapsed().as_secs_f64() < odometry_for {
-                        let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap();
-                        let stamp = Time { sec: d.as_secs() as i32, nanosec: d.subsec_nanos() };
-                        let _ = odom.publish(Odometry::from_planar(pose, v, stamp));
-                    }
-                }
-                (t, response) = &mut enable_call, if enabled.is_none() => {
-                    enabled = Some(serde_json::json!({
-                        "called_at": (t - started).as_secs_f64(),
-                        "success": response.as_ref().map(|r| r.success),
-                        "message": response.as_ref().map(|r| r.message.clone()),
-                    }));
-                }
-                m = async { plain.as_ref().unwrap().async_take().await }, if plain.is_some() => {
-                    if let Ok((t, _)) = m {
-                        v = [t.linear.x, t.linear.y, t.angular.z];
-                        received.push(Received { t: started.elapsed().as_secs_f64(), stamp: None, v });
-                    }
-                }
-                m = async { timed.as_ref().unwrap().async_take().await }, if timed.is_some() => {
-                    if let Ok((t, _)) = m {
-                        v = [t.twist.linear.x, t.twist.linear.y, t.twist.angular.z];
-                        received.push(Received {
-                            t: started.elapsed().as_secs_f64(),
-                            stamp: Some(seconds(&t.header.stamp)),
-                            v,
-                        });
-                    }
-                }
-            }
-        }
-        if let Some(e) = &enabled {
-            std::fs::write(format!("{out}.enable"), e.to_string()).unwrap();
-        }
-        let mut f = std::fs::File::create(&out).unwrap();
-        for r in &received {
-            writeln!(f, "{}", serde_json::to_string(r).unwrap()).unwrap();
-        }
-    });
+    base_double::serve_if_asked();
 }
 
 struct Run {
@@ -205,11 +40,6 @@ fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, s
 
 /// The same; with `enable_at`, the drive starts in hold and the double
 /// enables it through the service then (s of its clock).
-/// One drive and base double at a time: each run is timed in real time
-/// (a push at 1.5 s, an enable call at 2.5 s), and several of them at once
-/// on a small machine let a run miss its own timing.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 fn run_with(
     tag: &str,
     robot: &str,
@@ -219,147 +49,61 @@ fn run_with(
     sigterm_at: Option<f64>,
     enable_at: Option<f64>,
 ) -> Run {
-    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let ns = Namespace::create(tag);
+    // One drive and base double at a time: each run is timed in real time
+    // (a push at 1.5 s, an enable call at 2.5 s), and several of them at
+    // once on a small machine let a run miss its own timing.
+    let _serial = one_at_a_time();
+    let ns = Namespace::create(&format!("base-{tag}"));
     let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("mocas.toml");
     let domain = 60 + (std::process::id() % 100) as u16 + tag.bytes().map(u16::from).sum::<u16>() % 64;
-    std::fs::write(
-        &config,
-        format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\n"),
-    )
-    .unwrap();
+    let config = write_config(dir.path(), domain);
     let robot_toml = dir.path().join("robot.toml");
     std::fs::write(&robot_toml, robot).unwrap();
-    let out = dir.path().join("twists.jsonl");
-    let me = std::env::current_exe().unwrap();
-    let double_s = drive_s + 3.0;
-    let mut double = ns
-        .command(&me)
-        .args(["--exact", "base_double_process", "--nocapture", "--test-threads=1"])
-        .env(
-            "MOCAS_BASE_DOUBLE",
-            format!(
-                "{};{};{double_s};{odometry_for};{};{}",
-                config.display(),
-                if stamped { "stamped" } else { "plain" },
-                out.display(),
-                enable_at.unwrap_or(-1.0)
-            ),
-        )
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
+    let spec = DoubleSpec {
+        config: config.clone(),
+        stamped,
+        duration_s: drive_s + 3.0,
+        odometry_for_s: odometry_for,
+        out: dir.path().join("twists.jsonl"),
+        enable_at_s: enable_at,
+    };
+    let mut double = spec.spawn(ns.command(std::env::current_exe().unwrap()));
     std::thread::sleep(Duration::from_millis(300));
-    let mut args = vec!["drive".to_string(), "--json".into(), "--rate".into(), "50".into()];
+    let mut args = vec!["--json".to_string(), "--rate".into(), "50".into()];
     if enable_at.is_none() {
         args.push("--enable".into());
     }
     if sigterm_at.is_none() {
         args.extend(["--duration".into(), format!("{drive_s}")]);
     }
-    let mut drive = ns
-        .command(Path::new(env!("CARGO_BIN_EXE_mocas")))
-        .args(&args)
-        .arg("--config")
-        .arg(&config)
-        .arg("--robot")
-        .arg(&robot_toml)
-        .env("MOCAS_LOG", "warn,mocas=info,mocas_host=info")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = drive.stdout.take().unwrap();
-    let mut stderr = drive.stderr.take().unwrap();
-    let out_reader = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = std::io::Read::read_to_string(&mut stdout, &mut s);
-        s
-    });
-    let err_reader = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
-        s
-    });
+    let drive = Drive::spawn(ns.command(env!("CARGO_BIN_EXE_mocas")), &args, &config, &robot_toml);
     if let Some(at) = sigterm_at {
         std::thread::sleep(Duration::from_secs_f64(at));
-        // `ip netns exec` runs the program in its own process (exec), so
-        // this pid is mocas's.
         let status = Command::new("kill")
             .args(["-TERM", &drive.id().to_string()])
             .status()
             .unwrap();
         assert!(status.success());
     }
-    let started = Instant::now();
-    let status = loop {
-        if let Some(status) = drive.try_wait().unwrap() {
-            break status;
-        }
-        if started.elapsed() > Duration::from_secs_f64(drive_s + 10.0) {
-            let _ = drive.kill();
-            let _ = double.kill();
-            panic!("mocas drive did not end: {}", err_reader.join().unwrap());
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let output = std::process::Output {
-        status,
-        stdout: out_reader.join().unwrap().into_bytes(),
-        stderr: err_reader.join().unwrap().into_bytes(),
-    };
+    let end = drive.wait(
+        Duration::from_secs_f64(drive_s + 10.0),
+        Duration::from_millis(50),
+        &mut double,
+        |_| {},
+    );
     let double_status = double.wait().unwrap();
     assert!(double_status.success(), "the base double failed");
-    let twists = std::fs::read_to_string(&out)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    let drive_lines = String::from_utf8_lossy(&output.stdout)
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect();
-    let enable = std::fs::read_to_string(format!("{}.enable", out.display()))
-        .ok()
-        .map(|t| serde_json::from_str(&t).unwrap());
     Run {
-        twists,
-        enable,
-        drive_lines,
-        drive_status: output.status,
-        drive_stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
+        twists: spec.twists(),
+        enable: spec.enable_outcome(),
+        drive_lines: end.lines(),
+        drive_status: end.status,
+        drive_stderr: end.stderr,
     }
 }
 
 fn robot_toml(push: &str, extra: &str, stamped: bool) -> String {
     format!("[base]\nstamped = {stamped}\n[simulation]\n{extra}\n[simulation.push]\n{push}\n")
-}
-
-/// The largest deceleration between consecutive stamped twists (by the
-/// loop's own stamps), m/s² of the planar speed.
-fn max_decel(twists: &[Received]) -> f64 {
-    let mut worst = 0.0f64;
-    for w in twists.windows(2) {
-        let (a, b) = (&w[0], &w[1]);
-        let (Some(ta), Some(tb)) = (a.stamp, b.stamp) else {
-            continue;
-        };
-        let dt = tb - ta;
-        if dt <= 0.0 {
-            continue;
-        }
-        let sa = a.v[0].hypot(a.v[1]);
-        let sb = b.v[0].hypot(b.v[1]);
-        if sb < sa {
-            worst = worst.max((sa - sb) / dt);
-        }
-    }
-    worst
-}
-
-fn speed(r: &Received) -> f64 {
-    r.v[0].hypot(r.v[1])
 }
 
 #[test]

@@ -12,98 +12,18 @@
 #[path = "support/franka_sim.rs"]
 mod franka_sim;
 
+#[path = "support/base_double.rs"]
+mod base_double;
+
+use base_double::{max_decel, speed, write_config, DoubleSpec, Drive, Received};
 use franka_sim::FrankaSim;
-use mocas_host::output::ros2::Time;
-use mocas_host::robot::ros2::{base_qos, name, Odometry, TwistStamped};
-use ros2_client::MessageTypeName;
-use std::io::Write;
-use std::path::Path;
-use std::process::Stdio;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
-/// One twist as the double received it.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-struct Received {
-    /// Received, s after the double started.
-    t: f64,
-    /// The header stamp, s since the Unix epoch.
-    stamp: f64,
-    /// vx, vy, wz.
-    v: [f64; 3],
-}
-
-/// The base double (the kinematic base of host/tests/robot_base.rs):
-/// subscribes to the TwistStamped topic, integrates it, publishes odometry
-/// at 50 Hz. Runs only when this binary is re-run with
-/// MOCAS_FR3_BASE_DOUBLE = `config;duration_s;out`.
+/// The base double (host/tests/support/base_double.rs): runs only when a
+/// test re-runs this binary as it.
 #[test]
 fn base_double_process() {
-    let Ok(spec) = std::env::var("MOCAS_FR3_BASE_DOUBLE") else {
-        return;
-    };
-    let parts: Vec<&str> = spec.split(';').collect();
-    let config = mocas_host::config::Config::load(Path::new(parts[0])).unwrap().ros2;
-    let duration: f64 = parts[1].parse().unwrap();
-    let out = parts[2].to_string();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.block_on(async move {
-        let (_context, mut node) = mocas_host::output::ros2::node(&config, "_base_double").unwrap();
-        let spinner = node.spinner().unwrap();
-        tokio::spawn(spinner.spin());
-        let defaults = mocas_host::robot::ros2::Ros2BaseConfig::default();
-        let twist_topic = node
-            .create_topic(
-                &name(&defaults.twist_topic, "/").unwrap(),
-                MessageTypeName::new("geometry_msgs", "TwistStamped"),
-                &base_qos(),
-            )
-            .unwrap();
-        let odom_topic = node
-            .create_topic(
-                &name(&defaults.odometry_topic, "/").unwrap(),
-                MessageTypeName::new("nav_msgs", "Odometry"),
-                &base_qos(),
-            )
-            .unwrap();
-        let odom = node.create_publisher::<Odometry>(&odom_topic, None).unwrap();
-        let twists = node.create_subscription::<TwistStamped>(&twist_topic, None).unwrap();
-        let started = Instant::now();
-        let mut pose = [0.0f64; 3];
-        let mut v = [0.0f64; 3];
-        let mut last = Instant::now();
-        let mut received = Vec::new();
-        let mut tick = tokio::time::interval(Duration::from_millis(20));
-        while started.elapsed().as_secs_f64() < duration {
-            tokio::select! {
-                _ = tick.tick() => {
-                    let dt = last.elapsed().as_secs_f64();
-                    last = Instant::now();
-                    let (s, c) = pose[2].sin_cos();
-                    pose[0] += (c * v[0] - s * v[1]) * dt;
-                    pose[1] += (s * v[0] + c * v[1]) * dt;
-                    pose[2] += v[2] * dt;
-                    let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap();
-                    let stamp = Time { sec: d.as_secs() as i32, nanosec: d.subsec_nanos() };
-                    let _ = odom.publish(Odometry::from_planar(pose, v, stamp));
-                }
-                m = twists.async_take() => {
-                    if let Ok((t, _)) = m {
-                        v = [t.twist.linear.x, t.twist.linear.y, t.twist.angular.z];
-                        let stamp = t.header.stamp.sec as f64 + t.header.stamp.nanosec as f64 * 1e-9;
-                        received.push(Received { t: started.elapsed().as_secs_f64(), stamp, v });
-                    }
-                }
-            }
-        }
-        let mut f = std::fs::File::create(&out).unwrap();
-        for r in &received {
-            writeln!(f, "{}", serde_json::to_string(r).unwrap()).unwrap();
-        }
-    });
+    base_double::serve_if_asked();
 }
 
 struct Run {
@@ -121,93 +41,57 @@ struct Run {
 fn run(tag: &str, robot: &str, drive_s: f64, kill_arm_at: Option<f64>, rate: u32) -> Run {
     let mut sim = FrankaSim::start();
     let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("mocas.toml");
     let domain = 120 + (std::process::id() % 80) as u16 + tag.len() as u16;
-    std::fs::write(
-        &config,
-        format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\n"),
-    )
-    .unwrap();
+    let config = write_config(dir.path(), domain);
     let robot_toml = dir.path().join("robot.toml");
     std::fs::write(&robot_toml, robot).unwrap();
-    let out = dir.path().join("twists.jsonl");
-    let me = std::env::current_exe().unwrap();
-    let mut double = sim
-        .ns
-        .command(&me)
-        .args(["--exact", "base_double_process", "--nocapture", "--test-threads=1"])
-        .env(
-            "MOCAS_FR3_BASE_DOUBLE",
-            format!("{};{};{}", config.display(), drive_s + 4.0, out.display()),
-        )
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
-    let mut drive = sim
-        .ns
-        .command(env!("CARGO_BIN_EXE_mocas"))
-        .args(["drive", "--enable", "--json", "--rate", &rate.to_string()])
-        .args(["--duration", &format!("{drive_s}")])
-        .arg("--config")
-        .arg(&config)
-        .arg("--robot")
-        .arg(&robot_toml)
-        .env("MOCAS_LOG", "warn,mocas=info,mocas_host=info")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = drive.stdout.take().unwrap();
-    let mut stderr = drive.stderr.take().unwrap();
-    let out_reader = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = std::io::Read::read_to_string(&mut stdout, &mut s);
-        s
-    });
-    let err_reader = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
-        s
-    });
-    let started = Instant::now();
-    let mut killed = false;
-    let status = loop {
-        if let Some(status) = drive.try_wait().unwrap() {
-            break status;
-        }
-        if let Some(at) = kill_arm_at {
-            if !killed && started.elapsed().as_secs_f64() >= at {
-                sim.kill();
-                killed = true;
-            }
-        }
-        if started.elapsed() > Duration::from_secs_f64(drive_s + 15.0) {
-            let _ = drive.kill();
-            let _ = double.kill();
-            panic!("mocas drive did not end: {}", err_reader.join().unwrap());
-        }
-        std::thread::sleep(Duration::from_millis(20));
+    let spec = DoubleSpec {
+        config: config.clone(),
+        stamped: true,
+        duration_s: drive_s + 4.0,
+        odometry_for_s: f64::INFINITY,
+        out: dir.path().join("twists.jsonl"),
+        enable_at_s: None,
     };
-    let stdout = out_reader.join().unwrap();
-    let stderr = err_reader.join().unwrap();
+    let mut double = spec.spawn(sim.ns.command(std::env::current_exe().unwrap()));
+    std::thread::sleep(Duration::from_millis(300));
+    let args: Vec<String> = [
+        "--enable",
+        "--json",
+        "--rate",
+        &rate.to_string(),
+        "--duration",
+        &format!("{drive_s}"),
+    ]
+    .map(String::from)
+    .into();
+    let drive = Drive::spawn(sim.ns.command(env!("CARGO_BIN_EXE_mocas")), &args, &config, &robot_toml);
+    let mut killed = false;
+    let end = drive.wait(
+        Duration::from_secs_f64(drive_s + 15.0),
+        Duration::from_millis(20),
+        &mut double,
+        |elapsed| {
+            if let Some(at) = kill_arm_at {
+                if !killed && elapsed.as_secs_f64() >= at {
+                    sim.kill();
+                    killed = true;
+                }
+            }
+        },
+    );
     let _ = double.wait();
-    let twists = std::fs::read_to_string(&out)
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect();
-    let mut lines: Vec<serde_json::Value> = stdout.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let mut lines = end.lines();
     let fci = lines
         .iter()
         .position(|l| l.get("fci").is_some())
         .map(|i| lines.remove(i)["fci"].clone());
     Run {
-        twists,
+        twists: spec.twists(),
         lines,
         fci,
-        status,
-        stderr,
+        status: end.status,
+        stderr: end.stderr,
         sim_log: sim.log_text(),
     }
 }
@@ -217,23 +101,6 @@ fn robot_toml(push: &str, extra: &str) -> String {
         "[arm]\naddress = \"127.0.0.1\"\nprotocol = \"fr3\"\n[base]\nstamped = true\n\
          [controller]\nlaw = \"follow-me\"\n[simulation]\n{extra}\n[simulation.push]\n{push}\n"
     )
-}
-
-fn speed(r: &Received) -> f64 {
-    r.v[0].hypot(r.v[1])
-}
-
-/// The largest planar deceleration between consecutive twists by their
-/// stamps, m/s².
-fn max_decel(twists: &[Received]) -> f64 {
-    let mut worst = 0.0f64;
-    for w in twists.windows(2) {
-        let dt = w[1].stamp - w[0].stamp;
-        if dt > 0.0 && speed(&w[1]) < speed(&w[0]) {
-            worst = worst.max((speed(&w[0]) - speed(&w[1])) / dt);
-        }
-    }
-    worst
 }
 
 fn safety_of(l: &serde_json::Value) -> (String, String) {

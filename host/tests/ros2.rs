@@ -3,55 +3,19 @@
 //! on), so no traffic reaches a real interface. Needs root and iproute2.
 #![cfg(feature = "ros2")]
 
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
-/// The tests here run one at a time: each starts a publisher and a
-/// listener, and the load test must not share the machine with another
-/// test's processes.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+#[path = "support/netns.rs"]
+mod netns;
 
-struct Namespace(String);
-
-impl Namespace {
-    /// A namespace of this process's own, `tag` telling the tests apart.
-    fn create(tag: &str) -> Namespace {
-        let name = format!("mocas-ros2-{}-{tag}", std::process::id());
-        let ip = |args: &[&str]| {
-            let out = Command::new("ip")
-                .args(args)
-                .output()
-                .expect("iproute2's `ip` must be installed");
-            assert!(
-                out.status.success(),
-                "ip {args:?}: {} (this test needs root)",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        };
-        ip(&["netns", "add", &name]);
-        let ns = Namespace(name.clone());
-        ip(&["netns", "exec", &name, "ip", "link", "set", "lo", "up"]);
-        ip(&["netns", "exec", &name, "ip", "link", "set", "lo", "multicast", "on"]);
-        ip(&["netns", "exec", &name, "ip", "route", "add", "224.0.0.0/4", "dev", "lo"]);
-        ns
-    }
-
-    fn command(&self, program: &str) -> Command {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.0, program]);
-        c
-    }
-}
-
-impl Drop for Namespace {
-    fn drop(&mut self) {
-        let _ = Command::new("ip").args(["netns", "del", &self.0]).status();
-    }
-}
+use netns::{one_at_a_time, Namespace};
 
 #[test]
 fn topics_reach_a_second_process() {
-    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // One at a time: each starts a publisher and a listener, and the load
+    // test must not share the machine with another test's processes.
+    let _serial = one_at_a_time();
     let ns = Namespace::create("topics");
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ros2.toml");
@@ -97,7 +61,9 @@ fn topics_reach_a_second_process() {
 
 #[test]
 fn every_sample_reaches_a_subscriber_with_both_cores_busy() {
-    let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // One at a time: each starts a publisher and a listener, and the load
+    // test must not share the machine with another test's processes.
+    let _serial = one_at_a_time();
     let ns = Namespace::create("load");
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ros2.toml");

@@ -12,55 +12,26 @@ use std::time::{Duration, Instant};
 /// The SPDP multicast group (DDSI-RTPS 2.3, 9.6.1.4.1).
 const DDS_GROUP: Ipv4Addr = Ipv4Addr::new(239, 255, 0, 1);
 
-struct Namespace(String);
+#[path = "support/netns.rs"]
+mod netns;
 
-impl Namespace {
-    fn create(tag: &str) -> Namespace {
-        let name = format!("mocas-sock-{tag}-{}", std::process::id());
-        let ns = Namespace(name.clone());
-        ns.ip(&["netns", "add", &name]);
-        for args in [
-            &["link", "set", "lo", "up"][..],
-            &["link", "set", "lo", "multicast", "on"],
-            &["route", "add", "224.0.0.0/4", "dev", "lo"],
-            // A second interface, as a robot PC has: DDS must leave it alone
-            // unless it is the configured one.
-            &["link", "add", "v0", "type", "veth", "peer", "name", "v1"],
-            &["addr", "add", "192.0.2.1/24", "dev", "v0"],
-            &["addr", "add", "192.0.2.2/24", "dev", "v1"],
-            &["link", "set", "v0", "up"],
-            &["link", "set", "v1", "up"],
-        ] {
-            let mut full = vec!["netns", "exec", &name, "ip"];
-            full.extend_from_slice(args);
-            ns.ip(&full);
-        }
-        ns
-    }
+use netns::Namespace;
 
-    fn ip(&self, args: &[&str]) {
-        let out = Command::new("ip")
-            .args(args)
-            .output()
-            .expect("iproute2's `ip` must be installed");
-        assert!(
-            out.status.success(),
-            "ip {args:?}: {} (this test needs root)",
-            String::from_utf8_lossy(&out.stderr)
-        );
+/// A namespace with loopback and, as a robot PC has, a second interface
+/// (a veth pair, both ends inside): DDS must leave it alone unless it is
+/// the configured one.
+fn namespace_with_veth(tag: &str) -> Namespace {
+    let ns = Namespace::create(&format!("sock-{tag}"));
+    for args in [
+        &["link", "add", "v0", "type", "veth", "peer", "name", "v1"][..],
+        &["addr", "add", "192.0.2.1/24", "dev", "v0"],
+        &["addr", "add", "192.0.2.2/24", "dev", "v1"],
+        &["link", "set", "v0", "up"],
+        &["link", "set", "v1", "up"],
+    ] {
+        ns.ip(args);
     }
-
-    fn command(&self, program: &str) -> Command {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.0, program]);
-        c
-    }
-}
-
-impl Drop for Namespace {
-    fn drop(&mut self) {
-        let _ = Command::new("ip").args(["netns", "del", &self.0]).status();
-    }
+    ns
 }
 
 struct Publisher(Child);
@@ -116,7 +87,7 @@ type Groups = Vec<(String, Ipv4Addr)>;
 /// Starts the publisher with `networks`, waits for its DDS sockets and
 /// returns what it bound and joined.
 fn bound_and_joined(tag: &str, domain: u16, networks: &str) -> (Sockets, Groups) {
-    let ns = Namespace::create(tag);
+    let ns = namespace_with_veth(tag);
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ros2.toml");
     std::fs::write(

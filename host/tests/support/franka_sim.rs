@@ -10,64 +10,13 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-/// A network namespace with loopback up; deleted on drop.
-pub struct Namespace(pub String);
+#[path = "netns.rs"]
+mod netns;
 
-impl Namespace {
-    pub fn create(tag: &str) -> Namespace {
-        static N: AtomicU32 = AtomicU32::new(0);
-        let name = format!(
-            "mocas-{tag}-{}-{}",
-            std::process::id(),
-            N.fetch_add(1, Ordering::Relaxed)
-        );
-        let ip = |args: &[&str]| {
-            let out = Command::new("ip")
-                .args(args)
-                .output()
-                .expect("iproute2's `ip` must be installed");
-            assert!(
-                out.status.success(),
-                "ip {args:?}: {} (this test needs root)",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        };
-        ip(&["netns", "add", &name]);
-        let ns = Namespace(name.clone());
-        ip(&["netns", "exec", &name, "ip", "link", "set", "lo", "up"]);
-        ip(&["netns", "exec", &name, "ip", "link", "set", "lo", "multicast", "on"]);
-        ip(&["netns", "exec", &name, "ip", "route", "add", "224.0.0.0/4", "dev", "lo"]);
-        ns
-    }
-
-    pub fn command(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.0]).arg(program);
-        c
-    }
-}
-
-impl Drop for Namespace {
-    fn drop(&mut self) {
-        let _ = Command::new("ip").args(["netns", "del", &self.0]).status();
-    }
-}
-
-/// Runs `f` on a new thread inside namespace `ns` and returns its result.
-pub fn in_namespace<T: Send + 'static>(ns: &str, f: impl FnOnce() -> T + Send + 'static) -> std::thread::JoinHandle<T> {
-    let path = format!("/var/run/netns/{ns}");
-    std::thread::spawn(move || {
-        let file = std::fs::File::open(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-        use std::os::fd::AsRawFd;
-        // SAFETY: a valid fd; setns changes only this thread's namespace.
-        let rc = unsafe { libc::setns(file.as_raw_fd(), libc::CLONE_NEWNET) };
-        assert_eq!(rc, 0, "setns {path}: {}", std::io::Error::last_os_error());
-        f()
-    })
-}
+#[allow(unused_imports)] // in_namespace: fci_sim.rs only
+pub use netns::{in_namespace, one_at_a_time, Namespace};
 
 /// TARGET/venv-franka (the test binary's target directory), or
 /// `$MOCAS_FRANKA_SIM_VENV`.
@@ -105,10 +54,6 @@ pub fn build_mjcf(venv: &Path, dir: &Path) -> PathBuf {
     out
 }
 
-/// One franka-sim at a time per test binary: MuJoCo at 1 kHz takes most of
-/// a core, and two at once on a small machine fall far behind real time.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 /// A running franka-sim FR3 server in its own namespace.
 pub struct FrankaSim {
     pub ns: Namespace,
@@ -121,9 +66,10 @@ pub struct FrankaSim {
 impl FrankaSim {
     /// Starts the server and waits (≤ 30 s) until it listens.
     pub fn start() -> FrankaSim {
-        // A test that failed while holding the turn poisons it; the next
-        // may still run.
-        let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+        // One franka-sim at a time per test binary: MuJoCo at 1 kHz takes
+        // most of a core, and two at once on a small machine fall far
+        // behind real time.
+        let turn = one_at_a_time();
         let venv = venv();
         let dir = tempfile::tempdir().unwrap();
         let mjcf = build_mjcf(&venv, dir.path());
