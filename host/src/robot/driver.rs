@@ -373,6 +373,22 @@ mod tests {
         }
     }
 
+    /// The follow-me law on the simulated base, fed by `reader`.
+    fn follow_me_on_sim_base(
+        reader: crate::robot::tactile::TactileReader,
+        controls: &Arc<LoopControls>,
+        settings: LoopSettings,
+    ) -> (RobotLoop, SeqReader<RobotReport>) {
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
+        RobotLoop::new(
+            controller,
+            Box::new(SimBase::default()),
+            reader,
+            controls.clone(),
+            settings,
+        )
+    }
+
     #[test]
     fn the_base_moves_towards_a_blind_side_at_the_blind_speed_only() {
         let (mut tactile, reader) = crate::robot::tactile::channel();
@@ -384,14 +400,7 @@ mod tests {
             limits: BaseLimits::default(),
             blind: Some(crate::cover::BlindLimit::new(&crate::geometry::Layout::default(), 0.1)),
         };
-        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
-        let (mut l, _reports) = RobotLoop::new(
-            controller,
-            Box::new(SimBase::default()),
-            reader,
-            controls.clone(),
-            settings,
-        );
+        let (mut l, _reports) = follow_me_on_sim_base(reader, &controls, settings);
         let mut arm = SimArm::ready();
         let t0 = Instant::now();
         let mut fastest: f64 = 0.0;
@@ -420,14 +429,7 @@ mod tests {
             limits: BaseLimits::default(),
             blind: None,
         };
-        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
-        let (mut l, mut reports) = RobotLoop::new(
-            controller,
-            Box::new(SimBase::default()),
-            reader,
-            controls.clone(),
-            settings,
-        );
+        let (mut l, mut reports) = follow_me_on_sim_base(reader, &controls, settings);
         let mut arm = SimArm::ready();
         let t0 = Instant::now();
         let dt = 0.001;
@@ -535,14 +537,7 @@ mod tests {
             blind: None,
         };
         tactile.write(&push(Instant::now(), -40.0));
-        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
-        let (mut l, mut reports) = RobotLoop::new(
-            controller,
-            Box::new(SimBase::default()),
-            reader,
-            controls.clone(),
-            settings,
-        );
+        let (mut l, mut reports) = follow_me_on_sim_base(reader, &controls, settings);
         let mut arm = Tripping {
             trip_after: 300,
             tripped: false,

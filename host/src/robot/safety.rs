@@ -339,6 +339,19 @@ mod tests {
         t0 + Duration::from_millis(ms)
     }
 
+    /// A machine with the default settings, enabled and healthy from `t0`,
+    /// so active from 600 ms (the 0.5 s settle time passed); the inputs as
+    /// at 600 ms.
+    fn active_at_600_ms() -> (Instant, Safety, Inputs) {
+        let t0 = Instant::now();
+        let mut s = Safety::new(SafetyConfig::default());
+        let mut i = inputs(t0);
+        s.update(&i);
+        i.now = ms(t0, 600);
+        assert_eq!(s.update(&i).state, SafetyState::Active);
+        (t0, s, i)
+    }
+
     #[test]
     fn starts_in_hold_until_enabled_and_settled() {
         let t0 = Instant::now();
@@ -363,12 +376,7 @@ mod tests {
 
     #[test]
     fn stale_tactile_data_stops_until_fresh_for_long_enough() {
-        let t0 = Instant::now();
-        let mut s = Safety::new(SafetyConfig::default());
-        let mut i = inputs(t0);
-        s.update(&i);
-        i.now = ms(t0, 600);
-        assert_eq!(s.update(&i).state, SafetyState::Active);
+        let (t0, mut s, mut i) = active_at_600_ms();
         i.tactile_fresh = false;
         i.now = ms(t0, 700);
         let d = s.update(&i);
@@ -395,12 +403,7 @@ mod tests {
 
     #[test]
     fn stale_odometry_and_arm_faults_stop_with_their_cause() {
-        let t0 = Instant::now();
-        let mut s = Safety::new(SafetyConfig::default());
-        let mut i = inputs(t0);
-        s.update(&i);
-        i.now = ms(t0, 600);
-        assert_eq!(s.update(&i).state, SafetyState::Active);
+        let (t0, mut s, mut i) = active_at_600_ms();
         i.odometry_fresh = false;
         i.now = ms(t0, 601);
         assert_eq!(s.update(&i).state, SafetyState::Stopped(Cause::OdometryStale));
@@ -443,12 +446,7 @@ mod tests {
 
     #[test]
     fn a_signal_ramps_down_then_holds_zero_then_finishes() {
-        let t0 = Instant::now();
-        let mut s = Safety::new(SafetyConfig::default());
-        let mut i = inputs(t0);
-        s.update(&i);
-        i.now = ms(t0, 600);
-        s.update(&i);
+        let (t0, mut s, mut i) = active_at_600_ms();
         i.shutdown = true;
         i.base_at_rest = false;
         i.now = ms(t0, 700);
