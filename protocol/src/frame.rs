@@ -78,9 +78,10 @@ pub fn encode_frame<M: Serialize + MaxSize>(message: &M, out: &mut [u8]) -> Resu
     }
     let crc = crc16(&out[2..2 + payload_len]);
     out[2 + payload_len..2 + payload_len + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
-    let end = 2 + payload_len + CRC_LEN; // index of the closing delimiter
-                                         // Stuff from the back: each zero (and the code slot at [1]) gets the
-                                         // distance to the next zero or to the end.
+    // The index of the closing delimiter. Stuff from the back: each zero
+    // (and the code slot at [1]) gets the distance to the next zero or to
+    // the end.
+    let end = 2 + payload_len + CRC_LEN;
     stuff_in_place(out, end);
     Ok(end + 1)
 }

@@ -1,9 +1,11 @@
 //! The messages: device → host ([`DeviceMessage`]) and host → device
 //! ([`Command`]).
 //!
-//! Field order is wire order; changing it, or inserting a variant anywhere but
-//! at the end of an enum, changes [`crate::SCHEMA_HASH`] and needs a new
-//! [`crate::PROTOCOL_VERSION`].
+//! Field order is wire order. Any change here other than a new status bit
+//! (a field, an enum variant even at the end, a reordering) is written into
+//! the schema text (`schema.rs`) and so changes [`crate::SCHEMA_HASH`]; one
+//! that old peers would misread also needs a new
+//! [`crate::PROTOCOL_VERSION`] (docs/protocol.md, section 10).
 
 use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
