@@ -49,7 +49,8 @@ pub fn open_target(port: Option<String>) -> Result<(PortSpec, Option<SimulatedBo
 
 /// The controller of `kind` with the configured gains.
 pub fn make_controller(kind: ControllerKind, config: &Config) -> Box<dyn Controller> {
-    use mocas_host::control::{admittance::BaseAdmittance, robot::RobotController};
+    use mocas_host::control::admittance::BaseAdmittance;
+    use mocas_host::robot::simulated::RobotController;
     match kind {
         ControllerKind::Admittance => Box::new(BaseAdmittance::new(config.controller.admittance.clone())),
         ControllerKind::FollowMe => Box::new(RobotController::new(config.whole_body.clone(), true)),

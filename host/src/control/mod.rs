@@ -10,7 +10,6 @@
 //! here; the whole-body ones plug in the same way) only ever see fresh data.
 
 pub mod admittance;
-pub mod robot;
 pub mod whole_body;
 
 use crate::tactile::{TactileState, Wrench, TAXELS};

@@ -28,6 +28,7 @@ pub mod ros2;
 pub mod safety;
 pub mod seqlock;
 pub mod sim;
+pub mod simulated;
 pub mod tactile;
 
 use crate::model::ARM_DOF;

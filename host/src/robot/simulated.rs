@@ -6,12 +6,12 @@
 //! base ramps down at its deceleration (never a step) while the arm keeps
 //! holding its target.
 
-use super::{ControlInput, ControlOutput, Controller};
+use super::control::{BaseLimits, BaseShaper, LawKind, WholeBodyController};
+use super::sim::{SimArm, SimBase};
+use super::{BaseInterface, PolledArm, RobotState};
 use crate::control::whole_body::Gains;
+use crate::control::{ControlInput, ControlOutput, Controller};
 use crate::model::whole_body::{BodyState, Mount};
-use crate::robot::control::{BaseLimits, BaseShaper, LawKind, WholeBodyController};
-use crate::robot::sim::{SimArm, SimBase};
-use crate::robot::{BaseInterface, PolledArm, RobotState};
 use std::time::Instant;
 
 /// A whole-body controller driving the simulated robot.
