@@ -2,7 +2,38 @@
 //! driven by the taxel wrench: what makes the base yield to a push.
 
 use super::{ControlInput, ControlOutput, Controller};
-use crate::config::AdmittanceConfig;
+use serde::{Deserialize, Serialize};
+
+/// The base admittance `M_v q̈ + D_v q̇ = τ_v` (paper eq. 2) and the
+/// SUMMIT-XL STEEL's limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdmittanceConfig {
+    /// Virtual mass (x, y: kg; yaw: kg·m²).
+    pub mass: [f64; 3],
+    /// Virtual damping (x, y: N·s/m; yaw: N·m·s/rad).
+    pub damping: [f64; 3],
+    /// Velocity limits (m/s, m/s, rad/s): ±1.0 m/s and ±1.5 rad/s for the
+    /// SUMMIT-XL STEEL (Robotnik's rbsummit_steel_ros2_control.yaml in
+    /// RobotnikAutomation/robotnik_simulation).
+    pub max_velocity: [f64; 3],
+    /// Acceleration limits (m/s², m/s², rad/s²): the same file's 1.5 m/s²
+    /// and 7.5 rad/s² (its braking limit, 3.0 m/s², is the stop ramp's:
+    /// `robot::control::BaseLimits`).
+    pub max_acceleration: [f64; 3],
+}
+
+impl Default for AdmittanceConfig {
+    fn default() -> Self {
+        // Ours: 30 N on a taxel settles at 0.3 m/s with a 0.5 s time constant.
+        AdmittanceConfig {
+            mass: [50.0, 50.0, 10.0],
+            damping: [100.0, 100.0, 20.0],
+            max_velocity: [1.0, 1.0, 1.5],
+            max_acceleration: [1.5, 1.5, 7.5],
+        }
+    }
+}
 
 /// Per-axis virtual mass–damper integrated at the control rate.
 pub struct BaseAdmittance {

@@ -12,7 +12,7 @@
 //!   end-effector wrench estimated from the external joint torques
 //!   (`(J_Aᵀ)⁺τ_ext`) mapped into the base frame (eq. 13–14).
 
-use crate::config::AdmittanceConfig;
+use super::admittance::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
 use crate::model::panda::{Q_MAX, Q_MIN, TAU_MAX, TAU_RATE_MAX};
 use crate::model::spatial::Pose;
