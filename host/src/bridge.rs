@@ -167,12 +167,7 @@ pub struct Bridge {
     recorder: Arc<Mutex<Option<Recorder>>>,
 }
 
-/// Encodes a command frame.
-pub fn command_frame(command: &Command) -> Vec<u8> {
-    let mut out = [0u8; mocas_protocol::MAX_COMMAND_FRAME_LEN];
-    let n = mocas_protocol::encode_frame(command, &mut out).expect("every command fits its frame");
-    out[..n].to_vec()
-}
+pub use crate::link::command_frame;
 
 impl Bridge {
     /// Starts the link on `port` and the tasks behind it, with the base

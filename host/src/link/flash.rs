@@ -41,7 +41,7 @@ pub fn touch_boards() -> Vec<PortInfo> {
 /// Asks the firmware on `port` to enter its bootloader: the protocol
 /// command, then the 1200-baud touch (open at 1200 baud, drop DTR, close).
 pub fn request_bootloader(port: &str) -> Result<(), String> {
-    let frame = crate::bridge::command_frame(&mocas_protocol::Command::EnterBootloader);
+    let frame = super::command_frame(&mocas_protocol::Command::EnterBootloader);
     if let Ok(mut p) = serialport::new(port, 1_000_000)
         .timeout(Duration::from_millis(50))
         .open()

@@ -16,6 +16,16 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 
+/// A command as the bytes of its frame, ready for [`Link::send`] (or any
+/// serial port).
+pub fn command_frame(command: &mocas_protocol::Command) -> Vec<u8> {
+    let mut out = [0u8; mocas_protocol::MAX_COMMAND_FRAME_LEN];
+    // `protocol/tests/max_size.rs` checks every command against the frame
+    // length, so this cannot fail.
+    let n = mocas_protocol::encode_frame(command, &mut out).expect("every command fits its frame");
+    out[..n].to_vec()
+}
+
 /// Which port to open.
 #[derive(Clone, Debug, PartialEq)]
 pub enum PortSpec {
