@@ -19,7 +19,7 @@ static OVERFLOWS: Mutex<Cell<u32>> = Mutex::new(Cell::new(0));
 pub fn init() {
     let tc = regs::tc1();
     write_reg!(tc.tccr1a(), 0);
-    tc.ocr1a().write(|w| unsafe { w.bits(TICKS_PER_MS) });
+    write_reg!(tc.ocr1a(), TICKS_PER_MS);
     write_reg!(tc.tccr1b(), 0b010); // CS11: clk/8
     write_reg!(tc.timsk1(), (1 << 1) | TOV1); // OCIE1A | TOIE1
 }
@@ -46,7 +46,8 @@ pub fn delay_next_tick(counts: u16) {
     let tc = regs::tc1();
     let next = tc.ocr1a().read().bits().wrapping_add(counts);
     // Safety: any 16-bit value is a valid compare value.
-    tc.ocr1a().write(|w| unsafe { w.bits(next) });
+    // Any 16-bit value is a valid compare value.
+    write_reg!(tc.ocr1a(), next);
 }
 
 #[avr_device::interrupt(atmega32u4)]
@@ -59,7 +60,8 @@ fn TIMER1_COMPA() {
         .bits()
         .wrapping_add(TICKS_PER_MS)
         .wrapping_add(crate::schedule::period_adjust() as u16);
-    tc.ocr1a().write(|w| unsafe { w.bits(next) });
+    // Any 16-bit value is a valid compare value.
+    write_reg!(tc.ocr1a(), next);
     crate::twi::on_millisecond();
     crate::schedule::on_millisecond();
 }

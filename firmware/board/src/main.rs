@@ -2,6 +2,8 @@
 //! around `mocas_firmware::App`. Everything that can run on a PC lives in
 //! the `mocas-firmware` crate; this file only wires it to the ATmega32U4.
 #![no_std]
+// Every unsafe block says why it is sound (`// Safety:` above it).
+#![warn(clippy::undocumented_unsafe_blocks)]
 #![no_main]
 #![feature(asm_experimental_arch, abi_avr_interrupt)]
 

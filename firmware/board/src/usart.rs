@@ -37,7 +37,7 @@ impl Usart1 {
         let u = regs::usart1();
         // U2X first: simavr derives the baud rate when UBRR is written.
         write_reg!(u.ucsr1a(), U2X1);
-        u.ubrr1().write(|w| unsafe { w.bits(1) });
+        write_reg!(u.ubrr1(), 1);
         write_reg!(u.ucsr1c(), UCSZ_8BIT);
         write_reg!(u.ucsr1b(), RXCIE1 | RXEN1 | TXEN1);
         Usart1 { _private: () }
