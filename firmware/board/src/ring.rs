@@ -25,6 +25,14 @@ pub struct Ring<const N: usize> {
 unsafe impl<const N: usize> Sync for Ring<N> {}
 
 impl<const N: usize> Ring<N> {
+    /// Offset of the producer index in the ring, for assembly (the USART1
+    /// build's transmit handler; the USB build has none).
+    #[cfg_attr(not(feature = "usart"), allow(dead_code))]
+    pub const HEAD_OFFSET: usize = core::mem::offset_of!(Self, head);
+    /// Offset of the consumer index, for assembly.
+    #[cfg_attr(not(feature = "usart"), allow(dead_code))]
+    pub const TAIL_OFFSET: usize = core::mem::offset_of!(Self, tail);
+
     const MASK: u8 = {
         assert!(N.is_power_of_two() && N <= 256);
         (N - 1) as u8

@@ -61,6 +61,8 @@ mod outcome {
 /// Longest single transfer (the MPR121 burst with status is 26 bytes); a
 /// power of two for the assembly's index mask.
 pub const BUFFER: usize = 32;
+// The assembly fast path wraps the buffer index with `BUFFER - 1`.
+const _: () = assert!(BUFFER.is_power_of_two() && BUFFER <= 256);
 /// Time allowed for one job: 32 bytes at 400 kHz take 0.8 ms; the 1 ms
 /// tick's granularity makes this 2–3 ms.
 const TIMEOUT_MS: u8 = 3;
@@ -92,6 +94,7 @@ struct Job {
 /// The job, owned by the interrupt handler while OUTCOME is RUNNING and by
 /// the main loop otherwise; ownership changes only through that one-byte
 /// atomic, so no lock is needed.
+#[repr(transparent)]
 struct JobCell(UnsafeCell<Job>);
 // Safety: see above.
 unsafe impl Sync for JobCell {}
@@ -410,8 +413,9 @@ pub fn take_discarded() -> bool {
 // TWI interrupt (vector 36). A burst read is mostly "data received, ACK
 // sent" (status 0x50): that case is handled here in assembly in about 40
 // cycles, a third of the compiled handler's cost, and everything else jumps
-// to `twi_slow`. Offsets: Job.read_len = 2, Job.index = 3, Job.buf = 6;
-// TWSR = 0xB9, TWDR = 0xBB, TWCR = 0xBC.
+// to `twi_slow`. The `Job` field offsets are the compiler's (`offset_of!`
+// operands, valid through `repr(C)` and the transparent `JobCell`); TWSR =
+// 0xB9, TWDR = 0xBB, TWCR = 0xBC (ATmega32U4 data sheet, register summary).
 core::arch::global_asm!(
     ".global __vector_36",
     "__vector_36:",
@@ -425,18 +429,18 @@ core::arch::global_asm!(
     "andi r24, 0xF8",
     "cpi r24, 0x50",
     "brne 1f",
-    "lds r25, {job}+3",
+    "lds r25, {job}+{index}",
     "mov r30, r25",
     "andi r30, {mask}",
     "ldi r31, 0",
-    "subi r30, lo8(-({job}+6))",
-    "sbci r31, hi8(-({job}+6))",
+    "subi r30, lo8(-({job}+{buf}))",
+    "sbci r31, hi8(-({job}+{buf}))",
     "lds r24, 0xBB",
     "st Z, r24",
     "inc r25",
-    "sts {job}+3, r25",
+    "sts {job}+{index}, r25",
     "inc r25",
-    "lds r24, {job}+2",
+    "lds r24, {job}+{read_len}",
     "cp r25, r24",
     "ldi r24, {go}",
     "brsh 2f",
@@ -459,6 +463,9 @@ core::arch::global_asm!(
     "pop r24",
     "jmp {slow}",
     job = sym JOB,
+    index = const core::mem::offset_of!(Job, index),
+    buf = const core::mem::offset_of!(Job, buf),
+    read_len = const core::mem::offset_of!(Job, read_len),
     mask = const BUFFER - 1,
     go = const TWINT | TWEN | TWIE,
     ack = const TWEA,

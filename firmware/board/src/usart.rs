@@ -11,6 +11,9 @@ use mocas_firmware::Transport;
 /// 0.28 ms at 1 Mbaud, so at 1 kHz the queue stays short. Must be 256 for the
 /// assembly handler's index arithmetic.
 const TX_QUEUE: usize = 256;
+// The assembly handler below lets the u8 tail wrap by itself: only a ring
+// of 256 bytes allows that.
+const _: () = assert!(TX_QUEUE == 256);
 const RX_QUEUE: usize = 32;
 
 const RXCIE1: u8 = 1 << 7;
@@ -138,8 +141,8 @@ core::arch::global_asm!(
     "pop r24",
     "reti",
     ring = sym TX,
-    head = const TX_QUEUE,
-    tail = const TX_QUEUE + 1,
+    head = const Ring::<TX_QUEUE>::HEAD_OFFSET,
+    tail = const Ring::<TX_QUEUE>::TAIL_OFFSET,
     idle = const RXCIE1 | RXEN1 | TXEN1,
 );
 
