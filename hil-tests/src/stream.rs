@@ -61,6 +61,6 @@ pub fn events(messages: &[Timed]) -> Vec<Event> {
 /// Encodes a command frame.
 pub fn command(command: &mocas_protocol::Command) -> Vec<u8> {
     let mut out = [0u8; mocas_protocol::MAX_COMMAND_FRAME_LEN];
-    let n = mocas_protocol::encode_frame(command, &mut out).expect("commands fit");
+    let n = mocas_protocol::encode_command_frame(command, &mut out);
     out[..n].to_vec()
 }

@@ -17,7 +17,7 @@ use crate::crc::{crc16, CRC_LEN};
 use crate::frame::{FromPayload, MAX_DEVICE_FRAME_LEN, MAX_PAYLOAD_LEN};
 use crate::message::*;
 use crate::stuff::stuff_in_place;
-use crate::Error;
+use crate::DecodeError;
 
 /// Bytes of a frame being written: payload from index 2 (index 0 is the
 /// opening delimiter, 1 the first COBS code).
@@ -215,21 +215,21 @@ struct Reader<'a> {
 }
 
 impl Reader<'_> {
-    fn byte(&mut self) -> Result<u8, Error> {
-        let (&first, rest) = self.bytes.split_first().ok_or(Error::Decode)?;
+    fn byte(&mut self) -> Result<u8, DecodeError> {
+        let (&first, rest) = self.bytes.split_first().ok_or(DecodeError::Decode)?;
         self.bytes = rest;
         Ok(first)
     }
 
     /// A `u32` varint as postcard accepts it: at most five bytes, and the
     /// fifth may only carry the top four bits.
-    fn varint_u32(&mut self) -> Result<u32, Error> {
+    fn varint_u32(&mut self) -> Result<u32, DecodeError> {
         let mut value = 0u32;
         let mut shift = 0;
         loop {
             let b = self.byte()?;
             if shift == 28 && b > 0x0F {
-                return Err(Error::Decode);
+                return Err(DecodeError::Decode);
             }
             value |= u32::from(b & 0x7F) << shift;
             if b & 0x80 == 0 {
@@ -242,8 +242,8 @@ impl Reader<'_> {
 
 /// Decodes a [`Command`] payload (COBS and CRC already removed), accepting
 /// and rejecting exactly what `postcard::from_bytes::<Command>` does, with
-/// [`Error::TrailingBytes`] for a valid command followed by more bytes.
-pub fn decode_command(payload: &[u8]) -> Result<Command, Error> {
+/// [`DecodeError::TrailingBytes`] for a valid command followed by more bytes.
+pub fn decode_command(payload: &[u8]) -> Result<Command, DecodeError> {
     let mut r = Reader { bytes: payload };
     let command = match r.varint_u32()? {
         0 => Command::RequestInfo,
@@ -253,10 +253,10 @@ pub fn decode_command(payload: &[u8]) -> Result<Command, Error> {
         },
         3 => Command::SetFilter { shift: r.byte()? },
         4 => Command::EnterBootloader,
-        _ => return Err(Error::Decode),
+        _ => return Err(DecodeError::Decode),
     };
     if !r.bytes.is_empty() {
-        return Err(Error::TrailingBytes);
+        return Err(DecodeError::TrailingBytes);
     }
     Ok(command)
 }
@@ -265,7 +265,7 @@ pub fn decode_command(payload: &[u8]) -> Result<Command, Error> {
 /// (here rather than in [`crate::frame`], which then needs nothing from this
 /// module).
 impl FromPayload for Command {
-    fn from_payload(payload: &[u8]) -> Result<Self, Error> {
+    fn from_payload(payload: &[u8]) -> Result<Self, DecodeError> {
         decode_command(payload)
     }
 }

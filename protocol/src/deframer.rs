@@ -1,7 +1,7 @@
 //! A streaming de-framer: bytes in, messages out, whatever the stream holds.
 
 use crate::frame::{frame_payload, FromPayload};
-use crate::Error;
+use crate::DecodeError;
 use core::marker::PhantomData;
 
 /// Counts of what a [`Deframer`] has seen, by kind. All counters wrap.
@@ -36,15 +36,13 @@ impl DeframerStats {
             .wrapping_add(self.overlong)
     }
 
-    fn count(&mut self, error: Error, bytes: usize) {
+    fn count(&mut self, error: DecodeError, bytes: usize) {
         let counter = match error {
-            Error::Cobs => &mut self.cobs,
-            Error::TooShort => &mut self.too_short,
-            Error::Crc => &mut self.crc,
-            Error::Decode | Error::TrailingBytes => &mut self.decode,
-            Error::Overlong => &mut self.overlong,
-            // Encoder-side errors cannot come out of decoding.
-            Error::BufferTooSmall | Error::Serialize => &mut self.decode,
+            DecodeError::Cobs => &mut self.cobs,
+            DecodeError::TooShort => &mut self.too_short,
+            DecodeError::Crc => &mut self.crc,
+            DecodeError::Decode | DecodeError::TrailingBytes => &mut self.decode,
+            DecodeError::Overlong => &mut self.overlong,
         };
         *counter = counter.wrapping_add(1);
         self.discarded_bytes = self.discarded_bytes.wrapping_add(bytes as u32);
@@ -113,7 +111,7 @@ impl<M: FromPayload, const N: usize> Deframer<M, N> {
     }
 
     /// Takes one byte. Returns a result when the byte ends a non-empty frame.
-    pub fn push(&mut self, byte: u8) -> Option<Result<M, Error>> {
+    pub fn push(&mut self, byte: u8) -> Option<Result<M, DecodeError>> {
         if byte != 0 {
             if self.len < N {
                 self.buf[self.len] = byte;
@@ -130,8 +128,8 @@ impl<M: FromPayload, const N: usize> Deframer<M, N> {
         if self.overflowed {
             self.overflowed = false;
             let dropped = len.saturating_add(core::mem::replace(&mut self.overflow_bytes, 0));
-            self.stats.count(Error::Overlong, dropped);
-            return Some(Err(Error::Overlong));
+            self.stats.count(DecodeError::Overlong, dropped);
+            return Some(Err(DecodeError::Overlong));
         }
         if len == 0 {
             // Back-to-back delimiters separate frames; they are not errors.
@@ -164,7 +162,7 @@ pub struct Feed<'a, M, const N: usize> {
 }
 
 impl<M: FromPayload, const N: usize> Iterator for Feed<'_, M, N> {
-    type Item = Result<M, Error>;
+    type Item = Result<M, DecodeError>;
 
     fn next(&mut self) -> Option<Self::Item> {
         for &byte in self.bytes.by_ref() {

@@ -11,7 +11,7 @@
 use crate::crc::{crc16, CRC_LEN};
 use crate::message::{Command, DeviceMessage};
 use crate::stuff::stuff_in_place;
-use crate::Error;
+use crate::{DecodeError, EncodeError};
 use postcard::experimental::max_size::MaxSize;
 use serde::{de::DeserializeOwned, Serialize};
 
@@ -55,9 +55,9 @@ const _: () = assert!(MAX_PAYLOAD_LEN + CRC_LEN < 254);
 /// place and byte-stuffed there, so encoding copies nothing: with fewer than
 /// 254 bytes, COBS leaves every non-zero byte where it is, turns each zero
 /// into the distance to the next one, and puts the first distance in front.
-pub fn encode_frame<M: Serialize + MaxSize>(message: &M, out: &mut [u8]) -> Result<usize, Error> {
+pub fn encode_frame<M: Serialize + MaxSize>(message: &M, out: &mut [u8]) -> Result<usize, EncodeError> {
     if out.len() < 2 + 1 + CRC_LEN + 1 {
-        return Err(Error::BufferTooSmall);
+        return Err(EncodeError::BufferTooSmall);
     }
     // Layout: [0] delimiter, [1] first COBS code, [2..] payload ‖ CRC, then
     // the closing delimiter.
@@ -70,11 +70,11 @@ pub fn encode_frame<M: Serialize + MaxSize>(message: &M, out: &mut [u8]) -> Resu
         },
     )
     .map_err(|e| match e {
-        postcard::Error::SerializeBufferFull => Error::BufferTooSmall,
-        _ => Error::Serialize,
+        postcard::Error::SerializeBufferFull => EncodeError::BufferTooSmall,
+        _ => EncodeError::Serialize,
     })?;
     if payload_len + CRC_LEN > room {
-        return Err(Error::BufferTooSmall);
+        return Err(EncodeError::BufferTooSmall);
     }
     let crc = crc16(&out[2..2 + payload_len]);
     out[2 + payload_len..2 + payload_len + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
@@ -120,51 +120,64 @@ impl postcard::ser_flavors::Flavor for ByteCursor<'_> {
     }
 }
 
+/// Encodes `command` as a complete frame into `out` and returns its length.
+///
+/// It cannot fail: `out` holds the largest command's frame by construction
+/// ([`MAX_COMMAND_FRAME_LEN`] is derived from `Command`'s postcard size,
+/// `protocol/tests/max_size.rs` encodes the largest one), and postcard
+/// serialises every `Command`.
+pub fn encode_command_frame(command: &Command, out: &mut [u8; MAX_COMMAND_FRAME_LEN]) -> usize {
+    match encode_frame(command, out) {
+        Ok(n) => n,
+        Err(e) => unreachable!("a command always fits its frame: {e}"),
+    }
+}
+
 /// Decodes one frame body (the bytes between two delimiters, without them).
 ///
 /// The body is COBS-decoded in place, so its contents are destroyed.
-pub fn decode_frame<M: DeserializeOwned>(body: &mut [u8]) -> Result<M, Error> {
+pub fn decode_frame<M: DeserializeOwned>(body: &mut [u8]) -> Result<M, DecodeError> {
     whole_payload(frame_payload(body)?)
 }
 
 /// A postcard payload that must hold exactly one `M`.
-fn whole_payload<M: DeserializeOwned>(payload: &[u8]) -> Result<M, Error> {
-    let (message, rest) = postcard::take_from_bytes::<M>(payload).map_err(|_| Error::Decode)?;
+fn whole_payload<M: DeserializeOwned>(payload: &[u8]) -> Result<M, DecodeError> {
+    let (message, rest) = postcard::take_from_bytes::<M>(payload).map_err(|_| DecodeError::Decode)?;
     if !rest.is_empty() {
-        return Err(Error::TrailingBytes);
+        return Err(DecodeError::TrailingBytes);
     }
     Ok(message)
 }
 
 /// Undoes the COBS stuffing of a frame body in place and checks its CRC;
 /// returns the postcard payload.
-pub fn frame_payload(body: &mut [u8]) -> Result<&[u8], Error> {
+pub fn frame_payload(body: &mut [u8]) -> Result<&[u8], DecodeError> {
     // A delimiter inside a body means the caller split the stream wrongly;
     // COBS would silently stop there.
     if body.contains(&0) {
-        return Err(Error::Cobs);
+        return Err(DecodeError::Cobs);
     }
-    let len = cobs::decode_in_place(body).map_err(|_| Error::Cobs)?;
-    let raw = body.get(..len).ok_or(Error::Cobs)?;
+    let len = cobs::decode_in_place(body).map_err(|_| DecodeError::Cobs)?;
+    let raw = body.get(..len).ok_or(DecodeError::Cobs)?;
     if raw.len() < 1 + CRC_LEN {
-        return Err(Error::TooShort);
+        return Err(DecodeError::TooShort);
     }
     let (payload, crc_bytes) = raw.split_at(raw.len() - CRC_LEN);
     let sent = u16::from_le_bytes([crc_bytes[0], crc_bytes[1]]);
     if crc16(payload) != sent {
-        return Err(Error::Crc);
+        return Err(DecodeError::Crc);
     }
     Ok(payload)
 }
 
 /// A message the [`crate::Deframer`] can produce from a checked payload.
 pub trait FromPayload: Sized {
-    /// Decodes a whole payload; bytes left over are [`Error::TrailingBytes`].
-    fn from_payload(payload: &[u8]) -> Result<Self, Error>;
+    /// Decodes a whole payload; bytes left over are [`DecodeError::TrailingBytes`].
+    fn from_payload(payload: &[u8]) -> Result<Self, DecodeError>;
 }
 
 impl FromPayload for DeviceMessage {
-    fn from_payload(payload: &[u8]) -> Result<Self, Error> {
+    fn from_payload(payload: &[u8]) -> Result<Self, DecodeError> {
         whole_payload(payload)
     }
 }

@@ -26,7 +26,10 @@ mod stuff;
 
 pub use codec::{decode_command, encode_device_frame, encode_sample_frame};
 pub use deframer::{Deframer, DeframerStats, Feed};
-pub use error::Error;
-pub use frame::{decode_frame, encode_frame, frame_payload, FromPayload, MAX_COMMAND_FRAME_LEN, MAX_DEVICE_FRAME_LEN};
+pub use error::{DecodeError, EncodeError};
+pub use frame::{
+    decode_frame, encode_command_frame, encode_frame, frame_payload, FromPayload, MAX_COMMAND_FRAME_LEN,
+    MAX_DEVICE_FRAME_LEN,
+};
 pub use message::*;
 pub use schema::{PROTOCOL_VERSION, SCHEMA_HASH};

@@ -8,11 +8,11 @@ use proptest::prelude::*;
 use support::*;
 
 /// postcard's verdict on a command payload, in the codec's terms.
-fn postcard_command(payload: &[u8]) -> Result<Command, Error> {
+fn postcard_command(payload: &[u8]) -> Result<Command, DecodeError> {
     match postcard::take_from_bytes::<Command>(payload) {
         Ok((command, [])) => Ok(command),
-        Ok(_) => Err(Error::TrailingBytes),
-        Err(_) => Err(Error::Decode),
+        Ok(_) => Err(DecodeError::TrailingBytes),
+        Err(_) => Err(DecodeError::Decode),
     }
 }
 

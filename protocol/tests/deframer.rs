@@ -103,7 +103,7 @@ fn overlong_run_is_dropped_and_the_next_frame_decodes() {
     let mut deframer = HostDeframer::new();
     let results: Vec<_> = deframer.feed(&stream).collect();
     assert_eq!(results.len(), 2);
-    assert_eq!(results[0], Err(Error::Overlong));
+    assert_eq!(results[0], Err(DecodeError::Overlong));
     assert!(results[1].is_ok());
     let stats = deframer.stats();
     assert_eq!(stats.overlong, 1);

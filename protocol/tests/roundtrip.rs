@@ -45,7 +45,7 @@ fn encoder_reports_small_buffer() {
         cause: ResetCause::PowerOn,
     });
     let mut out = [0u8; 3];
-    assert_eq!(encode_frame(&message, &mut out), Err(Error::BufferTooSmall));
+    assert_eq!(encode_frame(&message, &mut out), Err(EncodeError::BufferTooSmall));
     let mut out = [0u8; 0];
-    assert_eq!(encode_frame(&message, &mut out), Err(Error::BufferTooSmall));
+    assert_eq!(encode_frame(&message, &mut out), Err(EncodeError::BufferTooSmall));
 }

@@ -16,17 +16,17 @@ use support::*;
 type CommandDeframer = Deframer<Command, MAX_COMMAND_BODY_LEN>;
 
 /// Every result the host's de-framer gives for `stream`.
-fn host_results(stream: &[u8]) -> Vec<Result<DeviceMessage, Error>> {
+fn host_results(stream: &[u8]) -> Vec<Result<DeviceMessage, DecodeError>> {
     let mut deframer = HostDeframer::new();
     deframer.feed(stream).collect()
 }
 
 /// postcard's verdict on a whole command payload, in the crate's terms.
-fn postcard_command(payload: &[u8]) -> Result<Command, Error> {
+fn postcard_command(payload: &[u8]) -> Result<Command, DecodeError> {
     match postcard::take_from_bytes::<Command>(payload) {
         Ok((command, [])) => Ok(command),
-        Ok(_) => Err(Error::TrailingBytes),
-        Err(_) => Err(Error::Decode),
+        Ok(_) => Err(DecodeError::TrailingBytes),
+        Err(_) => Err(DecodeError::Decode),
     }
 }
 
@@ -78,7 +78,7 @@ fn sample_payload_with(index: usize, field: &[u8]) -> Vec<u8> {
     payload
 }
 
-fn decode_sample_field(index: usize, field: &[u8]) -> Result<Sample, Error> {
+fn decode_sample_field(index: usize, field: &[u8]) -> Result<Sample, DecodeError> {
     let results = host_results(&frame_as_specified(&sample_payload_with(index, field)));
     assert_eq!(results.len(), 1);
     match results.into_iter().next().unwrap() {
@@ -100,7 +100,7 @@ fn decode_cases_table_matches_the_decoders() {
                 let host = decode_sample_field(0, &case.bytes);
                 match case.value {
                     Some(v) => assert_eq!(host.map(|s| i64::from(s.sequence)), Ok(v), "{what}"),
-                    None => assert_eq!(host.map(|_| ()), Err(Error::Decode), "{what}"),
+                    None => assert_eq!(host.map(|_| ()), Err(DecodeError::Decode), "{what}"),
                 }
                 // The firmware's command decoder and postcard, as a period.
                 let mut payload = vec![2u8];
@@ -109,7 +109,7 @@ fn decode_cases_table_matches_the_decoders() {
                 assert_eq!(decode_command(&payload).ok(), expected, "{what} (firmware decoder)");
                 assert_eq!(postcard_command(&payload).ok(), expected, "{what} (postcard)");
                 if case.value.is_none() {
-                    assert_eq!(decode_command(&payload), Err(Error::Decode), "{what}");
+                    assert_eq!(decode_command(&payload), Err(DecodeError::Decode), "{what}");
                 }
                 // Through the firmware's de-framer: the value, or some error
                 // (an over-long varint may already be an over-long frame).
@@ -122,14 +122,14 @@ fn decode_cases_table_matches_the_decoders() {
                 let host = decode_sample_field(2, &case.bytes);
                 match case.value {
                     Some(v) => assert_eq!(host.map(|s| i64::from(s.status.0)), Ok(v), "{what}"),
-                    None => assert_eq!(host.map(|_| ()), Err(Error::Decode), "{what}"),
+                    None => assert_eq!(host.map(|_| ()), Err(DecodeError::Decode), "{what}"),
                 }
             }
             "i16" => {
                 let host = decode_sample_field(4, &case.bytes);
                 match case.value {
                     Some(v) => assert_eq!(host.map(|s| i64::from(s.deltas[0])), Ok(v), "{what}"),
-                    None => assert_eq!(host.map(|_| ()), Err(Error::Decode), "{what}"),
+                    None => assert_eq!(host.map(|_| ()), Err(DecodeError::Decode), "{what}"),
                 }
             }
             "variant" => {
@@ -143,8 +143,8 @@ fn decode_cases_table_matches_the_decoders() {
                         assert_eq!(postcard.map(|c| i64::from(c.index())), Ok(v), "{what}");
                     }
                     None => {
-                        assert_eq!(firmware, Err(Error::Decode), "{what}");
-                        assert_eq!(postcard, Err(Error::Decode), "{what}");
+                        assert_eq!(firmware, Err(DecodeError::Decode), "{what}");
+                        assert_eq!(postcard, Err(DecodeError::Decode), "{what}");
                     }
                 }
             }
@@ -190,11 +190,14 @@ fn trailing_and_missing_bytes() {
     payload.push(0);
     assert_eq!(
         host_results(&frame_as_specified(&payload)),
-        vec![Err(Error::TrailingBytes)]
+        vec![Err(DecodeError::TrailingBytes)]
     );
-    assert_eq!(host_results(&frame_as_specified(&[2, 5])), vec![Err(Error::Decode)]);
-    assert_eq!(decode_command(&[0, 0]), Err(Error::TrailingBytes));
-    assert_eq!(decode_command(&[2]), Err(Error::Decode));
+    assert_eq!(
+        host_results(&frame_as_specified(&[2, 5])),
+        vec![Err(DecodeError::Decode)]
+    );
+    assert_eq!(decode_command(&[0, 0]), Err(DecodeError::TrailingBytes));
+    assert_eq!(decode_command(&[2]), Err(DecodeError::Decode));
     // u8 fields take any value: command index 255 in an event decodes.
     assert_eq!(
         host_results(&frame_as_specified(&[2, 5, 0xFF])),
@@ -234,18 +237,24 @@ fn empty_bodies_are_nothing() {
 #[test]
 fn body_errors_by_kind() {
     // A code byte pointing past the end.
-    assert_eq!(host_results(&[0, 0x03, 0x41, 0]), vec![Err(Error::Cobs)]);
+    assert_eq!(host_results(&[0, 0x03, 0x41, 0]), vec![Err(DecodeError::Cobs)]);
     // 0xFF can never fit a body of at most 58 bytes.
-    assert_eq!(host_results(&[0, 0xFF, 0x41, 0]), vec![Err(Error::Cobs)]);
+    assert_eq!(host_results(&[0, 0xFF, 0x41, 0]), vec![Err(DecodeError::Cobs)]);
     // Fewer than three decoded bytes: 02 41 is the single byte 41; 01 01 is 00.
-    assert_eq!(host_results(&[0, 0x02, 0x41, 0]), vec![Err(Error::TooShort)]);
-    assert_eq!(host_results(&[0, 0x01, 0x01, 0]), vec![Err(Error::TooShort)]);
-    assert_eq!(host_results(&[0, 0x03, 0x41, 0x42, 0]), vec![Err(Error::TooShort)]);
+    assert_eq!(host_results(&[0, 0x02, 0x41, 0]), vec![Err(DecodeError::TooShort)]);
+    assert_eq!(host_results(&[0, 0x01, 0x01, 0]), vec![Err(DecodeError::TooShort)]);
+    assert_eq!(
+        host_results(&[0, 0x03, 0x41, 0x42, 0]),
+        vec![Err(DecodeError::TooShort)]
+    );
     // Three bytes but the wrong CRC.
-    assert_eq!(host_results(&[0, 0x04, 0x41, 0x42, 0x43, 0]), vec![Err(Error::Crc)]);
+    assert_eq!(
+        host_results(&[0, 0x04, 0x41, 0x42, 0x43, 0]),
+        vec![Err(DecodeError::Crc)]
+    );
     // A CRC computed by the spec's bit-by-bit words over an undecodable
     // payload (variant 3 of DeviceMessage does not exist).
-    assert_eq!(host_results(&frame_as_specified(&[3])), vec![Err(Error::Decode)]);
+    assert_eq!(host_results(&frame_as_specified(&[3])), vec![Err(DecodeError::Decode)]);
 }
 
 #[test]
@@ -253,10 +262,13 @@ fn body_length_limit_is_the_largest_body() {
     // Exactly N non-zero bytes are a body (this one then fails its CRC);
     // N + 1 are overlong.
     let run = |n: usize| host_results(&[&[0u8][..], &vec![0x41; n], &[0]].concat());
-    assert_eq!(run(MAX_DEVICE_BODY_LEN), vec![Err(Error::Cobs)]);
+    assert_eq!(run(MAX_DEVICE_BODY_LEN), vec![Err(DecodeError::Cobs)]);
     let body = [&[58u8][..], &[0x41; 57]].concat();
-    assert_eq!(host_results(&[&[0u8][..], &body, &[0]].concat()), vec![Err(Error::Crc)]);
-    assert_eq!(run(MAX_DEVICE_BODY_LEN + 1), vec![Err(Error::Overlong)]);
+    assert_eq!(
+        host_results(&[&[0u8][..], &body, &[0]].concat()),
+        vec![Err(DecodeError::Crc)]
+    );
+    assert_eq!(run(MAX_DEVICE_BODY_LEN + 1), vec![Err(DecodeError::Overlong)]);
     assert_eq!(MAX_DEVICE_BODY_LEN, 58);
     assert_eq!(MAX_COMMAND_BODY_LEN, 9);
     // After an overlong run the next frame decodes.
@@ -264,7 +276,7 @@ fn body_length_limit_is_the_largest_body() {
     let stream = [&[7u8; 500][..], &sample].concat();
     let results = host_results(&stream);
     assert_eq!(results.len(), 2);
-    assert_eq!(results[0], Err(Error::Overlong));
+    assert_eq!(results[0], Err(DecodeError::Overlong));
     assert!(results[1].is_ok());
 }
 
@@ -302,7 +314,11 @@ fn a_receiver_joining_mid_stream() {
                 assert!(
                     matches!(
                         bad[0],
-                        Error::Cobs | Error::TooShort | Error::Crc | Error::Decode | Error::TrailingBytes
+                        DecodeError::Cobs
+                            | DecodeError::TooShort
+                            | DecodeError::Crc
+                            | DecodeError::Decode
+                            | DecodeError::TrailingBytes
                     ),
                     "{:?}",
                     bad[0]
@@ -324,7 +340,7 @@ fn command_frames_have_the_same_rules() {
     assert_eq!(got[2], Ok(Command::RequestInfo));
     // Ten body bytes exceed the 9-byte limit.
     let got: Vec<_> = deframer.feed(&[0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0]).collect();
-    assert_eq!(got, vec![Err(Error::Overlong)]);
+    assert_eq!(got, vec![Err(DecodeError::Overlong)]);
 }
 
 proptest! {

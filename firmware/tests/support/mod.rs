@@ -138,6 +138,6 @@ impl Board {
 
 pub fn encode_command(command: &mocas_protocol::Command) -> Vec<u8> {
     let mut out = [0u8; mocas_protocol::MAX_COMMAND_FRAME_LEN];
-    let n = mocas_protocol::encode_frame(command, &mut out).unwrap();
+    let n = mocas_protocol::encode_command_frame(command, &mut out);
     out[..n].to_vec()
 }

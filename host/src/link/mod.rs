@@ -20,9 +20,7 @@ use tokio::sync::mpsc;
 /// serial port).
 pub fn command_frame(command: &mocas_protocol::Command) -> Vec<u8> {
     let mut out = [0u8; mocas_protocol::MAX_COMMAND_FRAME_LEN];
-    // `protocol/tests/max_size.rs` checks every command against the frame
-    // length, so this cannot fail.
-    let n = mocas_protocol::encode_frame(command, &mut out).expect("every command fits its frame");
+    let n = mocas_protocol::encode_command_frame(command, &mut out);
     out[..n].to_vec()
 }
 

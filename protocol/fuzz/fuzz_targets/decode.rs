@@ -23,8 +23,8 @@ fuzz_target!(|data: &[u8]| {
     let _ = postcard::from_bytes::<DeviceMessage>(data);
     let by_postcard = match postcard::take_from_bytes::<Command>(data) {
         Ok((command, [])) => Ok(command),
-        Ok(_) => Err(Error::TrailingBytes),
-        Err(_) => Err(Error::Decode),
+        Ok(_) => Err(DecodeError::TrailingBytes),
+        Err(_) => Err(DecodeError::Decode),
     };
     assert_eq!(decode_command(data), by_postcard);
 });
