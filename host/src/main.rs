@@ -73,8 +73,12 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
             trials,
             seed,
             duration_s,
+            control,
         } => match experiment {
-            Experiment::Reaction if duration_s.is_none() => sim::reaction(config.as_deref(), json, trials, seed),
+            Experiment::Reaction if duration_s.is_none() => {
+                sim::reaction(config.as_deref(), json, trials, seed, control.as_deref())
+            }
+            _ if control.is_some() => Err(anyhow::anyhow!("--control applies to `mocas sim reaction` only")),
             Experiment::Drift if trials.is_none() => {
                 sim::drift(config.as_deref(), seed.unwrap_or(1), duration_s.unwrap_or(1800.0), json)
             }

@@ -201,3 +201,198 @@ async fn the_feed_runs_on_any_period_without_panicking() {
         assert!(feed.await.unwrap_err().is_cancelled());
     }
 }
+
+fn sample_state(sequence: u32, device_time_us: u32, taken: Instant, fx: f64) -> TactileState {
+    let mut s = state(taken, fx, true, false);
+    let sample = s.sample.as_mut().unwrap();
+    sample.sequence = sequence;
+    sample.device_time_us = device_time_us;
+    s
+}
+
+/// The event-driven feed steps once per new sample, `dt` from the samples'
+/// device timestamps (bounded), and leaves a stale input to the watchdog.
+#[test]
+fn each_new_sample_is_one_step_timed_by_its_stamps() {
+    use mocas_host::control::{Feed, MAX_DT_PERIODS};
+    let config = AdmittanceConfig::default();
+    let mut c = BaseAdmittance::new(config.clone());
+    let mut reference = BaseAdmittance::new(config);
+    let mut feed = Feed::new(SETTINGS);
+    let now = Instant::now();
+    let tau = [-30.0, 0.0, 0.0];
+    let period = SETTINGS.period.as_secs_f64();
+    // The first sample: one period.
+    let out = feed
+        .on_sample(&mut c, &sample_state(1, 1_000, now, -30.0), now)
+        .unwrap();
+    assert!(!out.stale && out.sequence == Some(1));
+    assert_eq!(out.base_velocity, reference.integrate(tau, period));
+    // The same sample again (a health update): no step.
+    assert!(feed
+        .on_sample(&mut c, &sample_state(1, 1_000, now, -30.0), now)
+        .is_none());
+    // Fresh data: the watchdog does nothing.
+    assert!(feed
+        .on_watchdog(&mut c, &sample_state(1, 1_000, now, -30.0), now)
+        .is_none());
+    // 3 ms later by the device's clock: dt 3 ms.
+    let out = feed
+        .on_sample(&mut c, &sample_state(2, 4_000, now, -30.0), now)
+        .unwrap();
+    assert_eq!(out.base_velocity, reference.integrate(tau, 0.003));
+    // 15 ms later (samples lost, still fresh): bounded.
+    let out = feed
+        .on_sample(&mut c, &sample_state(3, 19_000, now, -30.0), now)
+        .unwrap();
+    assert_eq!(out.base_velocity, reference.integrate(tau, MAX_DT_PERIODS * period));
+    // Stamped before the last (reordered): a step of no time.
+    let out = feed
+        .on_sample(&mut c, &sample_state(4, 18_000, now, -30.0), now)
+        .unwrap();
+    assert_eq!(out.base_velocity, reference.integrate(tau, 0.0));
+    assert_eq!(feed.steps(), 4);
+    // Across the device clock's wrap: 1.5 ms.
+    let mut c = BaseAdmittance::new(AdmittanceConfig::default());
+    let mut reference = BaseAdmittance::new(AdmittanceConfig::default());
+    let mut feed = Feed::new(SETTINGS);
+    let out = feed
+        .on_sample(&mut c, &sample_state(1, u32::MAX - 499, now, -30.0), now)
+        .unwrap();
+    assert_eq!(out.base_velocity, reference.integrate(tau, period));
+    let out = feed
+        .on_sample(&mut c, &sample_state(2, 1_000, now, -30.0), now)
+        .unwrap();
+    assert_eq!(out.base_velocity, reference.integrate(tau, 0.0015));
+}
+
+#[test]
+fn a_stale_sample_is_not_stepped_on_and_the_watchdog_stops_the_base() {
+    use mocas_host::control::Feed;
+    let config = AdmittanceConfig::default();
+    let mut c = BaseAdmittance::new(config.clone());
+    let mut feed = Feed::new(SETTINGS);
+    let t0 = Instant::now();
+    for k in 0..20u32 {
+        let at = t0 + Duration::from_millis(u64::from(k));
+        let out = feed
+            .on_sample(&mut c, &sample_state(k, k * 1000, at, -30.0), at)
+            .unwrap();
+        assert!(!out.stale);
+    }
+    assert!(c.velocity()[0] < 0.0);
+    // The last sample, taken at 19 ms, is fresh up to the limit…
+    let last = sample_state(19, 19_000, t0 + Duration::from_millis(19), -30.0);
+    let limit = t0 + Duration::from_millis(19) + SETTINGS.staleness - UNSEEN_LINK_LATENCY;
+    assert!(feed.on_watchdog(&mut c, &last, limit).is_none());
+    // …a period later the watchdog's tick is a stale step: zero command.
+    let out = feed.on_watchdog(&mut c, &last, limit + SETTINGS.period).unwrap();
+    assert!(out.stale);
+    assert_eq!(out.base_velocity, [0.0; 3]);
+    // A sample that arrives already stale (a backlog) is not stepped on.
+    let old = sample_state(20, 20_000, t0, -30.0);
+    assert!(feed.on_sample(&mut c, &old, t0 + Duration::from_millis(100)).is_none());
+    // Fresh data after the stale step: one period from rest.
+    let at = t0 + Duration::from_millis(200);
+    let out = feed
+        .on_sample(&mut c, &sample_state(21, 200_000, at, -30.0), at)
+        .unwrap();
+    let mut reference = BaseAdmittance::new(config);
+    assert_eq!(out.base_velocity, reference.integrate([-30.0, 0.0, 0.0], 0.001));
+}
+
+/// The real feed task: a new sample gives a command at once, not at the
+/// next tick of the control period (200 ms here: a tick-based feed would
+/// wait 100 ms on average).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_new_sample_is_acted_on_at_once() {
+    use mocas_host::control::{run_feed, ControlOutput};
+    let settings = FeedSettings {
+        period: Duration::from_millis(200),
+        staleness: Duration::from_secs(1),
+        blind: None,
+    };
+    let (tx, rx) = tokio::sync::watch::channel(TactileState::default());
+    let (out_tx, mut out_rx) = tokio::sync::watch::channel(ControlOutput::default());
+    let c = Box::new(BaseAdmittance::new(AdmittanceConfig::default()));
+    let feed = tokio::spawn(async move { run_feed(c, rx, &out_tx, settings).await });
+    // The watchdog's first tick (no sample yet): stale.
+    tokio::time::timeout(Duration::from_secs(5), out_rx.wait_for(|o| o.stale))
+        .await
+        .expect("a first, stale step")
+        .unwrap();
+    let mut latencies_us = Vec::new();
+    for k in 1..=200u32 {
+        tokio::time::sleep(Duration::from_millis(1)).await;
+        let sent = Instant::now();
+        tx.send(sample_state(k, k * 1000, sent, -30.0)).unwrap();
+        let out = tokio::time::timeout(Duration::from_secs(5), out_rx.wait_for(|o| o.sequence == Some(k)))
+            .await
+            .expect("a command for the sample")
+            .unwrap()
+            .clone();
+        latencies_us.push(sent.elapsed().as_secs_f64() * 1e6);
+        assert!(!out.stale && out.base_velocity[0] < 0.0, "{out:?}");
+    }
+    latencies_us.sort_by(f64::total_cmp);
+    let (p50, p99, max) = (latencies_us[100], latencies_us[198], latencies_us[199]);
+    println!("sample sent → command received: p50 {p50:.1} µs, p99 {p99:.1} µs, max {max:.1} µs");
+    // Bounds far below the 200 ms period, with room for a loaded machine.
+    assert!(p50 < 5_000.0, "p50 {p50} µs");
+    assert!(max < 100_000.0, "max {max} µs");
+    // One step per sample, none from the watchdog while the data was fresh
+    // (the first was the watchdog's stale step).
+    assert_eq!(out_rx.borrow().step, 200);
+    feed.abort();
+}
+
+/// When samples stop, the watchdog gives stale steps at the control period
+/// once the newest is older than the staleness limit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_watchdog_gives_stale_steps_when_samples_stop() {
+    use mocas_host::control::{run_feed, ControlOutput};
+    let settings = FeedSettings {
+        period: Duration::from_millis(5),
+        staleness: Duration::from_millis(20),
+        blind: None,
+    };
+    let (tx, rx) = tokio::sync::watch::channel(TactileState::default());
+    let (out_tx, mut out_rx) = tokio::sync::watch::channel(ControlOutput::default());
+    let c = Box::new(BaseAdmittance::new(AdmittanceConfig::default()));
+    let feed = tokio::spawn(async move { run_feed(c, rx, &out_tx, settings).await });
+    let mut last = Instant::now();
+    for k in 1..=30u32 {
+        last = Instant::now();
+        tx.send(sample_state(k, k * 1000, last, -30.0)).unwrap();
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    let moving = tokio::time::timeout(Duration::from_secs(5), out_rx.wait_for(|o| o.sequence == Some(30)))
+        .await
+        .expect("a command for the last sample")
+        .unwrap()
+        .clone();
+    assert!(!moving.stale && moving.base_velocity[0] < 0.0, "{moving:?}");
+    // No more samples: a stale step once the last is 20 ms old (1 ms of
+    // it the link's unseen latency), within a period or so.
+    let stale = tokio::time::timeout(Duration::from_secs(5), out_rx.wait_for(|o| o.stale))
+        .await
+        .expect("a stale step")
+        .unwrap()
+        .clone();
+    let after = last.elapsed();
+    assert_eq!(stale.base_velocity, [0.0; 3]);
+    assert!(after >= settings.staleness - UNSEEN_LINK_LATENCY, "{after:?}");
+    assert!(after < Duration::from_millis(200), "{after:?}");
+    // And one every period from then on.
+    let first = stale.step;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let steps = out_rx.borrow().step - first;
+    assert!((5..=21).contains(&steps), "{steps} stale steps in 100 ms at 5 ms");
+    assert!(out_rx.borrow().stale);
+    drop(tx);
+    // The tactile channel closed: the feed ends.
+    tokio::time::timeout(Duration::from_secs(5), feed)
+        .await
+        .expect("the feed ends when the tactile channel closes")
+        .unwrap();
+}

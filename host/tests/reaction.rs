@@ -5,7 +5,8 @@
 
 use mocas_host::calibration::{Calibration, Model, TABLE_I_FIT_COUNTS_PER_N, TABLE_I_FIT_INTERCEPT_COUNTS};
 use mocas_host::sim::reaction::{
-    predicted_counts, run, ReactionOptions, BURST_READ_US, FIRMWARE_US, HIL_READ_TO_HOST_US, HIL_SAMPLE_AGE_US,
+    predicted_counts, run, ControlMode, ReactionOptions, BURST_READ_US, FEED_US, FIRMWARE_US, HIL_READ_TO_HOST_US,
+    HIL_SAMPLE_AGE_US,
 };
 use mocas_host::tactile::TAXELS;
 
@@ -53,8 +54,8 @@ fn table_i_fit_of_the_cover_model() {
     assert!(first_seen(3.5).unwrap() >= 3.0 && first_seen(4.5).unwrap() <= 5.0);
 }
 
-/// The whole chain with the default settings: the figures and where the
-/// time goes.
+/// The whole chain with the default settings (the event-driven feed): the
+/// figures and where the time goes.
 #[test]
 fn reaction_through_the_chain() {
     let r = run(&ReactionOptions {
@@ -63,11 +64,14 @@ fn reaction_through_the_chain() {
         ..ReactionOptions::default()
     })
     .unwrap();
+    assert_eq!(r.control, ControlMode::Event);
     let chain_ms = (HIL_SAMPLE_AGE_US + HIL_READ_TO_HOST_US) / 1000.0;
+    let feed_ms = FEED_US / 1000.0;
     for p in &r.profiles {
         assert_eq!(p.missed, 0, "{}: every trial changes the command", p.profile);
+        // The chip's phase (up to 1 ms), the fixed chain and the feed.
         assert!(
-            p.first_change.p99_ms <= chain_ms + 2.0 + 1e-6,
+            p.first_change.p99_ms <= chain_ms + 1.0 + feed_ms + 1e-6,
             "{}: {:?}",
             p.profile,
             p.first_change
@@ -78,18 +82,18 @@ fn reaction_through_the_chain() {
         assert!((fixed - chain_ms).abs() < 1e-6, "{}: {fixed} ms", p.profile);
         assert!((b.firmware.p50_ms - FIRMWARE_US / 1000.0).abs() < 1e-9);
         assert!((b.read.p50_ms - (HIL_SAMPLE_AGE_US + BURST_READ_US) / 1000.0).abs() < 1e-9);
-        // The control tick's phase is random: a wait of 0 to 1 ms.
-        assert!(b.control_tick.min_ms >= 0.0 && b.control_tick.max_ms <= 1.0 + 1e-9);
-        assert!(b.control_tick.max_ms > 0.9 && b.control_tick.min_ms < 0.1);
+        // The step follows the sample's arrival by the feed's cost, always.
+        assert!((b.control.min_ms - feed_ms).abs() < 1e-6 && (b.control.max_ms - feed_ms).abs() < 1e-6);
     }
+    assert!(r.first_change_p99_ms < 3.0, "{}", r.first_change_p99_ms);
     let step = &r.profiles[0];
     assert!(step.profile.starts_with("step"));
     // A step is seen by the first conversion after it: the chip's phase (0
-    // to 1 ms) and the control tick's (0 to 1 ms) on top of the fixed
-    // chain, so a median of about 1 ms above the chain.
+    // to 1 ms) on top of the fixed chain and the feed, so a median of about
+    // 0.5 ms above them.
     assert!(step.breakdown.conversion_wait.min_ms >= 0.0 && step.breakdown.conversion_wait.max_ms <= 1.0 + 1e-9);
     assert!(
-        (step.first_change.p50_ms - (chain_ms + 1.0)).abs() < 0.15,
+        (step.first_change.p50_ms - (chain_ms + feed_ms + 0.5)).abs() < 0.15,
         "{:?}",
         step.first_change
     );
@@ -113,6 +117,36 @@ fn reaction_through_the_chain() {
         assert!(ramp.first_seen_force_n.min_ms > 0.0);
     }
     assert_eq!(r.false_triggers, 0);
+}
+
+/// The free-running tick (the feed before it was event-driven) adds a wait
+/// of 0 to 1 ms for the tick: about 0.5 ms on the median, and the step's
+/// p99 over 3 ms.
+#[test]
+fn a_free_running_tick_waits_for_its_phase() {
+    let options = ReactionOptions {
+        trials: 300,
+        idle_trials: 100,
+        ..ReactionOptions::default()
+    };
+    let event = run(&options).unwrap();
+    let tick = run(&ReactionOptions {
+        control: ControlMode::Tick,
+        ..options
+    })
+    .unwrap();
+    assert_eq!(tick.control, ControlMode::Tick);
+    let chain_ms = (HIL_SAMPLE_AGE_US + HIL_READ_TO_HOST_US) / 1000.0;
+    for p in &tick.profiles {
+        let c = &p.breakdown.control;
+        assert!(c.min_ms >= 0.0 && c.max_ms <= 1.0 + 1e-9, "{}: {c:?}", p.profile);
+        assert!(c.max_ms > 0.9 && c.min_ms < 0.1, "{}: {c:?}", p.profile);
+    }
+    let (e, t) = (&event.profiles[0].first_change, &tick.profiles[0].first_change);
+    assert!((t.p50_ms - (chain_ms + 1.0)).abs() < 0.15, "{t:?}");
+    assert!(t.p50_ms - e.p50_ms > 0.3, "tick {t:?}, event {e:?}");
+    assert!(t.p99_ms > 3.0 && e.p99_ms < 3.0, "tick {t:?}, event {e:?}");
+    assert_eq!(tick.false_triggers, 0);
 }
 
 /// A longer transport moves the first change by as much.

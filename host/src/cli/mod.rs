@@ -234,6 +234,11 @@ pub enum Cmd {
         /// `drift` only: simulated time, s (200 to 86400; default 1800).
         #[arg(long)]
         duration_s: Option<f64>,
+        /// `reaction` only: when the host's control steps run: `event` (on
+        /// each new sample, the bridge's feed; default) or `tick` (a
+        /// free-running tick at the control period, for comparison).
+        #[arg(long, value_parser = ["event", "tick"])]
+        control: Option<String>,
     },
     /// Fit a calibration from force-rig data (CSV `trial,taxel,force_n,counts`)
     /// and write the TOML `mocas run --config` reads.

@@ -62,10 +62,21 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
 /// `mocas sim reaction`: the reaction-time and false-trigger figures of the
 /// whole chain (see `mocas_host::sim::reaction`), a table on stderr and,
 /// with `json`, one JSON object on stdout.
-pub fn reaction(config: Option<&Path>, json: bool, trials: Option<usize>, seed: Option<u64>) -> Result<()> {
+pub fn reaction(
+    config: Option<&Path>,
+    json: bool,
+    trials: Option<usize>,
+    seed: Option<u64>,
+    control: Option<&str>,
+) -> Result<()> {
     let config = load_config(config)?;
     let defaults = ReactionOptions::default();
+    let control = match control {
+        Some(c) => c.parse().map_err(anyhow::Error::msg)?,
+        None => defaults.control,
+    };
     let options = ReactionOptions {
+        control,
         trials: trials.unwrap_or(defaults.trials),
         idle_trials: trials.unwrap_or(defaults.idle_trials),
         seed: seed.unwrap_or(defaults.seed),
@@ -92,7 +103,8 @@ pub fn reaction(config: Option<&Path>, json: bool, trials: Option<usize>, seed: 
 fn print_reaction(report: &ReactionReport, seconds: f64) {
     let show = |s: &Spread| format!("p50 {:.3} / p99 {:.3} / max {:.3}", s.p50_ms, s.p99_ms, s.max_ms);
     eprintln!(
-        "reaction: {} trials a profile, deadband {} counts, transport {:.0} µs; {:.1} s",
+        "reaction: control {:?}, {} trials a profile, deadband {} counts, transport {:.0} µs; {:.1} s",
+        report.control,
         report.profiles.first().map_or(0, |p| p.trials),
         report.deadband_counts,
         report.read_to_host_us,
@@ -109,7 +121,7 @@ fn print_reaction(report: &ReactionReport, seconds: f64) {
             ("firmware", &b.firmware),
             ("transport", &b.transport),
             ("host", &b.host),
-            ("control tick", &b.control_tick),
+            ("control", &b.control),
         ] {
             eprintln!("      {name:<16} ms: {}", show(s));
         }

@@ -1,5 +1,17 @@
-//! The controller feed: a task at a fixed rate that reads the latest
-//! tactile sample and runs a controller, with the fail-safe around it.
+//! The controller feed: a task that runs a controller on each new tactile
+//! sample as it arrives (event-driven), with the fail-safe around it and a
+//! watchdog at the control period for the case that samples stop.
+//!
+//! A new fresh sample steps the controller at once, its `dt` the time
+//! between this sample and the one stepped before by the device's own
+//! timestamps, bounded to [`MAX_DT_PERIODS`] control periods (after a stale
+//! step, or for the first sample, one period). The control period's timer
+//! is only the stale-data watchdog: on each of its ticks the input is
+//! judged, and if it is stale the controller takes a stale step (with one
+//! period as its `dt`, so a base ramps down at its deceleration in real
+//! time); while the data is fresh the watchdog does nothing. A sample that
+//! arrives stale is not stepped on; the watchdog's next tick (within one
+//! period) gives the stale step.
 //!
 //! If the newest sample is older than the staleness limit by the device's
 //! clock (when the board took it, not when the host read it), has no known
@@ -100,8 +112,22 @@ pub struct FeedSettings {
 /// 1 Mbaud.
 pub const UNSEEN_LINK_LATENCY: Duration = Duration::from_millis(1);
 
-/// One step of the fail-safe logic, separate from the timer so that it can
-/// be tested directly.
+/// The newest sample of `state` with its age, if it is usable and fresh
+/// at `now`.
+fn fresh_sample<'a>(
+    state: &'a TactileState,
+    settings: &FeedSettings,
+    now: Instant,
+) -> Option<(&'a crate::tactile::TactileSample, Duration)> {
+    let usable = state.health.link_up && !state.health.incompatible && !state.health.awaiting_hello;
+    state.sample.as_ref().filter(|s| usable && !s.invalid).and_then(|s| {
+        let age = s.age(now)? + UNSEEN_LINK_LATENCY;
+        (age <= settings.staleness).then_some((s, age))
+    })
+}
+
+/// One step of the fail-safe logic with one control period as `dt`,
+/// separate from the timer so that it can be tested directly.
 pub fn feed_step(
     controller: &mut dyn Controller,
     state: &TactileState,
@@ -109,11 +135,19 @@ pub fn feed_step(
     now: Instant,
     step: u64,
 ) -> ControlOutput {
-    let usable = state.health.link_up && !state.health.incompatible && !state.health.awaiting_hello;
-    let fresh = state.sample.as_ref().filter(|s| usable && !s.invalid).and_then(|s| {
-        let age = s.age(now)? + UNSEEN_LINK_LATENCY;
-        (age <= settings.staleness).then_some((s, age))
-    });
+    feed_step_dt(controller, state, settings, now, step, settings.period.as_secs_f64())
+}
+
+/// One step of the fail-safe logic over `dt` seconds.
+pub fn feed_step_dt(
+    controller: &mut dyn Controller,
+    state: &TactileState,
+    settings: &FeedSettings,
+    now: Instant,
+    step: u64,
+    dt: f64,
+) -> ControlOutput {
+    let fresh = fresh_sample(state, settings, now);
     let mut out = match fresh {
         Some((sample, age)) => {
             let input = ControlInput {
@@ -121,7 +155,7 @@ pub fn feed_step(
                 forces_n: sample.forces_n,
                 age,
             };
-            let mut out = controller.step(&input, settings.period.as_secs_f64());
+            let mut out = controller.step(&input, dt);
             out.stale = false;
             out.sequence = Some(sample.sequence);
             out.device_time_us = Some(sample.device_time_us);
@@ -129,7 +163,7 @@ pub fn feed_step(
             out
         }
         _ => {
-            let mut out = controller.stale_step(settings.period.as_secs_f64());
+            let mut out = controller.stale_step(dt);
             out.stale = true;
             out.sequence = None;
             out.device_time_us = None;
@@ -155,11 +189,104 @@ pub const MIN_PERIOD: Duration = Duration::from_micros(100);
 /// `Duration::MAX`, would overflow the timer's arithmetic).
 pub const MAX_PERIOD: Duration = Duration::from_secs(3600);
 
-/// Runs `controller` every `settings.period` until `tactile` closes;
-/// publishes each output on `output`.
+/// The longest `dt` of a step on a new sample, in control periods: a longer
+/// gap between two samples (a lost frame or two) is integrated as this
+/// much. A gap longer than the staleness limit has had a stale step in
+/// between, after which the next sample counts one period.
+pub const MAX_DT_PERIODS: f64 = 4.0;
+
+/// The event-driven feed's logic, without the timer or the channels (so
+/// that a simulation or a test can drive it in its own time): [`Feed::on_sample`]
+/// when the tactile state changed, [`Feed::on_watchdog`] on each tick of
+/// the control period's timer.
+#[derive(Clone, Debug)]
+pub struct Feed {
+    settings: FeedSettings,
+    step: u64,
+    /// Sequence number and device time of the sample stepped on last, while
+    /// the steps are fresh (`None` after a stale step).
+    last: Option<(u32, u32)>,
+}
+
+impl Feed {
+    /// A feed with these settings (the period as given; `run_feed` bounds it).
+    pub fn new(settings: FeedSettings) -> Feed {
+        Feed {
+            settings,
+            step: 0,
+            last: None,
+        }
+    }
+
+    /// Its settings.
+    pub fn settings(&self) -> &FeedSettings {
+        &self.settings
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// The tactile state changed at `now`: if it holds a sample not stepped
+    /// on yet and that sample is fresh, the controller steps on it, `dt`
+    /// from the device's timestamps (bounded, see [`MAX_DT_PERIODS`]).
+    /// Otherwise nothing (`None`): a stale state is the watchdog's.
+    pub fn on_sample(
+        &mut self,
+        controller: &mut dyn Controller,
+        state: &TactileState,
+        now: Instant,
+    ) -> Option<ControlOutput> {
+        let (sample, _) = fresh_sample(state, &self.settings, now)?;
+        let id = (sample.sequence, sample.device_time_us);
+        let period = self.settings.period.as_secs_f64();
+        let dt = match self.last {
+            Some(last) if last == id => return None,
+            Some((_, t)) => {
+                // Device time wraps every 71.6 minutes; a sample stamped
+                // before the last (a reordering the decoder let through)
+                // counts nothing rather than a wrap.
+                let us = sample.device_time_us.wrapping_sub(t);
+                if us > u32::MAX / 2 {
+                    0.0
+                } else {
+                    (f64::from(us) * 1e-6).min(MAX_DT_PERIODS * period)
+                }
+            }
+            None => period,
+        };
+        let out = feed_step_dt(controller, state, &self.settings, now, self.step, dt);
+        self.step += 1;
+        self.last = (!out.stale).then_some(id);
+        Some(out)
+    }
+
+    /// The watchdog's tick at `now`: if the input is stale (no fresh sample
+    /// in time), a stale step of one period; while the data is fresh,
+    /// nothing (`None`).
+    pub fn on_watchdog(
+        &mut self,
+        controller: &mut dyn Controller,
+        state: &TactileState,
+        now: Instant,
+    ) -> Option<ControlOutput> {
+        if fresh_sample(state, &self.settings, now).is_some() {
+            return None;
+        }
+        let out = feed_step(controller, state, &self.settings, now, self.step);
+        self.step += 1;
+        self.last = None;
+        Some(out)
+    }
+}
+
+/// Runs `controller` on each new sample of `tactile`, with the watchdog
+/// every `settings.period` (see the module's documentation), until
+/// `tactile` closes; publishes each output on `output`.
 pub async fn run_feed(
     mut controller: Box<dyn Controller>,
-    tactile: watch::Receiver<TactileState>,
+    mut tactile: watch::Receiver<TactileState>,
     output: &watch::Sender<ControlOutput>,
     settings: FeedSettings,
 ) {
@@ -170,21 +297,31 @@ pub async fn run_feed(
             settings.period
         );
     }
-    let settings = FeedSettings { period, ..settings };
-    let mut interval = tokio::time::interval(settings.period);
-    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut step = 0u64;
+    let mut feed = Feed::new(FeedSettings { period, ..settings });
+    let mut watchdog = tokio::time::interval(period);
+    watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
-        interval.tick().await;
-        if tactile.has_changed().is_err() {
-            break;
-        }
-        let state = tactile.borrow().clone();
-        let out = feed_step(controller.as_mut(), &state, &settings, Instant::now(), step);
-        step += 1;
-        if output.send(out).is_err() {
-            break;
+        let out = tokio::select! {
+            // A new state first: a sample waiting is acted on before the
+            // watchdog judges the data.
+            biased;
+            changed = tactile.changed() => {
+                if changed.is_err() {
+                    break;
+                }
+                let state = tactile.borrow_and_update().clone();
+                feed.on_sample(controller.as_mut(), &state, Instant::now())
+            }
+            _ = watchdog.tick() => {
+                let state = tactile.borrow().clone();
+                feed.on_watchdog(controller.as_mut(), &state, Instant::now())
+            }
+        };
+        if let Some(out) = out {
+            if output.send(out).is_err() {
+                break;
+            }
         }
     }
-    tracing::debug!("controller {} stopped after {step} steps", controller.name());
+    tracing::debug!("controller {} stopped after {} steps", controller.name(), feed.steps());
 }

@@ -4,11 +4,18 @@
 //! real firmware (`mocas_firmware::App`, its pipeline and frame encoder) →
 //! the frame bytes → a transport delay taken from `cargo xtask hil-report`
 //! → the host's decoder (de-framing, clock map, calibration, wrench) → the
-//! controller feed's fail-safe step (`control::feed_step`) and the base
-//! admittance → the base command.
+//! controller feed (`control::Feed`, the logic of the bridge's
+//! `control::run_feed`) and the base admittance → the base command.
+//!
+//! The feed is event-driven: it steps the controller on each new sample as
+//! it arrives, a measured [`FEED_US`] after the decode, with its timer at
+//! the control period only as the stale-data watchdog
+//! ([`ControlMode::Event`], the default). [`ControlMode::Tick`] runs the
+//! controller on a free-running tick instead (the feed before it was made
+//! event-driven), for comparison.
 //!
 //! Time is simulated (µs); every trial draws the chip's conversion phase
-//! against the contact and the control tick's phase at random. The
+//! against the contact and the control timer's phase at random. The
 //! firmware reads each conversion a fixed time after it (the phase lock's
 //! sample age) and the frame reaches the host a fixed time after the read
 //! (the simulator's measured burst-read → host figure): both are options,
@@ -17,7 +24,7 @@
 use crate::calibration::Calibration;
 use crate::config::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
-use crate::control::{feed_step, FeedSettings};
+use crate::control::{feed_step, ControlOutput, Feed, FeedSettings};
 use crate::frames::FrameDecoder;
 use crate::geometry::{Layout, WrenchMap};
 use crate::tactile::TactileState;
@@ -47,6 +54,13 @@ pub const FIRMWARE_US: f64 = (723.0 + 887.0 + 1378.0 + 622.0 + 380.0 + 613.0) / 
 /// De-frame + decode + calibrate + wrench on the host, µs (`cargo bench -p
 /// mocas-host`, 147 ns a frame, docs/performance.md).
 pub const HOST_US: f64 = 0.147;
+/// The feed task's wake-up on a new tactile state and its step of the base
+/// admittance, µs: `host/tests/feed.rs`,
+/// `a_new_sample_is_acted_on_at_once`, which times the real `run_feed`
+/// from a state sent to the command received by another task: p99 113 to
+/// 125 µs in three runs of 200 samples on the development machine (2
+/// cores, dev profile; p50 52 to 63 µs), the largest taken.
+pub const FEED_US: f64 = 125.0;
 /// The taxel pushed: T6, the middle of the front (a pure X force, the
 /// paper's front-taxel case).
 pub const PUSHED_TAXEL: usize = 5;
@@ -96,9 +110,36 @@ impl Profile {
     }
 }
 
+/// How the host's control steps are timed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControlMode {
+    /// On each new sample as it arrives, [`FEED_US`] after its decode; the
+    /// control period's timer only as the stale-data watchdog (the
+    /// bridge's feed).
+    Event,
+    /// On a free-running tick at the control period, at a random phase per
+    /// trial (the feed before it was event-driven).
+    Tick,
+}
+
+impl std::str::FromStr for ControlMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<ControlMode, String> {
+        match s {
+            "event" => Ok(ControlMode::Event),
+            "tick" => Ok(ControlMode::Tick),
+            other => Err(format!("control mode `{other}`: expected `event` or `tick`")),
+        }
+    }
+}
+
 /// What to run.
 #[derive(Clone, Debug)]
 pub struct ReactionOptions {
+    /// How the control steps are timed.
+    pub control: ControlMode,
     /// Contact trials per profile.
     pub trials: usize,
     /// Idle trials (no contact).
@@ -126,6 +167,7 @@ pub struct ReactionOptions {
 impl Default for ReactionOptions {
     fn default() -> Self {
         ReactionOptions {
+            control: ControlMode::Event,
             trials: 10_000,
             idle_trials: 10_000,
             seed: 1,
@@ -198,8 +240,10 @@ pub struct Breakdown {
     pub transport: Spread,
     /// Host decode, calibration, wrench.
     pub host: Spread,
-    /// Sample at the host → the control tick that used it.
-    pub control_tick: Spread,
+    /// Sample decoded at the host → the control step that used it: the
+    /// feed's wake-up and step ([`ControlMode::Event`]) or the wait for the
+    /// tick ([`ControlMode::Tick`]).
+    pub control: Spread,
 }
 
 /// The figures of one profile.
@@ -226,6 +270,8 @@ pub struct ProfileReport {
 /// The whole report.
 #[derive(Clone, Debug, Serialize)]
 pub struct ReactionReport {
+    /// How the control steps were timed.
+    pub control: ControlMode,
     /// Per profile.
     pub profiles: Vec<ProfileReport>,
     /// Idle trials run.
@@ -303,6 +349,12 @@ struct Chain {
     delivered: VecDeque<Delivered>,
     epoch: Instant,
     options: ReactionOptions,
+    /// Decode → the feed's step on it, µs ([`FEED_US`] with the
+    /// event-driven feed, else 0). A frame counts as delivered only then:
+    /// the feed wakes on each new state before its watchdog looks
+    /// (`run_feed` polls the tactile channel first), so a watchdog tick
+    /// between the decode and the step never sees the sample first.
+    step_lag_us: f64,
 }
 
 impl Chain {
@@ -323,6 +375,10 @@ impl Chain {
             delivered: VecDeque::new(),
             epoch,
             options: options.clone(),
+            step_lag_us: match options.control {
+                ControlMode::Event => FEED_US,
+                ControlMode::Tick => 0.0,
+            },
         };
         chain.decoder.health_mut().link_up = true;
         let mut out = Bytes::default();
@@ -374,9 +430,15 @@ impl Chain {
         self.deliver(until_us);
     }
 
-    /// Hands the host every frame that has arrived by `until_us`.
+    /// Hands the host every frame that has arrived by `until_us` (and, with
+    /// the event-driven feed, been stepped on: see `step_lag_us`).
     fn deliver(&mut self, until_us: f64) {
-        while self.in_flight.front().is_some_and(|f| f.host_us + HOST_US <= until_us) {
+        let lag = self.step_lag_us;
+        while self
+            .in_flight
+            .front()
+            .is_some_and(|f| f.host_us + HOST_US + lag <= until_us)
+        {
             let f = self.in_flight.pop_front().expect("checked");
             let at = self.at(f.host_us);
             let mut newest = None;
@@ -399,6 +461,19 @@ impl Chain {
         }
     }
 
+    /// When the next frame reaches the host, µs: the firmware runs on (the
+    /// force given by `force`) until a frame is on its way, nothing is
+    /// delivered early.
+    fn next_arrival_us(&mut self, force: &impl Fn(f64) -> f64) -> f64 {
+        while self.in_flight.is_empty() {
+            // Less than the transport delay at a time, so that the frame a
+            // read starts is not yet delivered.
+            let step = (self.options.read_to_host_us * 0.5).clamp(1.0, 250.0);
+            self.run_until(self.now_us + step, force);
+        }
+        self.in_flight.front().map_or(self.now_us, |f| f.host_us)
+    }
+
     fn trace(&self, device_time_us: u32) -> Option<Delivered> {
         self.delivered
             .iter()
@@ -414,6 +489,64 @@ struct ContactResult {
     change_10_us: Option<f64>,
     parts: Option<[f64; 6]>,
     first_force_n: f64,
+}
+
+/// Runs the host's control from the timer's first tick at `first_tick_us`
+/// up to `until_us`, timed as `options.control` says, and hands each
+/// command with its time to `each` (which returns false to stop).
+fn drive(
+    chain: &mut Chain,
+    controller: &mut BaseAdmittance,
+    options: &ReactionOptions,
+    first_tick_us: f64,
+    until_us: f64,
+    force: &impl Fn(f64) -> f64,
+    mut each: impl FnMut(&Chain, f64, &ControlOutput) -> bool,
+) {
+    let period_us = options.control_period.as_secs_f64() * 1e6;
+    let settings = FeedSettings {
+        period: options.control_period,
+        staleness: options.staleness,
+        blind: None,
+    };
+    let mut k = 0u64;
+    match options.control {
+        ControlMode::Tick => loop {
+            let t = first_tick_us + k as f64 * period_us;
+            if t > until_us {
+                break;
+            }
+            chain.run_until(t, force);
+            let out = feed_step(controller, &chain.state, &settings, chain.at(t), k);
+            k += 1;
+            if !each(chain, t, &out) {
+                break;
+            }
+        },
+        ControlMode::Event => {
+            let mut feed = Feed::new(settings);
+            loop {
+                let tick = first_tick_us + k as f64 * period_us;
+                let step = chain.next_arrival_us(force) + HOST_US + FEED_US;
+                let t = tick.min(step);
+                if t > until_us {
+                    break;
+                }
+                chain.run_until(t, force);
+                let out = if tick <= step {
+                    k += 1;
+                    feed.on_watchdog(controller, &chain.state, chain.at(t))
+                } else {
+                    feed.on_sample(controller, &chain.state, chain.at(t))
+                };
+                if let Some(out) = out {
+                    if !each(chain, t, &out) {
+                        break;
+                    }
+                }
+            }
+        }
+    }
 }
 
 fn contact_trial(chain: &mut Chain, profile: Profile, rng: &mut Rng, options: &ReactionOptions) -> ContactResult {
@@ -432,14 +565,9 @@ fn contact_trial(chain: &mut Chain, profile: Profile, rng: &mut Rng, options: &R
     chain.decoder.set_cover(crate::cover::CoverSettings::default());
     let crossing_us = start_us + profile.crossing_s() * 1e6;
     let force = move |t: f64| profile.force((t - start_us) / 1e6);
-    // The control ticks: a random phase, then every period.
+    // The control timer: a random phase, then every period.
     let first_tick = start_us - 2000.0 + rng.unit() * period_us;
     let mut controller = BaseAdmittance::new(options.admittance.clone());
-    let settings = FeedSettings {
-        period: options.control_period,
-        staleness: options.staleness,
-        blind: None,
-    };
     let mut previous: Option<[f64; 3]> = None;
     let mut before = [0.0; 3];
     let mut result = ContactResult {
@@ -449,80 +577,82 @@ fn contact_trial(chain: &mut Chain, profile: Profile, rng: &mut Rng, options: &R
         first_force_n: f64::NAN,
     };
     let limit_us = crossing_us + 400_000.0;
-    let mut k = 0u64;
-    loop {
-        let t = first_tick + k as f64 * period_us;
-        if t > limit_us {
-            break;
-        }
-        chain.run_until(t, &force);
-        let out = feed_step(&mut controller, &chain.state, &settings, chain.at(t), k);
-        k += 1;
-        let v = out.base_velocity;
-        let Some(p) = previous else {
-            previous = Some(v);
-            before = v;
-            continue;
-        };
-        if t < start_us {
-            // Before any contact: the state to compare against.
-            before = v;
-            previous = Some(v);
-            continue;
-        }
-        if result.first_change_us.is_none() && v != p {
-            result.first_change_us = Some(t - crossing_us);
-            result.first_force_n = chain
-                .state
-                .sample
-                .as_ref()
-                .map_or(f64::NAN, |s| s.forces_n[PUSHED_TAXEL]);
-            if let Some(d) = out.device_time_us.and_then(|dt| chain.trace(dt)) {
-                let read_done = d.read_us + BURST_READ_US;
-                let fw_done = read_done + FIRMWARE_US;
-                let host_done = d.host_us + HOST_US;
-                result.parts = Some([
-                    d.conversion_us - crossing_us,
-                    read_done - d.conversion_us,
-                    fw_done - read_done,
-                    d.host_us - fw_done,
-                    host_done - d.host_us,
-                    t - host_done,
-                ]);
+    drive(
+        chain,
+        &mut controller,
+        options,
+        first_tick,
+        limit_us,
+        &force,
+        |chain, t, out| {
+            let v = out.base_velocity;
+            let Some(p) = previous else {
+                previous = Some(v);
+                before = v;
+                return true;
+            };
+            if t < start_us {
+                // Before any contact: the state to compare against.
+                before = v;
+                previous = Some(v);
+                return true;
             }
-        }
-        let dv = ((v[0] - before[0]).powi(2) + (v[1] - before[1]).powi(2)).sqrt();
-        if dv >= SPEED_CHANGE_MPS {
-            result.change_10_us = Some(t - crossing_us);
-            break;
-        }
-        previous = Some(v);
-    }
+            if result.first_change_us.is_none() && v != p {
+                result.first_change_us = Some(t - crossing_us);
+                result.first_force_n = chain
+                    .state
+                    .sample
+                    .as_ref()
+                    .map_or(f64::NAN, |s| s.forces_n[PUSHED_TAXEL]);
+                if let Some(d) = out.device_time_us.and_then(|dt| chain.trace(dt)) {
+                    let read_done = d.read_us + BURST_READ_US;
+                    let fw_done = read_done + FIRMWARE_US;
+                    let host_done = d.host_us + HOST_US;
+                    result.parts = Some([
+                        d.conversion_us - crossing_us,
+                        read_done - d.conversion_us,
+                        fw_done - read_done,
+                        d.host_us - fw_done,
+                        host_done - d.host_us,
+                        t - host_done,
+                    ]);
+                }
+            }
+            let dv = ((v[0] - before[0]).powi(2) + (v[1] - before[1]).powi(2)).sqrt();
+            if dv >= SPEED_CHANGE_MPS {
+                result.change_10_us = Some(t - crossing_us);
+                return false;
+            }
+            previous = Some(v);
+            true
+        },
+    );
     // Release and let the data settle back to zero for the next trial.
     chain.run_until(chain.now_us + 10_000.0, &|_| 0.0);
     result
 }
 
 /// An idle trial: a fresh controller at rest, no contact, the chip's noise
-/// only. A false trigger is any command other than standing still.
+/// only, over `idle_ticks` control periods. A false trigger is any command
+/// other than standing still.
 fn idle_trial(chain: &mut Chain, rng: &mut Rng, options: &ReactionOptions) -> bool {
     let period_us = options.control_period.as_secs_f64() * 1e6;
     let first_tick = chain.now_us + rng.unit() * period_us;
+    let until = first_tick + (options.idle_ticks as f64 - 0.5) * period_us;
     let mut controller = BaseAdmittance::new(options.admittance.clone());
-    let settings = FeedSettings {
-        period: options.control_period,
-        staleness: options.staleness,
-        blind: None,
-    };
     let mut moved = false;
-    for k in 0..options.idle_ticks {
-        let t = first_tick + k as f64 * period_us;
-        chain.run_until(t, &|_| 0.0);
-        let out = feed_step(&mut controller, &chain.state, &settings, chain.at(t), k as u64);
-        if out.base_velocity != [0.0; 3] {
-            moved = true;
-        }
-    }
+    drive(
+        chain,
+        &mut controller,
+        options,
+        first_tick,
+        until,
+        &|_| 0.0,
+        |_, _, out| {
+            moved |= out.base_velocity != [0.0; 3];
+            true
+        },
+    );
     moved
 }
 
@@ -597,7 +727,7 @@ pub fn run(options: &ReactionOptions) -> Result<ReactionReport, String> {
                 firmware: Spread::of_us(&parts[2]),
                 transport: Spread::of_us(&parts[3]),
                 host: Spread::of_us(&parts[4]),
-                control_tick: Spread::of_us(&parts[5]),
+                control: Spread::of_us(&parts[5]),
             },
             // In newtons (the fields read "ms" but hold N here).
             first_seen_force_n: Spread::scaled(&forces, 1.0),
@@ -614,6 +744,7 @@ pub fn run(options: &ReactionOptions) -> Result<ReactionReport, String> {
             .fold(f64::NEG_INFINITY, f64::max)
     };
     Ok(ReactionReport {
+        control: options.control,
         first_change_p99_ms: worst(&|r| r.first_change.p99_ms),
         change_10mmps_p99_ms: worst(&|r| r.change_10mmps.p99_ms),
         profiles: reports,
