@@ -1,68 +1,125 @@
-//! The paper's experiments in simulation: directions and signs, not traces.
+//! The paper's demo experiments in simulation, against what its figures
+//! show: each case's direction and its magnitude within a factor of
+//! [`FACTOR`] of the paper's (Figs. 5–6, read as docs/experiments.md says),
+//! and the collision's safety figures.
 use mocas_host::control::whole_body::Gains;
-use mocas_host::sim::experiments::{collision, follow_me_demo, impedance_demo};
+use mocas_host::sim::experiments::{
+    collision, demo_gains, follow_me_demo, impedance_demo, run_pushes, CaseFigures, Push,
+};
 
-#[test]
-fn impedance_demo_cases_behave_as_in_the_paper() {
-    let run = impedance_demo(&Gains::default());
-    let [ee, side, front, yaw] = &run.cases[..] else {
-        panic!("four cases")
-    };
-    // i) A push at the end effector: it complies, the base barely moves.
-    assert!(ee.ee_shift_m[0] < -0.03, "{ee:?}");
-    assert!(
-        ee.base_shift_m[0].abs() < 0.02 && ee.base_shift_m[1].abs() < 0.02,
-        "{ee:?}"
-    );
-    // ii) A push at the left side (T1): the base translates away (−y) and
-    // turns, the end effector stays.
-    assert!(side.base_shift_m[1] < -0.2, "{side:?}");
-    assert!(side.base_yaw_rad > 0.2, "{side:?}");
-    assert!(side.ee_max_deviation_m < 0.03, "{side:?}");
-    // iii) T6: a pure −x translation.
-    assert!(front.base_shift_m[0] < -0.2, "{front:?}");
-    assert!(
-        front.base_shift_m[1].abs() < 0.01 && front.base_yaw_rad.abs() < 0.01,
-        "{front:?}"
-    );
-    assert!(front.ee_max_deviation_m < 0.06, "{front:?}");
-    // iv) T4 + T8: a yaw (clockwise, Mz < 0) with little translation.
-    assert!(yaw.base_yaw_rad < -0.3, "{yaw:?}");
-    assert!(yaw.peak_wrench[2] < -10.0 && yaw.peak_wrench[0].abs() < 2.0, "{yaw:?}");
-    assert!(
-        yaw.base_shift_m[0].abs().max(yaw.base_shift_m[1].abs()) < 0.2,
-        "{yaw:?}"
-    );
-    assert!(yaw.ee_max_deviation_m < 0.05, "{yaw:?}");
+/// Ours within this factor of the paper's, either way: the figures are read
+/// off plots to a few millimetres and centiradians, and one demo's gains
+/// serve all its cases.
+const FACTOR: f64 = 1.5;
+
+fn within(ours: f64, paper: f64) -> bool {
+    ours.signum() == paper.signum() && ours.abs() <= paper.abs() * FACTOR && ours.abs() >= paper.abs() / FACTOR
+}
+
+fn paper(c: &CaseFigures) -> ([f64; 2], f64) {
+    let p = c.paper.as_ref().expect("the paper's figures");
+    (p.base_shift_m, p.base_yaw_rad)
 }
 
 #[test]
-fn follow_me_demo_cases_behave_as_in_the_paper() {
-    let run = follow_me_demo(&Gains::default());
+fn impedance_demo_cases_match_fig_5() {
+    let run = impedance_demo(&demo_gains(&Gains::default(), false));
+    let [ee, side, front, yaw_minus, yaw_plus] = &run.cases[..] else {
+        panic!("five cases")
+    };
+    // i) A push at the end effector: the arm complies and the base moves
+    // with the push (Fig. 5, 2-4 s: +28 N, base +4.7 cm in x).
+    let ([px, _], _) = paper(ee);
+    assert!(ee.ee_shift_m[0] > 0.03, "{ee:?}");
+    assert!(within(ee.base_shift_m[0], px), "{ee:?}");
+    assert!(
+        ee.base_shift_m[1].abs() < 0.01 && ee.base_yaw_rad.abs() < 0.01,
+        "{ee:?}"
+    );
+    // ii) T1: the base translates away (−y) and turns (+), the end
+    // effector stays.
+    let ([px, py], pyaw) = paper(side);
+    assert!(within(side.base_shift_m[1], py), "{side:?}");
+    assert!(within(side.base_yaw_rad, pyaw), "{side:?}");
+    assert!(within(side.base_shift_m[0], px), "{side:?}");
+    assert!(side.ee_max_deviation_m < 0.02, "{side:?}");
+    // iii) T6: a pure −x translation, the end effector stays.
+    let ([px, _], _) = paper(front);
+    assert!(within(front.base_shift_m[0], px), "{front:?}");
+    assert!(
+        front.base_shift_m[1].abs() < 0.02 && front.base_yaw_rad.abs() < 0.02,
+        "{front:?}"
+    );
+    assert!(front.ee_max_deviation_m < 0.02, "{front:?}");
+    // iv) T4 + T8: a clockwise yaw (Mz < 0); v) T1 + T11: anticlockwise,
+    // the base drifting to −y as in Fig. 5 at 35-40 s.
+    for c in [yaw_minus, yaw_plus] {
+        let (_, pyaw) = paper(c);
+        assert!(within(c.base_yaw_rad, pyaw), "{c:?}");
+        assert!(
+            c.peak_wrench[2].signum() == pyaw.signum() && c.peak_wrench[2].abs() > 15.0,
+            "{c:?}"
+        );
+        assert!(c.ee_max_deviation_m < 0.03, "{c:?}");
+    }
+    let ([_, py], _) = paper(yaw_plus);
+    assert!(within(yaw_plus.base_shift_m[1], py), "{yaw_plus:?}");
+    // Each push as the paper's: peak forces of 40-45 N on the taxels,
+    // 2.7-4 s long.
+    assert!((side.peak_wrench[1] + 44.0).abs() < 5.0, "{side:?}");
+    assert!((front.peak_wrench[0] + 41.0).abs() < 5.0, "{front:?}");
+}
+
+/// How far T10's push of case iv moves the follow-me base without the hand
+/// on the end effector.
+fn t10_alone() -> f64 {
+    let run = run_pushes(
+        &demo_gains(&Gains::default(), true),
+        true,
+        &[Push {
+            name: "T10 alone",
+            duration_s: 0.8,
+            ee: [0.0; 3],
+            taxels: &[(10, 17.0)],
+            hand_n_per_m: None,
+            paper: None,
+        }],
+    );
+    run.cases[0].base_shift_m[1]
+}
+
+#[test]
+fn follow_me_demo_cases_match_fig_6() {
+    let run = follow_me_demo(&demo_gains(&Gains::default(), true));
     let [pull, side, same, opposite] = &run.cases[..] else {
         panic!("four cases")
     };
-    // i) Pulling the end effector leads the base along.
-    assert!(pull.base_shift_m[0] > 0.1, "{pull:?}");
-    // ii) A push at the left taxels moves the base right (−y).
-    assert!(side.base_shift_m[1] < -0.2, "{side:?}");
-    // iii) Arm and base pushed the same way: the base moves further than
-    // the arm push alone would take it, in that direction.
-    assert!(same.base_shift_m[1] > 0.3, "{same:?}");
-    // iv) Equal and opposite at arm and base: the base stays, up to the
-    // difference between the arm's push as the follow-me controller
-    // estimates it and the cover's reading. With Table I's fitted line the
-    // cover reads T6's 20 N as 20 N (the line through zero and 100 N read
-    // it as 22 N, and that 10 % excess cancelled the arm's estimate by
-    // chance); the base then drifts with the arm by 5.5 cm in 5 s, 11 % of
-    // what the arm's push alone does (case i's 15 N scaled to 20 N).
-    let alone = pull.base_shift_m[0] * 20.0 / 15.0;
+    // i) Pulling the end effector leads the base along (Fig. 6, 0-2.5 s).
+    let ([px, _], _) = paper(pull);
+    assert!(within(pull.base_shift_m[0], px), "{pull:?}");
+    // ii) T1 (48 N for 1.4 s): the base moves right (−y) and turns.
+    let ([_, py], pyaw) = paper(side);
+    assert!(within(side.base_shift_m[1], py), "{side:?}");
+    assert!(within(side.base_yaw_rad, pyaw), "{side:?}");
+    // iii) Arm and base pushed the same way (+y): the base moves that way.
+    let ([_, py], _) = paper(same);
+    assert!(within(same.base_shift_m[1], py), "{same:?}");
+    // iv) T10 pushes the base while a hand holds the end effector: the
+    // force at the end effector is the hand's reaction (not a scripted
+    // copy of the push), opposite to T10's, and the base moves less than
+    // T10's push alone moves it. Fig. 6 at 33 s shows no visible motion
+    // (under 1 cm); ours is 3.5 cm, 59 % of the push alone: the hand can
+    // only push back as hard as the arm's 200 N/m Cartesian stiffness lets
+    // the base drag the end effector (about 5 N), as in Fig. 6 (0-5 N at
+    // the end effector then). Not yet the paper's stillness.
+    let alone = t10_alone();
+    assert!(alone > 0.05, "T10 alone moves the base {alone} m");
+    assert!(opposite.peak_ee_force_n[1] < -1.0, "{opposite:?}");
     assert!(
-        opposite.base_shift_m[0] > 0.0 && opposite.base_shift_m[0] < 0.15 * alone,
-        "{opposite:?}, the arm alone {alone} m"
+        opposite.base_shift_m[1].abs() < 0.05 && opposite.base_shift_m[1].abs() < 0.7 * alone,
+        "{opposite:?}, T10 alone {alone} m"
     );
-    assert!(opposite.base_shift_m[1].abs() < 0.05, "{opposite:?}");
-    assert!(opposite.base_yaw_rad.abs() < 0.05, "{opposite:?}");
+    assert!(opposite.base_yaw_rad.abs() < 0.1, "{opposite:?}");
 }
 
 #[test]

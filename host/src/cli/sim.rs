@@ -16,11 +16,15 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
     let gains = &config.whole_body;
     let started = Instant::now();
     let (run, title) = match experiment {
+        // The demos run with their gains fitted to the paper's figures.
         Experiment::ImpedanceDemo => (
-            experiments::impedance_demo(gains),
+            experiments::impedance_demo(&experiments::demo_gains(gains, false)),
             "Expanded whole-body Cartesian impedance controller",
         ),
-        Experiment::FollowMeDemo => (experiments::follow_me_demo(gains), "Expanded follow-me controller"),
+        Experiment::FollowMeDemo => (
+            experiments::follow_me_demo(&experiments::demo_gains(gains, true)),
+            "Expanded follow-me controller",
+        ),
         Experiment::Collision => (experiments::collision(gains), "Unexpected collision at T1"),
         Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),
         Experiment::Drift => anyhow::bail!("`sim drift` has its own runner"),
@@ -44,6 +48,12 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
             "  {:<44} ee max dev {:.4} m, ee shift ({:+.4}, {:+.4}) m, base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad, peak wrench ({:+.1} N, {:+.1} N, {:+.2} N·m)",
             c.case, c.ee_max_deviation_m, c.ee_shift_m[0], c.ee_shift_m[1], c.base_shift_m[0], c.base_shift_m[1], c.base_yaw_rad, c.peak_wrench[0], c.peak_wrench[1], c.peak_wrench[2]
         );
+        if let Some(p) = &c.paper {
+            eprintln!(
+                "  {:<44} paper ({}): base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad; push {}",
+                "", p.figure, p.base_shift_m[0], p.base_shift_m[1], p.base_yaw_rad, c.push
+            );
+        }
     }
     for (k, v) in &run.extra {
         eprintln!("  {k}: {v}");
