@@ -202,8 +202,9 @@ fn describe(p: &Push) -> String {
 /// within a factor of 1.5 (docs/experiments.md).
 pub const IMPEDANCE_DEMO_BASE_DAMPING: [f64; 3] = [70.0, 250.0, 75.0];
 /// The impedance demo's η_B (eq. 9). Ours, fitted with the base damping:
-/// with the default 4 the base stays out of the end-effector task and a
-/// 28 N push at the end effector moves it 3 mm, where Fig. 5 shows 4.7 cm.
+/// the default 4 keeps the base out of the end-effector task, and a push at
+/// the end effector then hardly moves it (under 1 cm in the fitting runs),
+/// where Fig. 5 shows 4.7 cm.
 pub const IMPEDANCE_DEMO_ETA_BASE: f64 = 2.0;
 /// The impedance demo's null-space posture stiffness K₀ (eq. 11), N·m/rad.
 /// Ours, fitted with the rest: the posture task is what carries the base
