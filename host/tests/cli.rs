@@ -91,7 +91,40 @@ fn sim_reaction_json_last_line_has_the_figures() {
     assert!(first > 1.0 && first < ten, "{v}");
     assert_eq!(v["profiles"].as_array().unwrap().len(), 3);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("conversion wait") && err.contains("control tick"), "{err}");
+    assert!(err.contains("conversion wait") && err.contains("control "), "{err}");
+    // The event-driven feed by default; `--control tick` for the old
+    // free-running tick, which waits longer on the median.
+    assert_eq!(v["control"].as_str(), Some("event"), "{v}");
+    let tick = mocas()
+        .args([
+            "sim",
+            "reaction",
+            "--json",
+            "--trials",
+            "40",
+            "--seed",
+            "3",
+            "--control",
+            "tick",
+        ])
+        .output()
+        .unwrap();
+    assert!(tick.status.success(), "{}", String::from_utf8_lossy(&tick.stderr));
+    let last = String::from_utf8_lossy(&tick.stdout)
+        .lines()
+        .last()
+        .unwrap()
+        .to_string();
+    let t: serde_json::Value = serde_json::from_str(&last).unwrap();
+    assert_eq!(t["control"].as_str(), Some("tick"), "{t}");
+    let p50 = |v: &serde_json::Value| v["profiles"][0]["first_change"]["p50_ms"].as_f64().unwrap();
+    assert!(p50(&t) > p50(&v) + 0.2, "tick {t}, event {v}");
+    let out = mocas()
+        .args(["sim", "collision", "--control", "tick"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--control applies to `mocas sim reaction` only"));
     // The trial options belong to `reaction` only.
     let out = mocas().args(["sim", "collision", "--trials", "5"]).output().unwrap();
     assert!(!out.status.success());
