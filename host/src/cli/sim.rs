@@ -16,11 +16,15 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
     let gains = &config.whole_body;
     let started = Instant::now();
     let (run, title) = match experiment {
+        // The demos run with their gains fitted to the paper's figures.
         Experiment::ImpedanceDemo => (
-            experiments::impedance_demo(gains),
+            experiments::impedance_demo(&experiments::demo_gains(gains, false)),
             "Expanded whole-body Cartesian impedance controller",
         ),
-        Experiment::FollowMeDemo => (experiments::follow_me_demo(gains), "Expanded follow-me controller"),
+        Experiment::FollowMeDemo => (
+            experiments::follow_me_demo(&experiments::demo_gains(gains, true)),
+            "Expanded follow-me controller",
+        ),
         Experiment::Collision => (experiments::collision(gains), "Unexpected collision at T1"),
         Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),
         Experiment::Drift => anyhow::bail!("`sim drift` has its own runner"),
@@ -44,6 +48,12 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
             "  {:<44} ee max dev {:.4} m, ee shift ({:+.4}, {:+.4}) m, base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad, peak wrench ({:+.1} N, {:+.1} N, {:+.2} N·m)",
             c.case, c.ee_max_deviation_m, c.ee_shift_m[0], c.ee_shift_m[1], c.base_shift_m[0], c.base_shift_m[1], c.base_yaw_rad, c.peak_wrench[0], c.peak_wrench[1], c.peak_wrench[2]
         );
+        if let Some(p) = &c.paper {
+            eprintln!(
+                "  {:<44} paper ({}): base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad; push {}",
+                "", p.figure, p.base_shift_m[0], p.base_shift_m[1], p.base_yaw_rad, c.push
+            );
+        }
     }
     for (k, v) in &run.extra {
         eprintln!("  {k}: {v}");
@@ -62,10 +72,21 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
 /// `mocas sim reaction`: the reaction-time and false-trigger figures of the
 /// whole chain (see `mocas_host::sim::reaction`), a table on stderr and,
 /// with `json`, one JSON object on stdout.
-pub fn reaction(config: Option<&Path>, json: bool, trials: Option<usize>, seed: Option<u64>) -> Result<()> {
+pub fn reaction(
+    config: Option<&Path>,
+    json: bool,
+    trials: Option<usize>,
+    seed: Option<u64>,
+    control: Option<&str>,
+) -> Result<()> {
     let config = load_config(config)?;
     let defaults = ReactionOptions::default();
+    let control = match control {
+        Some(c) => c.parse().map_err(anyhow::Error::msg)?,
+        None => defaults.control,
+    };
     let options = ReactionOptions {
+        control,
         trials: trials.unwrap_or(defaults.trials),
         idle_trials: trials.unwrap_or(defaults.idle_trials),
         seed: seed.unwrap_or(defaults.seed),
@@ -92,7 +113,8 @@ pub fn reaction(config: Option<&Path>, json: bool, trials: Option<usize>, seed: 
 fn print_reaction(report: &ReactionReport, seconds: f64) {
     let show = |s: &Spread| format!("p50 {:.3} / p99 {:.3} / max {:.3}", s.p50_ms, s.p99_ms, s.max_ms);
     eprintln!(
-        "reaction: {} trials a profile, deadband {} counts, transport {:.0} µs; {:.1} s",
+        "reaction: control {:?}, {} trials a profile, deadband {} counts, transport {:.0} µs; {:.1} s",
+        report.control,
         report.profiles.first().map_or(0, |p| p.trials),
         report.deadband_counts,
         report.read_to_host_us,
@@ -109,7 +131,7 @@ fn print_reaction(report: &ReactionReport, seconds: f64) {
             ("firmware", &b.firmware),
             ("transport", &b.transport),
             ("host", &b.host),
-            ("control tick", &b.control_tick),
+            ("control", &b.control),
         ] {
             eprintln!("      {name:<16} ms: {}", show(s));
         }
