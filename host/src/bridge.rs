@@ -13,6 +13,7 @@ use crate::frames::{FrameDecoder, Notice};
 use crate::geometry::WrenchMap;
 use crate::link::{Link, LinkEvent, LinkSettings, PortSpec};
 use crate::output::record::{now_ns, Recorder};
+use crate::output::scene::{self, RobotSnapshot};
 use crate::tactile::{TactileSample, TactileState};
 use mocas_protocol::Command;
 use std::future::Future;
@@ -158,6 +159,11 @@ pub struct Bridge {
     pub control: watch::Receiver<ControlOutput>,
     /// Hellos, events and compatibility notices from the device.
     pub notices: broadcast::Sender<Notice>,
+    /// The robot as the seam last reported it (`None` until a robot is
+    /// attached with [`Bridge::robot_sender`]): the outputs draw the arm
+    /// and the base from it.
+    pub robot: watch::Receiver<Option<RobotSnapshot>>,
+    robot_tx: Arc<watch::Sender<Option<RobotSnapshot>>>,
     /// Every decoded sample, in order (see [`Bridge::every_sample`]).
     every_sample: broadcast::Sender<TactileSample>,
     link: Link,
@@ -216,6 +222,8 @@ impl Bridge {
             )),
         };
         let (state_tx, tactile) = watch::channel(TactileState::default());
+        let (robot_tx, robot) = watch::channel(None);
+        let robot_tx = Arc::new(robot_tx);
         let (notices, _) = broadcast::channel(64);
         let (every_sample, _) = broadcast::channel(SAMPLE_QUEUE);
         let every_sample_tx = every_sample.clone();
@@ -351,19 +359,48 @@ impl Bridge {
         if recorder.lock().map(|g| g.is_some()).unwrap_or(false) {
             let mut rx = control.clone();
             let record = recorder.clone();
+            let scene_tactile = tactile.clone();
+            let scene_robot = robot.clone();
+            let layout = config.geometry.clone();
             monitors.push(supervisor.spawn("recorder", async move {
+                // The controller output at 100 Hz; the scene, the frames and
+                // the joints every other tick (50 Hz, as the live view).
                 let mut tick = tokio::time::interval(Duration::from_millis(10));
+                let per_scene = (scene::SCENE_PERIOD.as_millis() / 10).max(1) as u64;
+                let mut ticks = 0u64;
                 loop {
                     tick.tick().await;
                     if rx.has_changed().is_err() {
                         break;
                     }
                     let out = rx.borrow_and_update().clone();
+                    let drawn = (ticks % per_scene == 0).then(|| {
+                        let t = now_ns();
+                        let arm = *scene_robot.borrow();
+                        let state = scene_tactile.borrow().clone();
+                        (
+                            t,
+                            scene::frame_transforms(arm.as_ref(), t),
+                            scene::cover_scene(&layout, &state, t),
+                            arm.map(|a| scene::JointStateJson::of(&a)),
+                        )
+                    });
+                    ticks += 1;
                     if let Ok(mut guard) = record.lock() {
                         if let Some(r) = guard.as_mut() {
+                            let t = now_ns();
                             // tick: a failure of the writer thread shows even when
                             // the link is down and nothing else is written.
-                            if let Err(e) = r.control(now_ns(), &out).and_then(|()| r.tick()) {
+                            let mut result = r.control(t, &out).and_then(|()| r.tick());
+                            if let Some((t, frames, cover, joints)) = &drawn {
+                                result = result
+                                    .and_then(|()| r.transforms(*t, frames))
+                                    .and_then(|()| r.scene(*t, cover));
+                                if let Some(j) = joints {
+                                    result = result.and_then(|()| r.joints(*t, j));
+                                }
+                            }
+                            if let Err(e) = result {
                                 tracing::error!("recording failed ({e}); stopping it");
                                 *guard = None;
                             }
@@ -376,6 +413,8 @@ impl Bridge {
             tactile,
             control,
             notices,
+            robot,
+            robot_tx,
             every_sample,
             link,
             monitors,
@@ -393,6 +432,13 @@ impl Bridge {
     /// carry the whole stream.
     pub fn every_sample(&self) -> broadcast::Receiver<TactileSample> {
         self.every_sample.subscribe()
+    }
+
+    /// Where the robot seam's state goes (the simulated MOCA in `mocas run`,
+    /// the robot loop's reports in `mocas drive`): every output that draws
+    /// the robot reads [`Bridge::robot`].
+    pub fn robot_sender(&self) -> Arc<watch::Sender<Option<RobotSnapshot>>> {
+        self.robot_tx.clone()
     }
 
     /// Runs `task` as part of the bridge (an output such as the ROS 2

@@ -7,7 +7,7 @@
 //! that push on T1 and nowhere else, and the wrench arrow must point to −y.
 #![cfg(feature = "foxglove")]
 
-use foxglove::messages::SceneUpdate;
+use foxglove::messages::{FrameTransforms, SceneUpdate};
 use foxglove::Decode;
 use futures_util::{SinkExt, StreamExt};
 use std::collections::HashMap;
@@ -70,7 +70,7 @@ async fn a_websocket_client_sees_the_push_on_t1() {
     let mut channels: HashMap<String, (u64, String, String)> = HashMap::new();
     let mut server_name = None;
     let started = Instant::now();
-    while channels.len() < 5 && started.elapsed() < Duration::from_secs(10) {
+    while channels.len() < 6 && started.elapsed() < Duration::from_secs(10) {
         let Some(Ok(Message::Text(text))) = ws.next().await else {
             continue;
         };
@@ -102,9 +102,14 @@ async fn a_websocket_client_sees_the_push_on_t1() {
     let taxels = &channels["/mocas/taxels"];
     assert_eq!(taxels.1, "json");
     assert!(channels.contains_key("/mocas/control") && channels.contains_key("/mocas/health"));
+    assert_eq!(channels["/mocas/joints"].2, "mocas.JointState");
     let subscribe = serde_json::json!({
         "op": "subscribe",
-        "subscriptions": [{"id": 1, "channelId": scene.0}, {"id": 2, "channelId": taxels.0}],
+        "subscriptions": [
+            {"id": 1, "channelId": scene.0},
+            {"id": 2, "channelId": taxels.0},
+            {"id": 3, "channelId": channels["/tf"].0},
+        ],
     });
     ws.send(Message::Text(subscribe.to_string().into())).await.unwrap();
 
@@ -116,6 +121,10 @@ async fn a_websocket_client_sees_the_push_on_t1() {
     let mut hottest_patch: Option<(f64, f64)> = None; // (red, green) of T1's patch at its peak
     let mut arrow_direction = None;
     let mut force_messages = 0;
+    // The frames: parent>child edges, and the arm's mount on the base.
+    let mut edges = std::collections::BTreeSet::new();
+    let mut mount = None;
+    let mut tf_messages = 0;
     let deadline = Instant::now() + Duration::from_secs(4);
     while Instant::now() < deadline {
         let Ok(Some(Ok(message))) = tokio::time::timeout(Duration::from_millis(500), ws.next()).await else {
@@ -165,6 +174,17 @@ async fn a_websocket_client_sees_the_push_on_t1() {
                     }
                 }
             }
+            3 => {
+                tf_messages += 1;
+                let frames = FrameTransforms::decode(payload).expect("a FrameTransforms");
+                for t in &frames.transforms {
+                    edges.insert(format!("{}>{}", t.parent_frame_id, t.child_frame_id));
+                    if t.child_frame_id == "panda_link0" {
+                        let v = t.translation.unwrap();
+                        mount = Some([v.x, v.y, v.z]);
+                    }
+                }
+            }
             other => panic!("a message for subscription {other}, never asked for"),
         }
     }
@@ -179,6 +199,19 @@ async fn a_websocket_client_sees_the_push_on_t1() {
     assert!(
         force_messages > 100 && scenes > 100,
         "{force_messages} force messages, {scenes} scenes"
+    );
+    // The arm from the robot seam (the simulated MOCA of `mocas run`): every
+    // link on /tf, in one chain from odom to the TCP, the arm on its mount
+    // (0.2 m ahead of the base centre, 0.4 m up: the default `Mount`).
+    assert!(tf_messages > 100, "{tf_messages} transforms");
+    let mut chain = vec!["odom>base_link".to_string(), "base_link>panda_link0".to_string()];
+    chain.extend((1..=7).map(|i| format!("panda_link{}>panda_link{i}", i - 1)));
+    chain.push("panda_link7>panda_hand_tcp".into());
+    assert_eq!(edges, chain.into_iter().collect(), "the frames on /tf");
+    let mount = mount.unwrap();
+    assert!(
+        (mount[0] - 0.2).abs() < 1e-9 && mount[1].abs() < 1e-9 && (mount[2] - 0.4).abs() < 1e-9,
+        "{mount:?}"
     );
     // The demo's pushes: 40 N on T1 (the calibration maps the foam's counts
     // back to within a few newtons) with nothing elsewhere meanwhile, then
@@ -238,6 +271,7 @@ fn the_shipped_layout_shows_what_the_view_publishes() {
         "/mocas/taxels",
         "/mocas/control",
         "/mocas/health",
+        "/mocas/joints",
     ];
     let panels = layout["configById"].as_object().unwrap();
     let three_d = panels.iter().find(|(k, _)| k.starts_with("3D!")).expect("a 3D panel").1;

@@ -1,6 +1,6 @@
 //! Recording from the simulated board, read back with the mcap crate, and
 //! replayed to the same wrench, value for value, from memory and streamed;
-//! a file of the format before compression still replays.
+//! files of the two earlier formats still replay.
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
 use mocas_host::control::admittance::BaseAdmittance;
@@ -43,20 +43,30 @@ async fn record_read_back_and_replay() {
         .collect();
     for topic in [
         "/mocas/raw",
-        "/mocas/taxel_forces",
-        "/mocas/wrench",
+        "/mocas/taxels",
         "/mocas/health",
         "/mocas/control",
+        "/tf",
+        "/mocas/cover",
+        "/mocas/joints",
     ] {
         assert!(topics.iter().any(|(t, _, _)| t == topic), "{topic} missing: {topics:?}");
     }
-    assert!(topics
-        .iter()
-        .filter(|(t, _, _)| t != "/mocas/raw")
-        .all(|(_, e, s)| e == "json" && s.as_deref() == Some("jsonschema")));
+    // Foxglove's well-known schemas as protobuf, ours as JSON.
+    for (topic, encoding, schema) in &topics {
+        let expected = match topic.as_str() {
+            "/mocas/raw" => ("mocas-frames", None),
+            "/tf" | "/mocas/cover" => ("protobuf", Some("protobuf")),
+            _ => ("json", Some("jsonschema")),
+        };
+        assert_eq!((encoding.as_str(), schema.as_deref()), expected, "{topic}");
+    }
 
     let recording = record::read(&path).unwrap();
-    assert!(recording.counts["/mocas/wrench"] > 1000, "{:?}", recording.counts);
+    assert!(recording.counts["/mocas/taxels"] > 1000, "{:?}", recording.counts);
+    // The scene at 50 Hz; no robot is attached here, so no joints.
+    assert!(recording.counts["/mocas/cover"] > 50, "{:?}", recording.counts);
+    assert!(!recording.counts.contains_key("/mocas/joints"));
     assert!(recording.counts["/mocas/control"] > 50, "{:?}", recording.counts);
     // The push on T1 is in the recording.
     assert!(recording.wrenches.iter().any(|w| w.fy < -20.0));
@@ -122,6 +132,29 @@ fn a_recording_of_the_first_format_still_replays() {
     assert!(r.complete, "{r}");
     assert_eq!(r.recovered, report.topics.values().sum::<usize>() as u64);
     assert_eq!(r.chunk_interval_ms, None);
+}
+
+/// `tests/fixtures/recording-v1.mcap`: 0.5 s from the simulated board
+/// (protocol 2), written by `mocas record` before the recordings carried the
+/// live view's channels (`/mocas/taxel_forces` and `/mocas/wrench`, zstd
+/// chunks, no scene).
+#[test]
+fn a_recording_of_the_previous_format_still_replays() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/recording-v1.mcap");
+    let config = Config::default();
+    let mut controller = BaseAdmittance::new(config.controller.admittance.clone());
+    let mut n = 0;
+    let report = record::replay_file(&path, &config, &mut controller, |_| n += 1).unwrap();
+    assert!(report.topics.contains_key("/mocas/wrench"), "{report:?}");
+    assert!(!report.topics.contains_key("/mocas/taxels"), "{report:?}");
+    // Its samples decode and reproduce the recorded wrench, value for value.
+    assert!(report.samples > 100, "{report:?}");
+    assert_eq!(n, report.samples);
+    assert_eq!(report.compared, report.samples, "{report:?}");
+    assert_eq!(report.mismatches, 0, "{report:?}");
+    // Read into memory, the same.
+    let recording = record::read(&path).unwrap();
+    assert_eq!(recording.wrenches.len(), report.topics["/mocas/wrench"]);
 }
 
 #[test]

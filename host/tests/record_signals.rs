@@ -151,7 +151,7 @@ fn kill_9_on_record_loses_at_most_the_last_second() {
     let lost_s = (killed_at as f64 - last as f64) / 1e9;
     println!("newest recovered message {lost_s:.3} s before the kill");
     assert!(lost_s < 1.0, "{lost_s} s lost: {report}");
-    assert!(report["topics"]["/mocas/wrench"].as_u64().unwrap() > 500, "{report}");
+    assert!(report["topics"]["/mocas/taxels"].as_u64().unwrap() > 500, "{report}");
     // Nothing in the middle is missing: the recorder numbers its messages.
     let (first, last_seq) = (
         report["sequence_first"].as_u64().unwrap(),
@@ -182,7 +182,7 @@ fn caps_on_the_command_line_rotate_into_valid_files() {
         // Every file carries the data; health is written once a second, so
         // a file shorter than that may hold none.
         let topics = report["topics"].as_object().unwrap();
-        for topic in ["/mocas/raw", "/mocas/wrench", "/mocas/taxel_forces", "/mocas/control"] {
+        for topic in ["/mocas/raw", "/mocas/taxels", "/mocas/control", "/tf", "/mocas/cover"] {
             assert!(topics.contains_key(topic), "{topic} missing: {report}");
         }
         health += topics.get("/mocas/health").and_then(|v| v.as_u64()).unwrap_or(0);

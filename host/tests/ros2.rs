@@ -93,6 +93,47 @@ fn topics_reach_a_second_process() {
     // Diagnostics at 1 Hz, healthy.
     assert!(report["diagnostics_messages"].as_u64().unwrap() >= 2, "{report}");
     assert_eq!(report["diagnostic_message"], "ok");
+    // The arm from the robot seam (the simulated MOCA of `mocas run`): seven
+    // joints at 50 Hz, standing in Franka's ready pose, and its links on /tf.
+    let names: Vec<&str> = report["joint_names"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no joint state: {report}"))
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        (1..=7).map(|i| format!("panda_joint{i}")).collect::<Vec<_>>(),
+        "{report}"
+    );
+    let positions: Vec<f64> = report["joint_positions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    for (q, ready) in positions.iter().zip(mocas_host::model::panda::Q_READY) {
+        assert!((q - ready).abs() < 1e-6, "{positions:?}");
+    }
+    let joint_rate = report["joint_state_rate_hz"].as_f64().unwrap();
+    assert!(
+        (45.0..=55.0).contains(&joint_rate),
+        "joint states at {joint_rate:.1} Hz, stated 50: {report}"
+    );
+    assert!(report["joint_state_messages"].as_u64().unwrap() >= 150, "{report}");
+    assert!(report["tf_messages"].as_u64().unwrap() >= 150, "{report}");
+    let edges: Vec<&str> = report["tf_edges"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e.as_str().unwrap())
+        .collect();
+    let mut chain = vec!["odom>base_link".to_string(), "base_link>panda_link0".to_string()];
+    chain.extend((1..=7).map(|i| format!("panda_link{}>panda_link{i}", i - 1)));
+    chain.push("panda_link7>panda_hand_tcp".into());
+    for e in &chain {
+        assert!(edges.contains(&e.as_str()), "{e} not on /tf: {edges:?}");
+    }
 }
 
 #[test]

@@ -118,9 +118,11 @@ const DEBIAN_PACKAGES: [&str; 13] = [
     "python3-venv",
 ];
 
-/// Foxglove's MCAP reader for Python: the independent check of recordings
-/// (host/tests/record_signals.rs), in TARGET/venv, never the system Python.
-const PYTHON_MCAP: &str = "mcap==1.6.0";
+/// Foxglove's MCAP reader for Python, with jsonschema and Google's protobuf
+/// to validate every message against its channel's schema: the independent
+/// check of recordings (host/tests/record_signals.rs, record_schemas.rs), in
+/// TARGET/venv, never the system Python.
+const PYTHON_MCAP: [&str; 3] = ["mcap==1.6.0", "jsonschema==4.26.0", "protobuf==7.37.0"];
 
 /// franka-sim (PyPI): the FR3 FCI v10 simulation server the robot tests
 /// drive (host/tests/fci_sim.rs), in TARGET/venv-franka. It brings MuJoCo's
@@ -209,14 +211,21 @@ fn setup() -> Result {
     }
     let venv = target_dir().join("venv");
     let python = venv.join("bin/python");
-    if !have_all(&python.to_string_lossy(), &["-c", "import mcap.reader"]) {
+    if !have_all(
+        &python.to_string_lossy(),
+        &["-c", "import mcap.reader, jsonschema, google.protobuf.unknown_fields"],
+    ) {
+        if !python.exists() {
+            step(
+                "Python venv for the MCAP check",
+                Command::new("python3").args(["-m", "venv"]).arg(&venv),
+            )?;
+        }
         step(
-            "Python venv for the MCAP check",
-            Command::new("python3").args(["-m", "venv"]).arg(&venv),
-        )?;
-        step(
-            PYTHON_MCAP,
-            Command::new(&python).args(["-m", "pip", "install", "-q", PYTHON_MCAP]),
+            &PYTHON_MCAP.join(" "),
+            Command::new(&python)
+                .args(["-m", "pip", "install", "-q"])
+                .args(PYTHON_MCAP),
         )?;
     }
     let venv = target_dir().join("venv-franka");

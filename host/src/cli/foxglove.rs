@@ -24,6 +24,7 @@ pub async fn start(address: SocketAddr, config: &Config, bridge: &Bridge) -> Res
         config.geometry.clone(),
         bridge.tactile.clone(),
         bridge.control.clone(),
+        bridge.robot.clone(),
     )
     .await
     .context("cannot start the Foxglove view")?;

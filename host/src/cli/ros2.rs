@@ -19,8 +19,9 @@ pub fn start(on: bool, config: &Config, bridge: &mut Bridge) -> Result<()> {
     );
     let tactile = bridge.tactile.clone();
     let samples = bridge.every_sample();
+    let robot = bridge.robot.clone();
     bridge.spawn("ROS 2 publisher", async move {
-        if let Err(e) = mocas_host::output::ros2::publish(c, tactile, samples).await {
+        if let Err(e) = mocas_host::output::ros2::publish(c, tactile, samples, robot).await {
             tracing::error!("ROS 2: {e}");
         }
     });
@@ -41,7 +42,7 @@ pub fn start(on: bool, _: &Config, _: &mut Bridge) -> Result<()> {
 #[cfg(feature = "ros2")]
 pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     use anyhow::anyhow;
-    use mocas_host::output::ros2::{self, DiagnosticArray, Float32MultiArray, WrenchStamped};
+    use mocas_host::output::ros2::{self, DiagnosticArray, Float32MultiArray, JointState, TFMessage, WrenchStamped};
     use std::time::{Duration, Instant};
     let config = super::common::load_config(config)?.ros2;
     let (_context, mut node) = ros2::node(&config, "_listener").map_err(anyhow::Error::msg)?;
@@ -61,6 +62,14 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     let ds = node
         .create_subscription::<DiagnosticArray>(&topics.diagnostics, None)
         .map_err(|e| anyhow!("ROS 2 subscription: {e:?}"))?;
+    let js = node
+        .create_subscription::<JointState>(&topics.joint_states, None)
+        .map_err(|e| anyhow!("ROS 2 subscription: {e:?}"))?;
+    let tfs = node
+        .create_subscription::<TFMessage>(&topics.tf, Some(ros2::tf_qos()))
+        .map_err(|e| anyhow!("ROS 2 subscription: {e:?}"))?;
+    let (mut nj, mut first_j, mut last_j_at, mut last_j) = (0u64, None, None, None);
+    let (mut ntf, mut tf_frames) = (0u64, std::collections::BTreeSet::new());
     let started = Instant::now();
     let (mut nw, mut nf, mut nd) = (0u64, 0u64, 0u64);
     let (mut first_w, mut last_w_at) = (None, None);
@@ -104,6 +113,21 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
             nd += 1;
             last_diag = Some(d);
         }
+        while let Ok(Some((j, _))) = js.take() {
+            idle = false;
+            nj += 1;
+            let t = started.elapsed().as_secs_f64();
+            first_j.get_or_insert(t);
+            last_j_at = Some(t);
+            last_j = Some(j);
+        }
+        while let Ok(Some((m, _))) = tfs.take() {
+            idle = false;
+            ntf += 1;
+            for t in m.transforms {
+                tf_frames.insert(format!("{}>{}", t.header.frame_id, t.child_frame_id));
+            }
+        }
         if idle {
             tokio::time::sleep(Duration::from_millis(1)).await;
         }
@@ -112,7 +136,17 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
         (Some(a), Some(b)) if b > a => (nw.saturating_sub(1)) as f64 / (b - a),
         _ => 0.0,
     };
+    let joint_rate = match (first_j, last_j_at) {
+        (Some(a), Some(b)) if b > a => (nj.saturating_sub(1)) as f64 / (b - a),
+        _ => 0.0,
+    };
     let report = serde_json::json!({
+        "joint_state_messages": nj,
+        "joint_state_rate_hz": joint_rate,
+        "joint_names": last_j.as_ref().map(|j| j.name.clone()),
+        "joint_positions": last_j.as_ref().map(|j| j.position.clone()),
+        "tf_messages": ntf,
+        "tf_edges": tf_frames,
         "wrench_messages": nw,
         "wrench_rate_hz": wrench_rate,
         "wrench_stamp_gaps": stamp_gaps,

@@ -44,6 +44,18 @@ pub struct RunArgs {
     foxglove: Option<std::net::SocketAddr>,
 }
 
+/// The robot the outputs draw: a simulated MOCA whose base follows the
+/// controller's command, on the default mount (`mocas drive` draws the
+/// robot it drives).
+pub fn attach_simulated_moca(bridge: &mut Bridge) {
+    let moca = mocas_host::robot::sim::run_moca(
+        bridge.control.clone(),
+        bridge.robot_sender(),
+        mocas_host::model::whole_body::Mount::default(),
+    );
+    bridge.spawn("simulated MOCA", moca);
+}
+
 /// `--rate`: lines a second.
 pub fn lines_per_second(text: &str) -> Result<f64, String> {
     let v: f64 = text.trim().parse().map_err(|_| format!("`{text}` is not a number"))?;
@@ -74,6 +86,7 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
     let (spec, _board) = open_target(port)?;
     let law = make_controller(controller, &config);
     let mut bridge = Bridge::start_recording(&config, spec, law, recorder);
+    attach_simulated_moca(&mut bridge);
     super::ros2::start(ros2, &config, &mut bridge)?;
     let view = match foxglove {
         Some(address) => Some(super::foxglove::start(address, &config, &bridge).await?),

@@ -6,5 +6,7 @@ pub mod foxglove;
 pub mod log;
 pub mod monitor;
 pub mod record;
+pub mod render;
 #[cfg(feature = "ros2")]
 pub mod ros2;
+pub mod scene;

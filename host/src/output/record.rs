@@ -1,15 +1,26 @@
 //! MCAP recording, salvage and replay.
 //!
-//! Channels (JSON with JSON Schema, which Foxglove plots without ROS, except
-//! the raw bytes):
+//! Channels: the same topics and schemas as the Foxglove live view
+//! ([`super::foxglove`]), so a recording opened in Foxglove draws the same
+//! 3D view with the same layout (`docs/foxglove-layout.json`), plus the raw
+//! bytes for replay. Foxglove's well-known schemas are protobuf (the
+//! schema a `FileDescriptorSet`, as the Foxglove SDK writes them); ours are
+//! JSON with complete JSON Schemas (every field the writer emits, no
+//! other: `additionalProperties: false`).
 //!
-//! | topic | content |
-//! |---|---|
-//! | `/mocas/raw` | the bytes read from the serial port, as read (`mocas-frames`: the wire protocol of docs/protocol.md) |
-//! | `/mocas/taxel_forces` | sequence, device time, deltas, forces per taxel |
-//! | `/mocas/wrench` | the base wrench |
-//! | `/mocas/health` | link and sensor health, once a second |
-//! | `/mocas/control` | controller output, at 100 Hz |
+//! | topic | schema | rate |
+//! |---|---|---|
+//! | `/mocas/raw` | the bytes read from the serial port, as read (`mocas-frames`: the wire protocol of docs/protocol.md) | as read |
+//! | `/mocas/taxels` | JSON `mocas.TaxelForces`: sequence, device time, deltas, forces per taxel, the base wrench | every sample (1 kHz) |
+//! | `/tf` | protobuf `foxglove.FrameTransforms`: `odom` → `base_link`, and the arm's links when a robot is attached | 50 Hz |
+//! | `/mocas/cover` | protobuf `foxglove.SceneUpdate`: the cover, each taxel coloured by its force, the wrench arrow | 50 Hz |
+//! | `/mocas/joints` | JSON `mocas.JointState`: the arm's joints and the base pose (with a robot) | 50 Hz |
+//! | `/mocas/health` | JSON `mocas.Health`: link, sensor and cover health | 1 Hz |
+//! | `/mocas/control` | JSON `mocas.Control`: the controller's output | 100 Hz |
+//!
+//! Files of the earlier formats (`/mocas/taxel_forces` and `/mocas/wrench`
+//! instead of `/mocas/taxels`, no scene) replay the same way: the recorded
+//! wrench is read from whichever is there.
 //!
 //! What a lab needs of a recording it leaves running:
 //! - **Chunks close on a clock** ([`RecordOptions::chunk_interval`], 500 ms
@@ -36,8 +47,10 @@
 //! the same configuration. Files written before chunks were compressed
 //! (one uncompressed chunk a megabyte) read the same way.
 
+use super::scene::{self, JointStateJson, TaxelForces};
 use crate::control::ControlOutput;
 use crate::tactile::{Health, TactileSample};
+use foxglove::messages::{FrameTransforms, SceneUpdate};
 use mcap::records::op;
 use mcap::sans_io::LinearReaderOptions;
 use serde::{Deserialize, Serialize};
@@ -50,19 +63,26 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// Topic of the raw serial bytes.
 pub const RAW_TOPIC: &str = "/mocas/raw";
-/// Topic of the per-taxel forces.
-pub const FORCES_TOPIC: &str = "/mocas/taxel_forces";
-/// Topic of the wrench.
-pub const WRENCH_TOPIC: &str = "/mocas/wrench";
+/// Topic of the per-taxel forces and the wrench, one message a sample.
+pub const TAXELS_TOPIC: &str = "/mocas/taxels";
+/// Topic of the robot's frames.
+pub const TF_TOPIC: &str = "/tf";
+/// Topic of the cover's scene.
+pub const COVER_TOPIC: &str = "/mocas/cover";
+/// Topic of the arm's joints.
+pub const JOINTS_TOPIC: &str = "/mocas/joints";
 /// Topic of the health.
 pub const HEALTH_TOPIC: &str = "/mocas/health";
 /// Topic of the controller output.
 pub const CONTROL_TOPIC: &str = "/mocas/control";
+/// The per-taxel forces in files of the earlier formats.
+pub const FORCES_TOPIC: &str = "/mocas/taxel_forces";
+/// The wrench in files of the earlier formats.
+pub const WRENCH_TOPIC: &str = "/mocas/wrench";
 
-const FORCES_SCHEMA: &str = r#"{"type":"object","title":"mocas.TaxelForces","properties":{"sequence":{"type":"integer"},"device_time_us":{"type":"integer"},"invalid":{"type":"boolean"},"deltas":{"type":"array","items":{"type":"integer"}},"forces_n":{"type":"array","items":{"type":"number"}}}}"#;
-const WRENCH_SCHEMA: &str = r#"{"type":"object","title":"mocas.Wrench","properties":{"sequence":{"type":"integer"},"fx":{"type":"number"},"fy":{"type":"number"},"mz":{"type":"number"}}}"#;
-const HEALTH_SCHEMA: &str = r#"{"type":"object","title":"mocas.Health","properties":{"link_up":{"type":"boolean"},"frames":{"type":"integer"},"lost":{"type":"integer"},"device_dropped":{"type":"integer"},"frame_rate_hz":{"type":"number"},"cover":{"type":"object","properties":{"blind":{"type":"integer"},"tracking":{"type":"boolean"},"taxels":{"type":"array","items":{"type":"object","properties":{"condition":{"type":"string"},"offset_counts":{"type":"number"},"offset_age_s":{"type":"number"},"drift_counts_per_min":{"type":"number"},"noise_counts":{"type":"number"}}}}}}}}"#;
-const CONTROL_SCHEMA: &str = r#"{"type":"object","title":"mocas.Control","properties":{"base_velocity":{"type":"array","items":{"type":"number"}},"arm_torque":{"type":["array","null"],"items":{"type":"number"}},"stale":{"type":"boolean"}}}"#;
+/// The recording format this build writes (metadata `format`): 2 has the
+/// live view's channels; files without the key are of the earlier ones.
+pub const FORMAT: &str = "2";
 
 /// zstd level of the chunks.
 const ZSTD_LEVEL: u32 = 6;
@@ -350,23 +370,6 @@ pub fn part_path(base: &Path, index: u32, rotating: bool) -> PathBuf {
     base.with_file_name(name)
 }
 
-#[derive(Serialize)]
-struct ForcesMsg<'a> {
-    sequence: u32,
-    device_time_us: u32,
-    invalid: bool,
-    deltas: &'a [i16],
-    forces_n: &'a [f64],
-}
-
-#[derive(Serialize)]
-struct WrenchMsg {
-    sequence: u32,
-    fx: f64,
-    fy: f64,
-    mz: f64,
-}
-
 /// One open file of a recording.
 struct Part {
     path: PathBuf,
@@ -375,8 +378,10 @@ struct Part {
     handle: File,
     opened: Instant,
     raw: u16,
-    forces: u16,
-    wrench: u16,
+    taxels: u16,
+    tf: u16,
+    cover: u16,
+    joints: u16,
     health: u16,
     control: u16,
 }
@@ -406,17 +411,34 @@ impl Part {
             .create(BufWriter::new(file))
             .map_err(write_err(path))?;
         let meta = BTreeMap::new();
-        let mut json = |topic: &str, name: &str, schema: &str| -> Result<u16, mcap::McapError> {
-            let id = writer.add_schema(name, "jsonschema", schema.as_bytes())?;
-            writer.add_channel(id, topic, "json", &meta)
-        };
         let ids = (|| {
-            Ok::<_, mcap::McapError>((
-                json(FORCES_TOPIC, "mocas.TaxelForces", FORCES_SCHEMA)?,
-                json(WRENCH_TOPIC, "mocas.Wrench", WRENCH_SCHEMA)?,
-                json(HEALTH_TOPIC, "mocas.Health", HEALTH_SCHEMA)?,
-                json(CONTROL_TOPIC, "mocas.Control", CONTROL_SCHEMA)?,
-            ))
+            let mut json = |topic: &str, name: &str, schema: &str| -> Result<u16, mcap::McapError> {
+                let id = writer.add_schema(name, "jsonschema", schema.as_bytes())?;
+                writer.add_channel(id, topic, "json", &meta)
+            };
+            let taxels = json(TAXELS_TOPIC, "mocas.TaxelForces", scene::TAXELS_SCHEMA)?;
+            let joints = json(JOINTS_TOPIC, "mocas.JointState", scene::JOINTS_SCHEMA)?;
+            let health = json(HEALTH_TOPIC, "mocas.Health", scene::HEALTH_SCHEMA)?;
+            let control = json(CONTROL_TOPIC, "mocas.Control", scene::CONTROL_SCHEMA)?;
+            let mut known = |topic: &str, schema: Option<foxglove::Schema>, encoding: String| {
+                let id = match schema {
+                    Some(s) => writer.add_schema(&s.name, &s.encoding, &s.data)?,
+                    None => 0,
+                };
+                writer.add_channel(id, topic, &encoding, &meta)
+            };
+            use foxglove::Encode;
+            let tf = known(
+                TF_TOPIC,
+                FrameTransforms::get_schema(),
+                FrameTransforms::get_message_encoding(),
+            )?;
+            let cover = known(
+                COVER_TOPIC,
+                SceneUpdate::get_schema(),
+                SceneUpdate::get_message_encoding(),
+            )?;
+            Ok::<_, mcap::McapError>((taxels, tf, cover, joints, health, control))
         })()
         .map_err(write_err(path))?;
         let raw = writer
@@ -435,6 +457,7 @@ impl Part {
                     "compression".to_string(),
                     format!("{:?}", options.compression).to_lowercase(),
                 ),
+                ("format".to_string(), FORMAT.to_string()),
             ]),
         };
         writer.write_metadata(&about).map_err(write_err(path))?;
@@ -444,10 +467,12 @@ impl Part {
             handle,
             opened: Instant::now(),
             raw,
-            forces: ids.0,
-            wrench: ids.1,
-            health: ids.2,
-            control: ids.3,
+            taxels: ids.0,
+            tf: ids.1,
+            cover: ids.2,
+            joints: ids.3,
+            health: ids.4,
+            control: ids.5,
         })
     }
 }
@@ -620,8 +645,8 @@ enum Op {
 }
 
 /// Messages a recorder holds for its writer thread before it drops new ones
-/// (about 30 s at 1 kHz: three messages a sample, a control output every
-/// 10 ms).
+/// (tens of seconds at 1 kHz: the raw bytes and the forces of each sample,
+/// the controller output at 100 Hz, the scene, frames and joints at 50 Hz).
 pub const QUEUE_MESSAGES: usize = 100_000;
 
 /// An open recording: one file, or a series of them with a cap.
@@ -711,25 +736,26 @@ impl Recorder {
         self.send(|p| p.raw, time_ns, bytes.to_vec())
     }
 
-    /// One calibrated sample.
+    /// One calibrated sample: its forces and wrench.
     pub fn sample(&mut self, time_ns: u64, s: &TactileSample) -> Result<(), RecordError> {
-        let f = serde_json::to_vec(&ForcesMsg {
-            sequence: s.sequence,
-            device_time_us: s.device_time_us,
-            invalid: s.invalid,
-            deltas: &s.deltas,
-            forces_n: &s.forces_n,
-        })
-        .expect("numbers and arrays serialise");
-        self.send(|p| p.forces, time_ns, f)?;
-        let w = serde_json::to_vec(&WrenchMsg {
-            sequence: s.sequence,
-            fx: s.wrench.fx,
-            fy: s.wrench.fy,
-            mz: s.wrench.mz,
-        })
-        .expect("numbers serialise");
-        self.send(|p| p.wrench, time_ns, w)
+        let data = serde_json::to_vec(&TaxelForces::of(s, None)).expect("numbers and arrays serialise");
+        self.send(|p| p.taxels, time_ns, data)
+    }
+
+    /// The robot's frames.
+    pub fn transforms(&mut self, time_ns: u64, frames: &FrameTransforms) -> Result<(), RecordError> {
+        self.send(|p| p.tf, time_ns, scene::encode(frames))
+    }
+
+    /// The cover's scene.
+    pub fn scene(&mut self, time_ns: u64, update: &SceneUpdate) -> Result<(), RecordError> {
+        self.send(|p| p.cover, time_ns, scene::encode(update))
+    }
+
+    /// The arm's joints.
+    pub fn joints(&mut self, time_ns: u64, joints: &JointStateJson) -> Result<(), RecordError> {
+        let data = serde_json::to_vec(joints).expect("numbers serialise");
+        self.send(|p| p.joints, time_ns, data)
     }
 
     /// The health.
@@ -809,7 +835,8 @@ pub struct RecordedWrench {
 pub struct Recording {
     /// `/mocas/raw` chunks with their log times (ns).
     pub raw: Vec<(u64, Vec<u8>)>,
-    /// `/mocas/wrench` as recorded.
+    /// The wrenches as recorded (`/mocas/taxels`, or `/mocas/wrench` in
+    /// files of the earlier formats).
     pub wrenches: Vec<RecordedWrench>,
     /// Messages per topic.
     pub counts: BTreeMap<String, usize>,
@@ -876,6 +903,7 @@ pub fn read(path: &Path) -> Result<Recording, RecordError> {
         match topic {
             RAW_TOPIC => out.raw.push((log_time, data.to_vec())),
             WRENCH_TOPIC => out.wrenches.push(parse_wrench(path, data)?),
+            TAXELS_TOPIC => out.wrenches.push(parse_taxels(path, data)?),
             _ => {}
         }
         Ok(())
@@ -888,6 +916,26 @@ fn parse_wrench(path: &Path, data: &[u8]) -> Result<RecordedWrench, RecordError>
         path: path.to_path_buf(),
         topic: WRENCH_TOPIC,
         error,
+    })
+}
+
+/// The wrench of a `/mocas/taxels` message.
+fn parse_taxels(path: &Path, data: &[u8]) -> Result<RecordedWrench, RecordError> {
+    #[derive(Deserialize)]
+    struct Taxels {
+        sequence: u32,
+        wrench: scene::WrenchJson,
+    }
+    let t: Taxels = serde_json::from_slice(data).map_err(|error| RecordError::BadMessage {
+        path: path.to_path_buf(),
+        topic: TAXELS_TOPIC,
+        error,
+    })?;
+    Ok(RecordedWrench {
+        sequence: t.sequence,
+        fx: t.wrench.fx,
+        fy: t.wrench.fy,
+        mz: t.wrench.mz,
     })
 }
 
@@ -1043,6 +1091,7 @@ pub fn replay_file(
         match topic {
             RAW_TOPIC => r.raw(data, &mut on_sample),
             WRENCH_TOPIC => r.recorded(parse_wrench(path, data)?),
+            TAXELS_TOPIC => r.recorded(parse_taxels(path, data)?),
             _ => {}
         }
         Ok(())

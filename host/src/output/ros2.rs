@@ -7,6 +7,11 @@
 //! | `wrench` | `geometry_msgs/WrenchStamped` (base wrench; frame from config) | every sample, best effort (`reliability`) |
 //! | `taxel_forces` | `std_msgs/Float32MultiArray` (layout labelled T1..T11) | every sample, best effort (`reliability`) |
 //! | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` (link and sensor health) | 1 Hz, reliable |
+//! | `joint_states` | `sensor_msgs/JointState` (the arm's 7 joints, `panda_joint1` …, from the robot seam) | 50 Hz, reliable |
+//! | `/tf` | `tf2_msgs/TFMessage` (`odom` → `base_link` → `panda_link0` … `panda_link7` → `panda_hand_tcp`) | 50 Hz, reliable, keep-last 100 (tf2's own QoS) |
+//!
+//! The arm's topics come from the robot seam (`crate::output::scene`):
+//! the simulated MOCA in `mocas run`, the robot loop in `mocas drive`.
 //!
 //! Every sample the decoder delivers is published, in order, stamped with
 //! the host time at which the board took it: the publisher reads the
@@ -26,6 +31,7 @@
 //! on its interface alone; loopback by default, so nothing leaves the
 //! machine until an interface is named.
 
+use crate::output::scene::{self, RobotSnapshot};
 use crate::tactile::{Health, TactileSample, TactileState, TAXELS};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
@@ -52,6 +58,10 @@ pub struct Ros2Config {
     pub forces_topic: String,
     /// Diagnostics topic.
     pub diagnostics_topic: String,
+    /// The arm's joint states.
+    pub joint_states_topic: String,
+    /// The robot's transforms.
+    pub tf_topic: String,
     /// The address of the one interface DDS may use (a list of one;
     /// `0.0.0.0` for all of them).
     pub networks: Vec<IpAddr>,
@@ -82,6 +92,8 @@ impl Default for Ros2Config {
             wrench_topic: "wrench".into(),
             forces_topic: "taxel_forces".into(),
             diagnostics_topic: "/diagnostics".into(),
+            joint_states_topic: "joint_states".into(),
+            tf_topic: "/tf".into(),
             networks: vec![IpAddr::from([127, 0, 0, 1])],
             reliability: StreamReliability::BestEffort,
         }
@@ -196,6 +208,107 @@ pub struct DiagnosticArray {
     /// Statuses.
     pub status: Vec<DiagnosticStatus>,
 }
+
+/// geometry_msgs/Quaternion.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+    /// w.
+    pub w: f64,
+}
+
+/// geometry_msgs/Transform.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    /// Translation, m.
+    pub translation: Vector3,
+    /// Rotation.
+    pub rotation: Quaternion,
+}
+
+/// geometry_msgs/TransformStamped.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// Header: stamp and parent frame.
+    pub header: Header,
+    /// Child frame.
+    pub child_frame_id: String,
+    /// The child's pose in the parent.
+    pub transform: Transform,
+}
+
+/// tf2_msgs/TFMessage.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TFMessage {
+    /// Transforms.
+    pub transforms: Vec<TransformStamped>,
+}
+
+/// sensor_msgs/JointState.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointState {
+    /// Header.
+    pub header: Header,
+    /// Joint names.
+    pub name: Vec<String>,
+    /// Positions, rad.
+    pub position: Vec<f64>,
+    /// Velocities, rad/s (empty: not reported).
+    pub velocity: Vec<f64>,
+    /// Efforts, N·m (empty: not reported).
+    pub effort: Vec<f64>,
+}
+
+/// The robot's `/tf` at `stamp`.
+pub fn tf_message(robot: &RobotSnapshot, stamp: &Time) -> TFMessage {
+    TFMessage {
+        transforms: scene::robot_frames(Some(robot))
+            .into_iter()
+            .map(|t| TransformStamped {
+                header: Header {
+                    stamp: stamp.clone(),
+                    frame_id: t.parent.into(),
+                },
+                child_frame_id: t.child.into(),
+                transform: Transform {
+                    translation: Vector3 {
+                        x: t.translation[0],
+                        y: t.translation[1],
+                        z: t.translation[2],
+                    },
+                    rotation: Quaternion {
+                        x: t.rotation[0],
+                        y: t.rotation[1],
+                        z: t.rotation[2],
+                        w: t.rotation[3],
+                    },
+                },
+            })
+            .collect(),
+    }
+}
+
+/// The arm's joint state at `stamp`.
+pub fn joint_state(robot: &RobotSnapshot, stamp: &Time) -> JointState {
+    JointState {
+        header: Header {
+            stamp: stamp.clone(),
+            frame_id: String::new(),
+        },
+        name: scene::JOINT_NAMES.iter().map(|n| n.to_string()).collect(),
+        position: robot.q.to_vec(),
+        velocity: robot.dq.map(|d| d.to_vec()).unwrap_or_default(),
+        effort: Vec::new(),
+    }
+}
+
+/// How often the arm's joint states and transforms are published.
+pub const ROBOT_PERIOD: Duration = scene::SCENE_PERIOD;
 
 fn now() -> Time {
     let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap_or_default();
@@ -367,6 +480,10 @@ pub struct Topics {
     pub forces: ros2_client::dds::rustdds::Topic,
     /// `diagnostic_msgs/DiagnosticArray`.
     pub diagnostics: ros2_client::dds::rustdds::Topic,
+    /// `sensor_msgs/JointState`.
+    pub joint_states: ros2_client::dds::rustdds::Topic,
+    /// `tf2_msgs/TFMessage`.
+    pub tf: ros2_client::dds::rustdds::Topic,
 }
 
 impl Topics {
@@ -399,6 +516,13 @@ impl Topics {
                 "DiagnosticArray",
                 &QosProfile::publisher_default(),
             )?,
+            joint_states: topic(
+                &config.joint_states_topic,
+                "sensor_msgs",
+                "JointState",
+                &QosProfile::publisher_default(),
+            )?,
+            tf: topic(&config.tf_topic, "tf2_msgs", "TFMessage", &tf_qos())?,
         })
     }
 }
@@ -413,12 +537,20 @@ pub fn stream_qos(reliability: StreamReliability) -> QosProfile {
     }
 }
 
-/// Publishes every sample from `samples` and the health from `tactile`
-/// until either closes.
+/// `/tf`'s QoS: reliable, keep-last 100, as tf2_ros's broadcaster and
+/// listener (`DynamicBroadcasterQoS`, `DynamicListenerQoS`).
+pub fn tf_qos() -> QosProfile {
+    QosProfile::publisher_default().history(ros2_client::qos::History::KeepLast { depth: 100 })
+}
+
+/// Publishes every sample from `samples`, the health from `tactile` and the
+/// arm's joints and transforms from `robot` (while it is known) until
+/// `samples` or `tactile` closes.
 pub async fn publish(
     config: Ros2Config,
     mut tactile: watch::Receiver<TactileState>,
     mut samples: broadcast::Receiver<TactileSample>,
+    robot: watch::Receiver<Option<RobotSnapshot>>,
 ) -> Result<(), String> {
     let (_context, mut node) = node(&config, "")?;
     let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
@@ -433,9 +565,17 @@ pub async fn publish(
     let diag = node
         .create_publisher::<DiagnosticArray>(&topics.diagnostics, None)
         .map_err(|e| e.to_string())?;
+    let joints = node
+        .create_publisher::<JointState>(&topics.joint_states, None)
+        .map_err(|e| e.to_string())?;
+    let tf = node
+        .create_publisher::<TFMessage>(&topics.tf, None)
+        .map_err(|e| e.to_string())?;
     let layout = forces_layout();
     let mut counts = PublishCounts::default();
     let mut diag_tick = tokio::time::interval(Duration::from_secs(1));
+    let mut robot_tick = tokio::time::interval(ROBOT_PERIOD);
+    robot_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
         tokio::select! {
             next = samples.recv() => {
@@ -470,6 +610,12 @@ pub async fn publish(
                 } else {
                     counts.errors += 1;
                 }
+            }
+            _ = robot_tick.tick() => {
+                let Some(r) = *robot.borrow() else { continue };
+                let stamp = now();
+                let _ = joints.publish(joint_state(&r, &stamp));
+                let _ = tf.publish(tf_message(&r, &stamp));
             }
             _ = diag_tick.tick() => {
                 if tactile.has_changed().is_err() {

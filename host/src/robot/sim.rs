@@ -112,3 +112,41 @@ impl BaseInterface for SimBase {
         integrate_base(&mut self.pose, &mut self.velocity_world, &Vector3::from(*twist), dt);
     }
 }
+
+/// How often the simulated MOCA of `mocas run` steps and reports (the
+/// outputs draw it at 50 Hz).
+pub const MOCA_PERIOD: std::time::Duration = std::time::Duration::from_millis(10);
+
+/// The simulated MOCA behind `mocas run`: the base follows the controller's
+/// base command (zero while the command is stale), the arm stands in
+/// Franka's ready pose (`mocas run` drives no arm: it gets no torque beyond
+/// the gravity the simulated Panda compensates itself). Every
+/// [`MOCA_PERIOD`] its state goes to `robot`, where the outputs read it.
+/// Runs until aborted (a task of the bridge).
+pub async fn run_moca(
+    control: tokio::sync::watch::Receiver<crate::control::ControlOutput>,
+    robot: std::sync::Arc<tokio::sync::watch::Sender<Option<crate::output::scene::RobotSnapshot>>>,
+    mount: Mount,
+) {
+    let mut arm = SimArm::ready();
+    let mut base = SimBase::default();
+    let mut tick = tokio::time::interval(MOCA_PERIOD);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let dt = MOCA_PERIOD.as_secs_f64();
+    loop {
+        tick.tick().await;
+        let out = control.borrow().clone();
+        let twist = if out.stale { [0.0; 3] } else { out.base_velocity };
+        let now = Instant::now();
+        base.write(&twist, now, dt);
+        arm.write(&[0.0; ARM_DOF], dt);
+        let a = arm.read(now);
+        let b = base.read(now);
+        robot.send_replace(Some(crate::output::scene::RobotSnapshot {
+            q: a.q,
+            dq: Some(a.dq),
+            base_pose: b.pose,
+            mount,
+        }));
+    }
+}
