@@ -166,9 +166,18 @@ fn draw_shape(
             .map_err(err)
         }
         Shape::Chain { points } => {
-            let px: Vec<(i32, i32)> = points.iter().map(project).collect();
-            area.draw(&PathElement::new(px.clone(), RGBColor(235, 235, 240).stroke_width(6)))
+            let mut px: Vec<(i32, i32)> = points.iter().map(project).collect();
+            // Frames at one place in this view (joints 1 and 2, 5 and 6)
+            // are one point; each link its own segment (plotters joins a
+            // polyline's zero-length segments with spikes).
+            px.dedup();
+            for link in px.windows(2) {
+                area.draw(&PathElement::new(
+                    link.to_vec(),
+                    RGBColor(235, 235, 240).stroke_width(6),
+                ))
                 .map_err(err)?;
+            }
             for p in &px {
                 area.draw(&Circle::new(*p, 5, RGBColor(90, 160, 255).filled()))
                     .map_err(err)?;
