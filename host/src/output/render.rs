@@ -200,9 +200,37 @@ pub fn render_png(
     title: &str,
     size: (u32, u32),
 ) -> Result<(), String> {
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    draw(&root, frames, scene, title, size)?;
+    root.present().map_err(err)
+}
+
+/// The same drawing as [`render_png`], as RGB bytes (row by row, three a
+/// pixel).
+pub fn render_rgb(
+    frames: &FrameTransforms,
+    scene: &SceneUpdate,
+    title: &str,
+    size: (u32, u32),
+) -> Result<Vec<u8>, String> {
+    let mut buffer = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, size).into_drawing_area();
+        draw(&root, frames, scene, title, size)?;
+        root.present().map_err(err)?;
+    }
+    Ok(buffer)
+}
+
+fn draw(
+    root: &Area<'_>,
+    frames: &FrameTransforms,
+    scene: &SceneUpdate,
+    title: &str,
+    size: (u32, u32),
+) -> Result<(), String> {
     crate::sim::plot::register_font()?;
     let poses = resolve(frames);
-    let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&RGBColor(30, 31, 36)).map_err(err)?;
     let (header, body) = root.split_vertically(40);
     header
@@ -219,7 +247,7 @@ pub fn render_png(
     ] {
         draw_view(area, view, name, &poses, scene)?;
     }
-    root.present().map_err(err)
+    Ok(())
 }
 
 fn draw_view(
@@ -348,4 +376,92 @@ fn draw_view(
     ))
     .map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::whole_body::Mount;
+    use crate::output::scene::{cover_scene, frame_transforms, RobotSnapshot};
+    use crate::tactile::{Health, TactileSample, TactileState, Wrench, TAXELS};
+
+    const SIZE: (u32, u32) = (700, 320);
+
+    /// `force` on taxel `index` (0: T1), the wrench straight across.
+    fn state(index: usize, force: f64) -> TactileState {
+        let mut forces = [0.0; TAXELS];
+        forces[index] = force;
+        TactileState {
+            sample: Some(TactileSample {
+                sequence: 1,
+                device_time_us: 1000,
+                received: std::time::Instant::now(),
+                taken: None,
+                behind: false,
+                deltas: [0; TAXELS],
+                forces_n: forces,
+                wrench: Wrench {
+                    fx: 0.0,
+                    fy: if index < 5 { -force } else { force },
+                    mz: 0.0,
+                },
+                invalid: false,
+                status: 0,
+            }),
+            health: Health {
+                link_up: true,
+                ..Health::default()
+            },
+        }
+    }
+
+    /// Pixels of each half (above, side) for which `f` holds.
+    fn count(rgb: &[u8], f: impl Fn(u8, u8, u8) -> bool) -> (usize, usize) {
+        let mut halves = (0, 0);
+        for (i, p) in rgb.chunks(3).enumerate() {
+            if f(p[0], p[1], p[2]) {
+                if (i as u32 % SIZE.0) < SIZE.0 / 2 {
+                    halves.0 += 1;
+                } else {
+                    halves.1 += 1;
+                }
+            }
+        }
+        halves
+    }
+
+    #[test]
+    fn the_drawing_shows_what_the_messages_say() {
+        let layout = crate::geometry::Layout::default();
+        let robot = RobotSnapshot {
+            q: crate::model::panda::Q_READY,
+            dq: None,
+            base_pose: [0.0; 3],
+            mount: Mount::default(),
+        };
+        let frames = frame_transforms(Some(&robot), 0);
+        let red = |r: u8, g: u8, b: u8| r > 200 && g < 140 && b < 90;
+        let arm = |r: u8, g: u8, b: u8| (r, g, b) == (235, 235, 240);
+        let arrow = |r: u8, g: u8, b: u8| (r, g, b) == (255, 153, 0);
+        let scene = |index, force| cover_scene(&layout, &state(index, force), 0);
+        let pushed = render_rgb(&frames, &scene(0, 45.0), "T1 pushed", SIZE).unwrap();
+        let rest = render_rgb(&frames, &scene(0, 0.0), "at rest", SIZE).unwrap();
+        // T1's patch (the left side, +y) turns red when pushed, seen from
+        // above; from the side (looking along +y) the near side hides it.
+        // Nothing is red at rest.
+        let (above, side) = count(&pushed, red);
+        assert!(above > 50 && side == 0, "red pixels, T1 pushed: {above}, {side}");
+        assert_eq!(count(&rest, red), (0, 0));
+        // T10, on the near (right) side, shows from the side too.
+        let (above, side) = count(&render_rgb(&frames, &scene(9, 45.0), "T10", SIZE).unwrap(), red);
+        assert!(above > 50 && side > 50, "red pixels, T10 pushed: {above}, {side}");
+        // The wrench arrow only when pushed.
+        assert!(count(&pushed, arrow).0 > 50);
+        assert_eq!(count(&rest, arrow).0, 0);
+        // The arm in both views; without a robot, no arm.
+        let (above, side) = count(&rest, arm);
+        assert!(above > 50 && side > 50, "arm pixels: {above}, {side}");
+        let no_robot = render_rgb(&frame_transforms(None, 0), &scene(0, 0.0), "", SIZE).unwrap();
+        assert_eq!(count(&no_robot, arm), (0, 0));
+    }
 }
