@@ -119,8 +119,8 @@ pub const MOCA_PERIOD: std::time::Duration = std::time::Duration::from_millis(10
 
 /// The simulated MOCA behind `mocas run`: the base follows the controller's
 /// base command (zero while the command is stale), the arm stands in
-/// Franka's ready pose (`mocas run` drives no arm: it gets no torque beyond
-/// the gravity the simulated Panda compensates itself). Every
+/// Franka's ready pose (`mocas run` drives no arm: no torque, and the
+/// simulated Panda compensates its own gravity, so it stays there). Every
 /// [`MOCA_PERIOD`] its state goes to `robot`, where the outputs read it.
 /// Runs until aborted (a task of the bridge).
 pub async fn run_moca(
@@ -139,7 +139,9 @@ pub async fn run_moca(
         let twist = if out.stale { [0.0; 3] } else { out.base_velocity };
         let now = Instant::now();
         base.write(&twist, now, dt);
-        arm.write(&[0.0; ARM_DOF], dt);
+        // No torque on an arm at rest whose gravity the robot compensates:
+        // it stays at rest (M q̈ = τ − C(q, q̇) q̇ = 0), so its dynamics
+        // need not run.
         let a = arm.read(now);
         let b = base.read(now);
         robot.send_replace(Some(crate::output::scene::RobotSnapshot {
