@@ -194,31 +194,44 @@ struct Run {
     drive_lines: Vec<serde_json::Value>,
     drive_status: std::process::ExitStatus,
     drive_stderr: String,
+    /// With `--ros2`: what `mocas ros2-listen` received meanwhile.
+    listened: Option<serde_json::Value>,
 }
 
 /// Runs the double and `mocas drive` in a fresh namespace. `robot` is the
 /// robot.toml text; `sigterm_at` sends SIGTERM to the drive then (s after
 /// its start) instead of letting `--duration` end it.
 fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, sigterm_at: Option<f64>) -> Run {
-    run_with(tag, robot, stamped, odometry_for, drive_s, sigterm_at, None)
+    let extras = Extras {
+        sigterm_at,
+        ..Extras::default()
+    };
+    run_with(tag, robot, stamped, odometry_for, drive_s, extras)
 }
 
-/// The same; with `enable_at`, the drive starts in hold and the double
-/// enables it through the service then (s of its clock).
+/// What a run may add: SIGTERM at a time instead of `--duration`, a hold
+/// until the double calls the enable service, `--ros2` with a listener.
+#[derive(Default)]
+struct Extras {
+    sigterm_at: Option<f64>,
+    enable_at: Option<f64>,
+    ros2: bool,
+}
+
+/// The same with `extras`: with `enable_at`, the drive starts in hold and
+/// the double enables it through the service then (s of its clock); with
+/// `ros2`, `drive --ros2` and `mocas ros2-listen` for 3 s from 1 s in.
 /// One drive and base double at a time: each run is timed in real time
 /// (a push at 1.5 s, an enable call at 2.5 s), and several of them at once
 /// on a small machine let a run miss its own timing.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-fn run_with(
-    tag: &str,
-    robot: &str,
-    stamped: bool,
-    odometry_for: f64,
-    drive_s: f64,
-    sigterm_at: Option<f64>,
-    enable_at: Option<f64>,
-) -> Run {
+fn run_with(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, extras: Extras) -> Run {
+    let Extras {
+        sigterm_at,
+        enable_at,
+        ros2,
+    } = extras;
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let ns = Namespace::create(tag);
     let dir = tempfile::tempdir().unwrap();
@@ -258,6 +271,9 @@ fn run_with(
     if sigterm_at.is_none() {
         args.extend(["--duration".into(), format!("{drive_s}")]);
     }
+    if ros2 {
+        args.push("--ros2".into());
+    }
     let mut drive = ns
         .command(Path::new(env!("CARGO_BIN_EXE_mocas")))
         .args(&args)
@@ -281,6 +297,18 @@ fn run_with(
         let mut s = String::new();
         let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
         s
+    });
+    // The drive's own topics, heard by a second process while it runs.
+    let listened = ros2.then(|| {
+        std::thread::sleep(Duration::from_millis(1000));
+        let out = ns
+            .command(Path::new(env!("CARGO_BIN_EXE_mocas")))
+            .args(["ros2-listen", "--duration", "3", "--config"])
+            .arg(&config)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
     });
     if let Some(at) = sigterm_at {
         std::thread::sleep(Duration::from_secs_f64(at));
@@ -329,6 +357,7 @@ fn run_with(
         drive_lines,
         drive_status: output.status,
         drive_stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
+        listened,
     }
 }
 
@@ -412,6 +441,66 @@ fn a_push_moves_the_base_away_and_release_brings_it_to_rest() {
 }
 
 #[test]
+fn the_driven_arm_reaches_ros2_as_joint_states_and_tf() {
+    // `drive --ros2`: the arm of the robot loop (simulated here; the push
+    // moves it under the whole-body impedance) on joint_states and /tf,
+    // from the loop's reports.
+    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "", false);
+    let extras = Extras {
+        ros2: true,
+        ..Extras::default()
+    };
+    let r = run_with("arm", &robot, false, 100.0, 5.0, extras);
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let report = r.listened.unwrap();
+    println!("{report}");
+    let names: Vec<&str> = report["joint_names"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no joint state: {report}"))
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert_eq!(names.len(), 7, "{report}");
+    assert_eq!((names[0], names[6]), ("panda_joint1", "panda_joint7"));
+    let rate = report["joint_state_rate_hz"].as_f64().unwrap();
+    assert!((45.0..=55.0).contains(&rate), "joint states at {rate:.1} Hz: {report}");
+    let q: Vec<f64> = report["joint_positions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    // The joints are the loop's: the drive's own report (its --json lines,
+    // 50 a second) has the same angles at some moment.
+    let closest = r
+        .drive_lines
+        .iter()
+        .filter_map(|l| l["q"].as_array())
+        .map(|line| {
+            line.iter()
+                .zip(&q)
+                .map(|(a, b)| (a.as_f64().unwrap() - b).abs())
+                .fold(0.0, f64::max)
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(closest < 0.01, "no drive report within {closest} rad of {q:?}");
+    let edges: Vec<&str> = report["tf_edges"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e.as_str().unwrap())
+        .collect();
+    for e in [
+        "odom>base_link",
+        "base_link>panda_link0",
+        "panda_link6>panda_link7",
+        "panda_link7>panda_hand_tcp",
+    ] {
+        assert!(edges.contains(&e), "{e} not on /tf: {edges:?}");
+    }
+}
+
+#[test]
 fn stale_tactile_data_ramps_the_base_down() {
     // Pushed from 1.5 s; the board freezes at 3.0 s for 1.5 s.
     let robot = robot_toml(
@@ -488,7 +577,11 @@ fn sigterm_gives_a_clean_stop_with_zero_twists() {
 fn hold_until_the_enable_service_is_called() {
     // Pushed from 1.5 s; the double calls /mocas/enable at 2.5 s.
     let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 6.0]", "", false);
-    let r = run_with("enable", &robot, false, 100.0, 4.5, None, Some(2.5));
+    let extras = Extras {
+        enable_at: Some(2.5),
+        ..Extras::default()
+    };
+    let r = run_with("enable", &robot, false, 100.0, 4.5, extras);
     assert!(r.drive_status.success(), "{}", r.drive_stderr);
     let e = r.enable.expect("the double did not call the service");
     println!("{e}");
