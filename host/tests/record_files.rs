@@ -224,7 +224,7 @@ fn a_size_cap_rotates_into_numbered_complete_files() {
         assert_eq!(f.file_name().unwrap().to_string_lossy(), format!("capped_{i}.mcap"));
         let (bytes, summary) = read_summary(f);
         // Every file stands alone: all channels, its own summary.
-        assert_eq!(summary.channels.len(), 5, "{f:?}");
+        assert_eq!(summary.channels.len(), 7, "{f:?}");
         // At most one chunk over the cap (a chunk here is ~10 ms of data).
         if i + 1 < files.len() {
             assert!(bytes.len() as u64 >= record::MIN_SIZE_CAP, "{f:?}: {}", bytes.len());
