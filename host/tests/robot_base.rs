@@ -196,6 +196,110 @@ struct Run {
     drive_stderr: String,
     /// With `--ros2`: what `mocas ros2-listen` received meanwhile.
     listened: Option<serde_json::Value>,
+    /// With `--foxglove`: what a client of the live view received.
+    viewed: Option<Viewed>,
+}
+
+/// What a Foxglove client saw of `drive --foxglove`.
+#[cfg(feature = "foxglove")]
+#[derive(Debug, Default)]
+struct Viewed {
+    /// parent>child of every transform on /tf.
+    edges: std::collections::BTreeSet<String>,
+    /// The joint positions of each /mocas/joints message.
+    joints: Vec<Vec<f64>>,
+}
+
+#[cfg(not(feature = "foxglove"))]
+#[derive(Debug, Default)]
+struct Viewed;
+
+/// The view client itself: runs only when the test re-runs this binary
+/// with MOCAS_VIEW_CLIENT set (`address;seconds;out`), writing what it saw
+/// to `out` as JSON.
+#[cfg(feature = "foxglove")]
+#[test]
+fn view_client_process() {
+    let Ok(spec) = std::env::var("MOCAS_VIEW_CLIENT") else {
+        return;
+    };
+    let parts: Vec<&str> = spec.split(';').collect();
+    let seen = view(parts[0], parts[1].parse().unwrap());
+    let json = serde_json::json!({"edges": seen.edges, "joints": seen.joints});
+    std::fs::write(parts[2], json.to_string()).unwrap();
+}
+
+/// Connects to the live view at `address` (Foxglove WebSocket protocol,
+/// subprotocol `foxglove.sdk.v1`), subscribes to /tf and /mocas/joints and
+/// collects them for `seconds`.
+#[cfg(feature = "foxglove")]
+fn view(address: &str, seconds: f64) -> Viewed {
+    use foxglove::messages::FrameTransforms;
+    use foxglove::Decode;
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    use tokio_tungstenite::tungstenite::Message;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async move {
+        let mut request = format!("ws://{address}").into_client_request().unwrap();
+        request
+            .headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        let (mut ws, _) = tokio_tungstenite::connect_async(request).await.expect("connect");
+        let mut ids = std::collections::HashMap::new();
+        let started = Instant::now();
+        while ids.len() < 2 && started.elapsed() < Duration::from_secs(10) {
+            let Some(Ok(Message::Text(text))) = ws.next().await else {
+                continue;
+            };
+            let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    let topic = c["topic"].as_str().unwrap();
+                    if topic == "/tf" || topic == "/mocas/joints" {
+                        ids.insert(topic.to_string(), c["id"].as_u64().unwrap());
+                    }
+                }
+            }
+        }
+        let subscribe = serde_json::json!({
+            "op": "subscribe",
+            "subscriptions": [{"id": 1, "channelId": ids["/tf"]}, {"id": 2, "channelId": ids["/mocas/joints"]}],
+        });
+        ws.send(Message::Text(subscribe.to_string().into())).await.unwrap();
+        let mut seen = Viewed::default();
+        let deadline = Instant::now() + Duration::from_secs_f64(seconds);
+        while Instant::now() < deadline {
+            let Ok(Some(Ok(Message::Binary(data)))) = tokio::time::timeout(Duration::from_millis(200), ws.next()).await
+            else {
+                continue;
+            };
+            let payload = &data[13..];
+            match u32::from_le_bytes(data[1..5].try_into().unwrap()) {
+                1 => {
+                    for t in FrameTransforms::decode(payload).unwrap().transforms {
+                        seen.edges.insert(format!("{}>{}", t.parent_frame_id, t.child_frame_id));
+                    }
+                }
+                _ => {
+                    let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
+                    seen.joints.push(
+                        v["position"]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|q| q.as_f64().unwrap())
+                            .collect(),
+                    );
+                }
+            }
+        }
+        let _ = ws.close(None).await;
+        seen
+    })
 }
 
 /// Runs the double and `mocas drive` in a fresh namespace. `robot` is the
@@ -216,6 +320,7 @@ struct Extras {
     sigterm_at: Option<f64>,
     enable_at: Option<f64>,
     ros2: bool,
+    foxglove: bool,
 }
 
 /// The same with `extras`: with `enable_at`, the drive starts in hold and
@@ -231,6 +336,7 @@ fn run_with(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f
         sigterm_at,
         enable_at,
         ros2,
+        foxglove,
     } = extras;
     let _serial = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let ns = Namespace::create(tag);
@@ -274,6 +380,9 @@ fn run_with(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f
     if ros2 {
         args.push("--ros2".into());
     }
+    if foxglove {
+        args.extend(["--foxglove".into(), "127.0.0.1:0".into()]);
+    }
     let mut drive = ns
         .command(Path::new(env!("CARGO_BIN_EXE_mocas")))
         .args(&args)
@@ -293,11 +402,57 @@ fn run_with(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f
         let _ = std::io::Read::read_to_string(&mut stdout, &mut s);
         s
     });
+    // Where the live view listens, once the drive says it.
+    let (address_tx, address) = std::sync::mpsc::channel();
     let err_reader = std::thread::spawn(move || {
+        use std::io::BufRead;
         let mut s = String::new();
-        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
+        for line in std::io::BufReader::new(&mut stderr).lines().map_while(Result::ok) {
+            if let Some(rest) = line.strip_prefix("Foxglove: ws://") {
+                let _ = address_tx.send(rest.split_whitespace().next().unwrap_or_default().to_string());
+            }
+            s.push_str(&line);
+            s.push('\n');
+        }
         s
     });
+    // The client runs in the namespace too (the view is on its loopback):
+    // this test binary again, as `view_client_process`.
+    #[cfg(feature = "foxglove")]
+    let viewed = foxglove.then(|| {
+        let address = address
+            .recv_timeout(Duration::from_secs(20))
+            .expect("the drive never said where its view listens");
+        let seen = dir.path().join("viewed.json");
+        let status = ns
+            .command(&me)
+            .args(["--exact", "view_client_process", "--nocapture", "--test-threads=1"])
+            .env("MOCAS_VIEW_CLIENT", format!("{address};2.0;{}", seen.display()))
+            .stdout(Stdio::null())
+            .status()
+            .unwrap();
+        assert!(status.success(), "the view client failed");
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&seen).unwrap()).unwrap();
+        Viewed {
+            edges: v["edges"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|e| e.as_str().unwrap().to_string())
+                .collect(),
+            joints: v["joints"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|q| q.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect())
+                .collect(),
+        }
+    });
+    #[cfg(not(feature = "foxglove"))]
+    let viewed = {
+        let _ = (foxglove, address);
+        None
+    };
     // The drive's own topics, heard by a second process while it runs.
     let listened = ros2.then(|| {
         std::thread::sleep(Duration::from_millis(1000));
@@ -358,6 +513,7 @@ fn run_with(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f
         drive_status: output.status,
         drive_stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
         listened,
+        viewed,
     }
 }
 
@@ -498,6 +654,41 @@ fn the_driven_arm_reaches_ros2_as_joint_states_and_tf() {
     ] {
         assert!(edges.contains(&e), "{e} not on /tf: {edges:?}");
     }
+}
+
+/// `drive --foxglove`: the live view draws the robot this loop drives: its
+/// links on /tf, its joints on /mocas/joints, angles the loop reported.
+#[cfg(feature = "foxglove")]
+#[test]
+fn the_driven_arm_is_in_the_live_view() {
+    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "", false);
+    let extras = Extras {
+        foxglove: true,
+        ..Extras::default()
+    };
+    let r = run_with("view", &robot, false, 100.0, 5.0, extras);
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let seen = r.viewed.unwrap();
+    let mut chain = vec!["odom>base_link".to_string(), "base_link>panda_link0".to_string()];
+    chain.extend((1..=7).map(|i| format!("panda_link{}>panda_link{i}", i - 1)));
+    chain.push("panda_link7>panda_hand_tcp".into());
+    assert_eq!(seen.edges, chain.into_iter().collect(), "the frames on /tf");
+    // 50 Hz for 2 s.
+    assert!(seen.joints.len() > 60, "{} joint messages", seen.joints.len());
+    let last = seen.joints.last().unwrap();
+    assert_eq!(last.len(), 7);
+    let closest = r
+        .drive_lines
+        .iter()
+        .filter_map(|l| l["q"].as_array())
+        .map(|line| {
+            line.iter()
+                .zip(last)
+                .map(|(a, b)| (a.as_f64().unwrap() - b).abs())
+                .fold(0.0, f64::max)
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(closest < 0.01, "no drive report within {closest} rad of {last:?}");
 }
 
 #[test]

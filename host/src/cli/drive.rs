@@ -47,6 +47,10 @@ pub struct DriveArgs {
     /// Also publish the cover's topics (`[ros2]`, as `mocas run --ros2`).
     #[arg(long)]
     ros2: bool,
+    /// Serve the live view for Foxglove on ADDR (127.0.0.1:8765 without a
+    /// value), with the robot this loop drives.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    foxglove: Option<std::net::SocketAddr>,
 }
 
 /// A running robot loop and what feeds it.
@@ -355,11 +359,24 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
         json,
         rate,
         ros2,
+        foxglove,
     } = args;
     let (config, port, duration) = setup(session)?;
     let robot_config = load_robot(&robot)?;
     let mut drive = Drive::start(&config, &robot_config, port, enable)?;
     super::ros2::start(ros2, &config, &mut drive.bridge)?;
+    let view = match foxglove {
+        Some(address) => match super::foxglove::start(address, &config, &drive.bridge).await {
+            Ok(view) => Some(view),
+            Err(e) => {
+                // The clean stop first: ramp, zero twists, arm released.
+                drive.controls.shutdown.store(true, Ordering::Release);
+                let _ = drive.stop().await;
+                return Err(e);
+            }
+        },
+        None => None,
+    };
     let failed = drive.bridge().failed();
     tokio::pin!(failed);
     let started = Instant::now();
@@ -420,6 +437,9 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
         if json {
             let _ = writeln!(stdout, "{line}");
         }
+    }
+    if let Some(view) = view {
+        super::foxglove::stop(view).await;
     }
     let result = drive.stop().await;
     if let Some(f) = failure {
