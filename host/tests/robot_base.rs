@@ -5,8 +5,9 @@
 //! kinematic base. Needs root and iproute2.
 #![cfg(feature = "ros2")]
 
-use std::process::Command;
-use std::time::Duration;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 #[path = "support/netns.rs"]
 mod netns;
@@ -29,26 +30,147 @@ struct Run {
     drive_lines: Vec<serde_json::Value>,
     drive_status: std::process::ExitStatus,
     drive_stderr: String,
+    /// With `--ros2`: what `mocas ros2-listen` received meanwhile.
+    listened: Option<serde_json::Value>,
+    /// With `--foxglove`: what a client of the live view received.
+    viewed: Option<Viewed>,
+}
+
+/// What a Foxglove client saw of `drive --foxglove`.
+#[cfg(feature = "foxglove")]
+#[derive(Debug, Default)]
+struct Viewed {
+    /// parent>child of every transform on /tf.
+    edges: std::collections::BTreeSet<String>,
+    /// The joint positions of each /mocas/joints message.
+    joints: Vec<Vec<f64>>,
+}
+
+#[cfg(not(feature = "foxglove"))]
+#[derive(Debug, Default)]
+struct Viewed;
+
+/// The view client itself: runs only when the test re-runs this binary
+/// with MOCAS_VIEW_CLIENT set (`address;seconds;out`), writing what it saw
+/// to `out` as JSON.
+#[cfg(feature = "foxglove")]
+#[test]
+fn view_client_process() {
+    let Ok(spec) = std::env::var("MOCAS_VIEW_CLIENT") else {
+        return;
+    };
+    let parts: Vec<&str> = spec.split(';').collect();
+    let seen = view(parts[0], parts[1].parse().unwrap());
+    let json = serde_json::json!({"edges": seen.edges, "joints": seen.joints});
+    std::fs::write(parts[2], json.to_string()).unwrap();
+}
+
+/// Connects to the live view at `address` (Foxglove WebSocket protocol,
+/// subprotocol `foxglove.sdk.v1`), subscribes to /tf and /mocas/joints and
+/// collects them for `seconds`.
+#[cfg(feature = "foxglove")]
+fn view(address: &str, seconds: f64) -> Viewed {
+    use foxglove::messages::FrameTransforms;
+    use foxglove::Decode;
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    use tokio_tungstenite::tungstenite::Message;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async move {
+        let mut request = format!("ws://{address}").into_client_request().unwrap();
+        request
+            .headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        let (mut ws, _) = tokio_tungstenite::connect_async(request).await.expect("connect");
+        let mut ids = std::collections::HashMap::new();
+        let started = Instant::now();
+        while ids.len() < 2 && started.elapsed() < Duration::from_secs(10) {
+            let Some(Ok(Message::Text(text))) = ws.next().await else {
+                continue;
+            };
+            let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    let topic = c["topic"].as_str().unwrap();
+                    if topic == "/tf" || topic == "/mocas/joints" {
+                        ids.insert(topic.to_string(), c["id"].as_u64().unwrap());
+                    }
+                }
+            }
+        }
+        let subscribe = serde_json::json!({
+            "op": "subscribe",
+            "subscriptions": [{"id": 1, "channelId": ids["/tf"]}, {"id": 2, "channelId": ids["/mocas/joints"]}],
+        });
+        ws.send(Message::Text(subscribe.to_string().into())).await.unwrap();
+        let mut seen = Viewed::default();
+        let deadline = Instant::now() + Duration::from_secs_f64(seconds);
+        while Instant::now() < deadline {
+            let Ok(Some(Ok(Message::Binary(data)))) = tokio::time::timeout(Duration::from_millis(200), ws.next()).await
+            else {
+                continue;
+            };
+            let payload = &data[13..];
+            match u32::from_le_bytes(data[1..5].try_into().unwrap()) {
+                1 => {
+                    for t in FrameTransforms::decode(payload).unwrap().transforms {
+                        seen.edges.insert(format!("{}>{}", t.parent_frame_id, t.child_frame_id));
+                    }
+                }
+                _ => {
+                    let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
+                    seen.joints.push(
+                        v["position"]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|q| q.as_f64().unwrap())
+                            .collect(),
+                    );
+                }
+            }
+        }
+        let _ = ws.close(None).await;
+        seen
+    })
 }
 
 /// Runs the double and `mocas drive` in a fresh namespace. `robot` is the
 /// robot.toml text; `sigterm_at` sends SIGTERM to the drive then (s after
 /// its start) instead of letting `--duration` end it.
 fn run(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, sigterm_at: Option<f64>) -> Run {
-    run_with(tag, robot, stamped, odometry_for, drive_s, sigterm_at, None)
+    let extras = Extras {
+        sigterm_at,
+        ..Extras::default()
+    };
+    run_with(tag, robot, stamped, odometry_for, drive_s, extras)
 }
 
-/// The same; with `enable_at`, the drive starts in hold and the double
-/// enables it through the service then (s of its clock).
-fn run_with(
-    tag: &str,
-    robot: &str,
-    stamped: bool,
-    odometry_for: f64,
-    drive_s: f64,
+/// What a run may add: SIGTERM at a time instead of `--duration`, a hold
+/// until the double calls the enable service, `--ros2` with a listener,
+/// `--foxglove` with a client.
+#[derive(Default)]
+struct Extras {
     sigterm_at: Option<f64>,
     enable_at: Option<f64>,
-) -> Run {
+    ros2: bool,
+    foxglove: bool,
+}
+
+/// The same with `extras`: with `enable_at`, the drive starts in hold and
+/// the double enables it through the service then (s of its clock); with
+/// `ros2`, `drive --ros2` and `mocas ros2-listen` for 3 s from 1 s in; with
+/// `foxglove`, `drive --foxglove` and a view client for 2 s.
+fn run_with(tag: &str, robot: &str, stamped: bool, odometry_for: f64, drive_s: f64, extras: Extras) -> Run {
+    let Extras {
+        sigterm_at,
+        enable_at,
+        ros2,
+        foxglove,
+    } = extras;
     // One drive and base double at a time: each run is timed in real time
     // (a push at 1.5 s, an enable call at 2.5 s), and several of them at
     // once on a small machine let a run miss its own timing.
@@ -76,7 +198,65 @@ fn run_with(
     if sigterm_at.is_none() {
         args.extend(["--duration".into(), format!("{drive_s}")]);
     }
+    if ros2 {
+        args.push("--ros2".into());
+    }
+    if foxglove {
+        args.extend(["--foxglove".into(), "127.0.0.1:0".into()]);
+    }
     let drive = Drive::spawn(ns.command(env!("CARGO_BIN_EXE_mocas")), &args, &config, &robot_toml);
+    let me = std::env::current_exe().unwrap();
+    // The client runs in the namespace too (the view is on its loopback):
+    // this test binary again, as `view_client_process`.
+    #[cfg(feature = "foxglove")]
+    let viewed = foxglove.then(|| {
+        // Where the live view listens, once the drive says it.
+        let address = drive
+            .stderr_line_after("Foxglove: ws://", Duration::from_secs(20))
+            .and_then(|rest| rest.split_whitespace().next().map(str::to_string))
+            .expect("the drive never said where its view listens");
+        let seen = dir.path().join("viewed.json");
+        let status = ns
+            .command(&me)
+            .args(["--exact", "view_client_process", "--nocapture", "--test-threads=1"])
+            .env("MOCAS_VIEW_CLIENT", format!("{address};2.0;{}", seen.display()))
+            .stdout(Stdio::null())
+            .status()
+            .unwrap();
+        assert!(status.success(), "the view client failed");
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&seen).unwrap()).unwrap();
+        Viewed {
+            edges: v["edges"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|e| e.as_str().unwrap().to_string())
+                .collect(),
+            joints: v["joints"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|q| q.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect())
+                .collect(),
+        }
+    });
+    #[cfg(not(feature = "foxglove"))]
+    let viewed = {
+        let _ = foxglove;
+        None
+    };
+    // The drive's own topics, heard by a second process while it runs.
+    let listened = ros2.then(|| {
+        std::thread::sleep(Duration::from_millis(1000));
+        let out = ns
+            .command(Path::new(env!("CARGO_BIN_EXE_mocas")))
+            .args(["ros2-listen", "--duration", "3", "--config"])
+            .arg(&config)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    });
     if let Some(at) = sigterm_at {
         std::thread::sleep(Duration::from_secs_f64(at));
         let status = Command::new("kill")
@@ -99,6 +279,8 @@ fn run_with(
         drive_lines: end.lines(),
         drive_status: end.status,
         drive_stderr: end.stderr,
+        listened,
+        viewed,
     }
 }
 
@@ -153,6 +335,101 @@ fn a_push_moves_the_base_away_and_release_brings_it_to_rest() {
     // ready pose (q4 = −3π/4) while the base moves.
     let q4: Vec<f64> = r.drive_lines.iter().map(|l| l["q"][3].as_f64().unwrap()).collect();
     assert!(q4.iter().all(|q| (q + 2.356).abs() < 0.01), "{q4:?}");
+}
+
+#[test]
+fn the_driven_arm_reaches_ros2_as_joint_states_and_tf() {
+    // `drive --ros2`: the arm of the robot loop (simulated here; the push
+    // moves it under the whole-body impedance) on joint_states and /tf,
+    // from the loop's reports.
+    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "", false);
+    let extras = Extras {
+        ros2: true,
+        ..Extras::default()
+    };
+    let r = run_with("arm", &robot, false, 100.0, 5.0, extras);
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let report = r.listened.unwrap();
+    println!("{report}");
+    let names: Vec<&str> = report["joint_names"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no joint state: {report}"))
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert_eq!(names.len(), 7, "{report}");
+    assert_eq!((names[0], names[6]), ("panda_joint1", "panda_joint7"));
+    let rate = report["joint_state_rate_hz"].as_f64().unwrap();
+    assert!((45.0..=55.0).contains(&rate), "joint states at {rate:.1} Hz: {report}");
+    let q: Vec<f64> = report["joint_positions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    // The joints are the loop's: the drive's own report (its --json lines,
+    // 50 a second) has the same angles at some moment.
+    let closest = r
+        .drive_lines
+        .iter()
+        .filter_map(|l| l["q"].as_array())
+        .map(|line| {
+            line.iter()
+                .zip(&q)
+                .map(|(a, b)| (a.as_f64().unwrap() - b).abs())
+                .fold(0.0, f64::max)
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(closest < 0.01, "no drive report within {closest} rad of {q:?}");
+    let edges: Vec<&str> = report["tf_edges"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e.as_str().unwrap())
+        .collect();
+    for e in [
+        "odom>base_link",
+        "base_link>panda_link0",
+        "panda_link6>panda_link7",
+        "panda_link7>panda_hand_tcp",
+    ] {
+        assert!(edges.contains(&e), "{e} not on /tf: {edges:?}");
+    }
+}
+
+/// `drive --foxglove`: the live view draws the robot this loop drives: its
+/// links on /tf, its joints on /mocas/joints, angles the loop reported.
+#[cfg(feature = "foxglove")]
+#[test]
+fn the_driven_arm_is_in_the_live_view() {
+    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "", false);
+    let extras = Extras {
+        foxglove: true,
+        ..Extras::default()
+    };
+    let r = run_with("view", &robot, false, 100.0, 5.0, extras);
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let seen = r.viewed.unwrap();
+    let mut chain = vec!["odom>base_link".to_string(), "base_link>panda_link0".to_string()];
+    chain.extend((1..=7).map(|i| format!("panda_link{}>panda_link{i}", i - 1)));
+    chain.push("panda_link7>panda_hand_tcp".into());
+    assert_eq!(seen.edges, chain.into_iter().collect(), "the frames on /tf");
+    // 50 Hz for 2 s.
+    assert!(seen.joints.len() > 60, "{} joint messages", seen.joints.len());
+    let last = seen.joints.last().unwrap();
+    assert_eq!(last.len(), 7);
+    let closest = r
+        .drive_lines
+        .iter()
+        .filter_map(|l| l["q"].as_array())
+        .map(|line| {
+            line.iter()
+                .zip(last)
+                .map(|(a, b)| (a.as_f64().unwrap() - b).abs())
+                .fold(0.0, f64::max)
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(closest < 0.01, "no drive report within {closest} rad of {last:?}");
 }
 
 #[test]
@@ -235,7 +512,11 @@ fn sigterm_gives_a_clean_stop_with_zero_twists() {
 fn hold_until_the_enable_service_is_called() {
     // Pushed from 1.5 s; the double calls /mocas/enable at 2.5 s.
     let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 6.0]", "", false);
-    let r = run_with("enable", &robot, false, 100.0, 4.5, None, Some(2.5));
+    let extras = Extras {
+        enable_at: Some(2.5),
+        ..Extras::default()
+    };
+    let r = run_with("enable", &robot, false, 100.0, 4.5, extras);
     assert!(r.drive_status.success(), "{}", r.drive_stderr);
     let e = r.enable.expect("the double did not call the service");
     println!("{e}");

@@ -51,6 +51,10 @@ pub struct DriveArgs {
     /// Also publish the cover's topics (`[ros2]`, as `mocas run --ros2`).
     #[arg(long)]
     ros2: bool,
+    /// Serve the live view for Foxglove on ADDR (127.0.0.1:8765 without a
+    /// value), with the robot this loop drives.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    foxglove: Option<std::net::SocketAddr>,
 }
 
 /// A running robot loop and what feeds it.
@@ -190,6 +194,24 @@ impl Drive {
             };
             let (mut robot_loop, reports) =
                 RobotLoop::new(controller, Box::new(base), reader, controls.clone(), settings);
+            // The outputs draw the robot from the loop's reports.
+            let mut forward = reports.clone();
+            let robot_tx = bridge.robot_sender();
+            let mount = robot.mount.mount();
+            bridge.spawn("robot state", async move {
+                let mut tick = tokio::time::interval(mocas_host::robot::sim::MOCA_PERIOD);
+                loop {
+                    tick.tick().await;
+                    if let Some(r) = forward.read() {
+                        robot_tx.send_replace(Some(mocas_host::output::scene::RobotSnapshot {
+                            q: r.q,
+                            dq: None,
+                            base_pose: r.base_pose,
+                            mount,
+                        }));
+                    }
+                }
+            });
             let period = Duration::from_secs_f64(1.0 / robot.controller.rate_hz);
             let hold = if enable { "enabled" } else { "in hold until enabled" };
             // The FCI arm is its own clock (1 kHz) and connects on the
@@ -354,10 +376,23 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
         json,
         rate,
         ros2,
+        foxglove,
     } = args;
     let (config, port, duration) = setup(session)?;
     let robot_config = load_robot(&robot)?;
     let mut drive = Drive::start(&config, &robot_config, port, enable, ros2)?;
+    let view = match foxglove {
+        Some(address) => match super::foxglove::start(address, &config, &drive.bridge).await {
+            Ok(view) => Some(view),
+            Err(e) => {
+                // The clean stop first: ramp, zero twists, arm released.
+                drive.controls.shutdown.store(true, Ordering::Release);
+                let _ = drive.stop().await;
+                return Err(e);
+            }
+        },
+        None => None,
+    };
     let failed = drive.bridge().failed();
     tokio::pin!(failed);
     let started = Instant::now();
@@ -418,6 +453,9 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
         if json {
             let _ = writeln!(stdout, "{line}");
         }
+    }
+    if let Some(view) = view {
+        super::foxglove::stop(view).await;
     }
     let result = drive.stop().await;
     if let Some(f) = failure {

@@ -243,6 +243,8 @@ pub struct Drive {
     child: Child,
     stdout: std::thread::JoinHandle<String>,
     stderr: std::thread::JoinHandle<String>,
+    /// Each line of its stderr as it comes.
+    stderr_lines: std::sync::mpsc::Receiver<String>,
 }
 
 /// How a drive ended.
@@ -278,19 +280,42 @@ impl Drive {
             .stderr(Stdio::piped())
             .spawn()
             .expect("cannot start mocas drive");
-        let out = child.stdout.take().unwrap();
+        let mut out = child.stdout.take().unwrap();
         let err = child.stderr.take().unwrap();
-        let read = |mut r: Box<dyn std::io::Read + Send>| {
-            std::thread::spawn(move || {
-                let mut s = String::new();
-                let _ = r.read_to_string(&mut s);
-                s
-            })
-        };
+        let stdout = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = std::io::Read::read_to_string(&mut out, &mut s);
+            s
+        });
+        let (line_tx, stderr_lines) = std::sync::mpsc::channel();
+        let stderr = std::thread::spawn(move || {
+            use std::io::BufRead;
+            let mut s = String::new();
+            for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                let _ = line_tx.send(line.clone());
+                s.push_str(&line);
+                s.push('\n');
+            }
+            s
+        });
         Drive {
-            stdout: read(Box::new(out)),
-            stderr: read(Box::new(err)),
             child,
+            stdout,
+            stderr,
+            stderr_lines,
+        }
+    }
+
+    /// The rest of the first stderr line that starts with `prefix`,
+    /// waiting at most `timeout` for it.
+    pub fn stderr_line_after(&self, prefix: &str, timeout: Duration) -> Option<String> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.checked_duration_since(Instant::now())?;
+            let line = self.stderr_lines.recv_timeout(left).ok()?;
+            if let Some(rest) = line.strip_prefix(prefix) {
+                return Some(rest.to_string());
+            }
         }
     }
 
