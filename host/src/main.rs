@@ -78,6 +78,9 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
             Experiment::Drift if trials.is_none() => {
                 sim::drift(config.as_deref(), seed.unwrap_or(1), duration_s.unwrap_or(1800.0), json)
             }
+            Experiment::CollisionSweep if trials.is_none() && seed.is_none() && duration_s.is_none() => {
+                sim::collision_sweep(config.as_deref(), json)
+            }
             _ if trials.is_some() || seed.is_some() || duration_s.is_some() => Err(anyhow::anyhow!(
                 "--trials apply to `mocas sim reaction` only, --seed to `reaction` and `drift`, --duration-s to `drift`"
             )),

@@ -1,6 +1,6 @@
 //! The paper's experiments in simulation: directions and signs, not traces.
 use mocas_host::control::whole_body::Gains;
-use mocas_host::sim::experiments::{collision, follow_me_demo, impedance_demo};
+use mocas_host::sim::experiments::{follow_me_demo, impedance_demo};
 
 #[test]
 fn impedance_demo_cases_behave_as_in_the_paper() {
@@ -65,15 +65,4 @@ fn follow_me_demo_cases_behave_as_in_the_paper() {
     assert!(opposite.base_yaw_rad.abs() < 0.05, "{opposite:?}");
 }
 
-#[test]
-fn collision_is_soft_and_the_target_is_tracked() {
-    let run = collision(&Gains::default());
-    let peak = run.extra["peak_force_n"].as_f64().unwrap();
-    let tracking = run.extra["max_tracking_error_m"].as_f64().unwrap();
-    // Paper, Section IV-C: peak contact force below 25 N, target tracked.
-    assert!(peak > 5.0, "the base never met the person ({peak} N)");
-    assert!(peak < 25.0, "peak contact force {peak} N");
-    assert!(tracking < 0.03, "tracking error {tracking} m");
-    // The cover measured the contact on T1.
-    assert!(run.extra["peak_measured_t1_n"].as_f64().unwrap() > 5.0);
-}
+// The collision (Section IV-C) is checked in tests/collision.rs.

@@ -108,8 +108,13 @@ pub enum Experiment {
     ImpedanceDemo,
     /// Section V-B: the expanded follow-me controller.
     FollowMeDemo,
-    /// Section V-C: an unexpected collision at T1.
+    /// Section IV-C as the paper ran it: an unexpected collision at T1
+    /// while the end-effector target keeps moving at 0.2 m/s.
     Collision,
+    /// The collision over speed, contact stiffness, person mass, added
+    /// sensing delay and taxel, each with the cover on and off (run it in
+    /// a release build).
+    CollisionSweep,
     /// The cover as a tactile protective device: time from a 5 N contact
     /// to the base command through the whole chain, and false triggers
     /// from the chip's noise.
@@ -126,6 +131,7 @@ impl Experiment {
             Experiment::ImpedanceDemo => "impedance-demo",
             Experiment::FollowMeDemo => "follow-me-demo",
             Experiment::Collision => "collision",
+            Experiment::CollisionSweep => "collision-sweep",
             Experiment::Reaction => "reaction",
             Experiment::Drift => "drift",
         }

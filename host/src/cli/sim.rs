@@ -21,9 +21,13 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
             "Expanded whole-body Cartesian impedance controller",
         ),
         Experiment::FollowMeDemo => (experiments::follow_me_demo(gains), "Expanded follow-me controller"),
-        Experiment::Collision => (experiments::collision(gains), "Unexpected collision at T1"),
+        Experiment::Collision => (
+            experiments::collision(gains).map_err(anyhow::Error::msg)?,
+            "Unexpected collision at T1",
+        ),
         Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),
         Experiment::Drift => anyhow::bail!("`sim drift` has its own runner"),
+        Experiment::CollisionSweep => anyhow::bail!("`collision-sweep` is run by `sim::collision_sweep`"),
     };
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let csv = out.join(format!("{name}.csv"));
@@ -186,6 +190,62 @@ pub fn drift(config: Option<&Path>, seed: u64, duration_s: f64, json: bool) -> R
         if let Some(o) = v.as_object_mut() {
             o.insert("experiment".into(), "drift".into());
             o.insert("seed".into(), seed.into());
+            o.insert("wall_s".into(), wall.into());
+        }
+        println!("{v}");
+    }
+    Ok(())
+}
+
+/// `mocas sim collision-sweep`: the collision over speed, stiffness, mass,
+/// delay and taxel, cover on and off, on all cores; a table on stderr and,
+/// with `json`, one JSON object as the last line of stdout.
+pub fn collision_sweep(config: Option<&Path>, json: bool) -> Result<()> {
+    use mocas_host::sim::collision;
+    let config = load_config(config)?;
+    let cases = collision::sweep_cases(false);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let started = Instant::now();
+    let report = collision::sweep(&config.whole_body, &cases, threads).map_err(anyhow::Error::msg)?;
+    let wall = started.elapsed().as_secs_f64();
+    eprintln!(
+        "collision-sweep: {} cases (cover on and off) in {wall:.1} s on {threads} threads",
+        report.cases
+    );
+    eprintln!(
+        "  {:<34} {:>9} {:>9} {:>8} {:>8} {:>8} {:>9} {:>9}  flags",
+        "case", "peak on", "peak off", "dur on", "dur off", "yaw on", "err dur", "err aft"
+    );
+    for p in &report.pairs {
+        let name = p.on.case.name();
+        let name = name.trim_end_matches(" cover on");
+        eprintln!(
+            "  {:<34} {:>7.1} N {:>7.1} N {:>6.2} s {:>6.2} s {:>4.2} rad {:>6.1} mm {:>6.1} mm  {}{}",
+            name,
+            p.on.peak_force_n,
+            p.off.peak_force_n,
+            p.on.contact_duration_s,
+            p.off.contact_duration_s,
+            p.on.yaw_range_rad,
+            p.on.tracking_error_during_m * 1000.0,
+            p.on.tracking_error_after_m * 1000.0,
+            if p.cover_on_worse { "worse " } else { "" },
+            if p.on.runaway { "runaway" } else { "" },
+        );
+    }
+    eprintln!(
+        "  cases {}, cover_on_worse_cases {}, runaway_cases {} (cover off: {}), max_peak_force_n {:.2} (cover off {:.2})",
+        report.cases,
+        report.cover_on_worse_cases,
+        report.runaway_cases,
+        report.cover_off_runaway_cases,
+        report.max_peak_force_n,
+        report.cover_off_max_peak_force_n
+    );
+    if json {
+        let mut v = serde_json::to_value(&report)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("experiment".into(), "collision-sweep".into());
             o.insert("wall_s".into(), wall.into());
         }
         println!("{v}");

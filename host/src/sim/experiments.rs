@@ -1,7 +1,7 @@
 //! The paper's experiments (Section IV-B and IV-C) in simulation:
 //! `mocas sim impedance-demo | follow-me-demo | collision`.
 
-use super::world::{Person, Record, World};
+use super::world::{Record, World};
 use crate::control::whole_body::Gains;
 use nalgebra::{Vector3, Vector6};
 use serde::Serialize;
@@ -48,7 +48,9 @@ fn signed_peak(values: impl Iterator<Item = f64>) -> f64 {
     values.fold(0.0, |best, v| if v.abs() > best.abs() { v } else { best })
 }
 
-fn case_figures(name: &str, records: &[Record], start: f64, end: f64, push_peak: f64) -> CaseFigures {
+/// The figures of `records` over `[start, end)`, the push at its peak at
+/// `push_peak`.
+pub fn case_figures(name: &str, records: &[Record], start: f64, end: f64, push_peak: f64) -> CaseFigures {
     let window: Vec<&Record> = records.iter().filter(|r| r.t >= start && r.t < end).collect();
     let first = window.first().copied().unwrap_or(&records[0]);
     let ee0 = Vector3::from(first.ee);
@@ -192,58 +194,11 @@ pub fn follow_me_demo(gains: &Gains) -> Run {
     run_pushes(gains, true, &pushes)
 }
 
-/// Section IV-C: the TCP target moves along +y at 0.2 m/s and the base's
-/// left side meets a person at T1.
-pub fn collision(gains: &Gains) -> Run {
-    let mut world = World::new(false, gains.clone(), 9);
-    // The person stands 0.25 m beyond the left side, by T1.
-    let t1 = crate::geometry::Layout::default().taxel[0].clone();
-    world.person = Some(Person::chest(0, t1.y_m + 0.25));
-    let mut records = Vec::new();
-    let speed = 0.2;
-    let (start, end, total) = (1.0, 5.0, 9.0);
-    let mut worst_tracking: f64 = 0.0;
-    while world.t < total {
-        let t = world.t;
-        if (start..end).contains(&t) {
-            world.move_target(&Vector3::new(0.0, speed, 0.0));
-        } else {
-            world.hold_target();
-        }
-        let r = world.step();
-        worst_tracking = worst_tracking.max((Vector3::from(r.ee) - Vector3::from(r.ee_target)).norm());
-        if records.is_empty() || r.t - records.last().map(|x: &Record| x.t).unwrap_or(0.0) >= 0.00999 {
-            records.push(r);
-        }
-    }
-    let peak = records.iter().map(|r| r.person_force).fold(0.0, f64::max);
-    let peak_measured = records.iter().map(|r| r.taxel_forces[0]).fold(0.0, f64::max);
-    let contacts = {
-        // Count separate contact episodes (the base "bounces").
-        let mut n = 0;
-        let mut touching = false;
-        for r in &records {
-            let now = r.person_force > 1.0;
-            if now && !touching {
-                n += 1;
-            }
-            touching = now;
-        }
-        n
-    };
-    let mut extra = serde_json::Map::new();
-    extra.insert("peak_force_n".into(), round(peak, 2).into());
-    extra.insert("peak_measured_t1_n".into(), round(peak_measured, 2).into());
-    extra.insert("max_tracking_error_m".into(), round(worst_tracking, 4).into());
-    extra.insert("contacts".into(), contacts.into());
-    extra.insert("target_speed_m_s".into(), speed.into());
-    let cases = vec![case_figures("collision at T1", &records, 0.0, total, 3.0)];
-    Run { records, cases, extra }
-}
-
-fn round(v: f64, places: i32) -> f64 {
-    let k = 10f64.powi(places);
-    (v * k).round() / k
+/// Section IV-C as the paper ran it: the TCP target moves along +y at
+/// 0.2 m/s, about 2 m in 10 s, and keeps moving through the contact with a
+/// person standing by T1 (`sim::collision`).
+pub fn collision(gains: &Gains) -> Result<Run, String> {
+    super::collision::paper_run(gains)
 }
 
 /// Writes the records as CSV.

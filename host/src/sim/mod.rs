@@ -2,6 +2,7 @@
 //! firmware logic and the virtual MPR121.
 
 pub mod board;
+pub mod collision;
 pub mod drift;
 pub mod experiments;
 pub mod plot;

@@ -1,7 +1,8 @@
 //! The simulated robot and its surroundings: the arm's forward dynamics
 //! (1 kHz control, 4 kHz integration), the base under ideal velocity
-//! tracking, external forces at the end effector and at taxels, a person as
-//! a mass–spring–damper, and the tactile chain — the real firmware logic
+//! tracking, external forces at the end effector and at taxels (a person's
+//! contact is computed by `sim::collision` and arrives as taxel forces), and
+//! the tactile chain — the real firmware logic
 //! with the virtual MPR121, the wire protocol and the host's decoder — so
 //! the controllers see the cover the way they would on the robot.
 
@@ -12,6 +13,7 @@ use crate::geometry::{Layout, WrenchMap};
 use crate::model::panda::{QD_MAX, Q_MAX, Q_MIN};
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
+use crate::robot::control::{BaseLimits, BaseShaper};
 use crate::tactile::{TactileSample, TAXELS};
 use mocas_firmware::mpr121::Config as SensorConfig;
 use mocas_firmware::sim::SimSensor;
@@ -71,6 +73,14 @@ impl TactileChain {
 
     /// One millisecond with these normal forces on T1..T11.
     pub fn step(&mut self, forces_n: &[f64; TAXELS]) -> Option<&TactileSample> {
+        self.step_link(forces_n, true);
+        self.latest.as_ref()
+    }
+
+    /// One millisecond; with `link_up` false the board's bytes are lost on
+    /// the way (a cut cable, a stalled port). True when a new sample
+    /// reached the host in this millisecond.
+    pub fn step_link(&mut self, forces_n: &[f64; TAXELS], link_up: bool) -> bool {
         self.t_us += 1000;
         let sensor = self.app.sensor_mut().bus_mut();
         for (e, f) in forces_n.iter().enumerate() {
@@ -79,57 +89,26 @@ impl TactileChain {
         sensor.advance_to(self.t_us);
         self.app.tick(self.t_us as u32, &mut self.wire);
         let bytes = std::mem::take(&mut self.wire.0);
-        let latest = &mut self.latest;
-        self.decoder.feed(&bytes, Instant::now(), |s| *latest = Some(s), |_| {});
-        self.latest.as_ref()
-    }
-}
-
-/// A person the base can bump into: a body of `mass` held in place by a
-/// soft standing spring, touched through a contact of stiffness
-/// `contact_stiffness` (the chest's 25 N/mm of ISO/TS 15066 in series with
-/// the taxel foam's ≈ 8.8 N/mm: 100 N over 11.4 mm, paper Table I).
-#[derive(Clone, Debug)]
-pub struct Person {
-    /// The taxel that meets the person (0-based).
-    pub taxel: usize,
-    /// World y of the body surface at rest; the base approaches from −y.
-    pub surface_y: f64,
-    /// Displacement of the body from rest, +y away from the base.
-    pub offset: f64,
-    /// Its velocity.
-    pub velocity: f64,
-    /// Effective mass, kg (ISO/TS 15066 chest: 40 kg).
-    pub mass: f64,
-    /// Series contact stiffness, N/m.
-    pub contact_stiffness: f64,
-    /// Contact damping, N·s/m.
-    pub contact_damping: f64,
-    /// Standing spring, N/m.
-    pub stance_stiffness: f64,
-    /// Standing damping, N·s/m.
-    pub stance_damping: f64,
-    /// Contact force last step, N.
-    pub force: f64,
-}
-
-impl Person {
-    /// The chest of ISO/TS 15066 against the foam cover.
-    pub fn chest(taxel: usize, surface_y: f64) -> Self {
-        let chest = 25_000.0;
-        let foam = 100.0 / 0.0114;
-        Person {
-            taxel,
-            surface_y,
-            offset: 0.0,
-            velocity: 0.0,
-            mass: 40.0,
-            contact_stiffness: 1.0 / (1.0 / chest + 1.0 / foam),
-            contact_damping: 150.0,
-            stance_stiffness: 500.0,
-            stance_damping: 300.0,
-            force: 0.0,
+        if !link_up {
+            return false;
         }
+        let latest = &mut self.latest;
+        let mut fresh = false;
+        self.decoder.feed(
+            &bytes,
+            Instant::now(),
+            |s| {
+                *latest = Some(s);
+                fresh = true;
+            },
+            |_| {},
+        );
+        fresh
+    }
+
+    /// The newest sample the host has.
+    pub fn latest(&self) -> Option<&TactileSample> {
+        self.latest.as_ref()
     }
 }
 
@@ -227,8 +206,10 @@ pub struct Record {
     pub taxel_forces: [f64; TAXELS],
     /// Base velocity command, base frame.
     pub base_velocity: [f64; 3],
-    /// Contact force with the person.
+    /// Contact force with the person (set by the caller: `World::contact_force`).
     pub person_force: f64,
+    /// The tactile data was stale this period: the base ramped down.
+    pub stale: bool,
 }
 
 /// The simulated world.
@@ -243,13 +224,22 @@ pub struct World {
     pub ee_wrench: Vector6<f64>,
     /// Scripted pushes on T1..T11, N.
     pub taxel_push: [f64; TAXELS],
-    /// Someone in the way.
-    pub person: Option<Person>,
+    /// The true contact force with a person this period, N: recorded only
+    /// (the force reaches the cover through `taxel_push`).
+    pub contact_force: f64,
+    /// The link from the board: while false no sample reaches the host and
+    /// the latest one ages.
+    pub link_up: bool,
+    /// A sample older than this (s) is stale: the base ramps down at its
+    /// deceleration and the arm keeps holding its target. 20 ms, the
+    /// bridge's default `controller.staleness_ms`.
+    pub staleness_s: f64,
     /// Simulated time, s.
     pub t: f64,
     tactile: TactileChain,
-    layout: Layout,
     last: Command,
+    last_fresh_t: f64,
+    shaper: BaseShaper,
 }
 
 impl World {
@@ -257,6 +247,13 @@ impl World {
     /// from the initial state (targets are the initial TCP pose).
     pub fn new(follow_me: bool, gains: Gains, seed: u64) -> Self {
         let model = WholeBody::new(Mount::default(), Vector3::from(gains.base.mass));
+        // The SUMMIT-XL STEEL's limits (`BaseLimits::default`), the
+        // controller's speed and acceleration limits where it has them.
+        let limits = BaseLimits {
+            max_velocity: gains.base.max_velocity,
+            max_acceleration: gains.base.max_acceleration,
+            ..BaseLimits::default()
+        };
         let state = BodyState::ready();
         let posture = state.arm;
         let controller = if follow_me {
@@ -271,10 +268,13 @@ impl World {
             controller,
             ee_wrench: Vector6::zeros(),
             taxel_push: [0.0; TAXELS],
-            person: None,
+            contact_force: 0.0,
+            link_up: true,
+            staleness_s: 0.020,
             t: 0.0,
             tactile: TactileChain::new(seed),
-            layout: Layout::default(),
+            last_fresh_t: 0.0,
+            shaper: BaseShaper::new(limits),
             last: Command {
                 base_velocity: Vector3::zeros(),
                 arm_torque: ArmVector::zeros(),
@@ -294,26 +294,12 @@ impl World {
 
     /// One control period.
     pub fn step(&mut self) -> Record {
-        // Contact with the person, pushing on its taxel.
-        let mut forces = self.taxel_push;
-        if let Some(p) = self.person.as_mut() {
-            let t = &self.layout.taxel[p.taxel];
-            let (s, c) = self.state.base.z.sin_cos();
-            let y = self.state.base.y + s * t.x_m + c * t.y_m;
-            let vy = self.state.base_velocity.y + self.state.base_velocity.z * (c * t.x_m - s * t.y_m);
-            let penetration = y - (p.surface_y + p.offset);
-            let f = if penetration > 0.0 {
-                (p.contact_stiffness * penetration + p.contact_damping * (vy - p.velocity)).max(0.0)
-            } else {
-                0.0
-            };
-            let acc = (f - p.stance_stiffness * p.offset - p.stance_damping * p.velocity) / p.mass;
-            p.velocity += acc * DT;
-            p.offset += p.velocity * DT;
-            p.force = f;
-            forces[p.taxel] += f;
+        if self.tactile.step_link(&self.taxel_push, self.link_up) {
+            self.last_fresh_t = self.t;
         }
-        let sample = self.tactile.step(&forces).cloned();
+        // The sample's age when this period runs, as the feed judges it.
+        let stale = self.t - self.last_fresh_t > self.staleness_s;
+        let sample = if stale { None } else { self.tactile.latest().cloned() };
         let (taxel_wrench, taxel_forces) = match &sample {
             Some(s) if !s.invalid => (Vector3::new(s.wrench.fx, s.wrench.fy, s.wrench.mz), s.forces_n),
             _ => (Vector3::zeros(), [0.0; TAXELS]),
@@ -326,9 +312,17 @@ impl World {
         let (f_arm, m_arm) = (arm_rot_t * f_world, arm_rot_t * m_world);
         let wrench_arm = Vector6::new(f_arm.x, f_arm.y, f_arm.z, m_arm.x, m_arm.y, m_arm.z);
         let tau_ext = terms.arm_jacobian.transpose() * wrench_arm;
-        let command = match &mut self.controller {
-            WorldController::Impedance(c) => c.step(&self.state, &terms, &taxel_wrench, DT),
+        let mut command = match &mut self.controller {
+            WorldController::Impedance(c) => {
+                if stale {
+                    c.halt();
+                }
+                c.step(&self.state, &terms, &taxel_wrench, DT)
+            }
             WorldController::FollowMe(c) => {
+                if stale {
+                    c.halt();
+                }
                 let m = self.model.mount;
                 c.step(
                     &self.state,
@@ -340,6 +334,17 @@ impl World {
                 )
             }
         };
+
+        // Stale data: the base ramps to zero at its deceleration (the
+        // robot loop's `BaseShaper`), never a step; the arm's command is
+        // the controller's, holding its target. Fresh: the controller's
+        // twist as it is (already within the speed and acceleration
+        // limits), and the ramp starts from it.
+        if stale {
+            command.base_velocity = Vector3::from(self.shaper.next(&[0.0; 3], DT));
+        } else {
+            self.shaper.reset(command.base_velocity.into());
+        }
 
         integrate_robot(&self.model, &mut self.state, &command, &wrench_arm, DT);
         self.t += DT;
@@ -356,8 +361,19 @@ impl World {
             base_wrench: taxel_wrench.into(),
             taxel_forces,
             base_velocity: command.base_velocity.into(),
-            person_force: self.person.as_ref().map(|p| p.force).unwrap_or(0.0),
+            person_force: self.contact_force,
+            stale,
         }
+    }
+
+    /// The command of the last period.
+    pub fn last_command(&self) -> &Command {
+        &self.last
+    }
+
+    /// The base limits the stop ramp runs at.
+    pub fn base_limits(&self) -> &BaseLimits {
+        self.shaper.limits()
     }
 
     /// Moves the impedance target by `velocity` (world) for one period.

@@ -1,0 +1,767 @@
+//! The paper's unexpected collision (Section IV-C, Fig. 7) as the paper ran
+//! it, and a sweep around it: `mocas sim collision | collision-sweep`.
+//!
+//! The end-effector target moves along world +y at a constant speed and
+//! keeps moving through the contact. A person stands by the base's left
+//! side: a planar body whose chest is an ellipse, with the chest's
+//! effective mass and contact stiffness of ISO/TS 15066, standing on a
+//! spring and a damper to the ground so that a push makes them step back
+//! and they return. The contact is computed between the ellipse and the
+//! base's outline (the chassis rectangle of `geometry`) as the base
+//! translates and turns; its force goes onto the taxels of the side it
+//! meets, shared by how much of each taxel the contact overlaps, and from
+//! there through the real tactile chain (virtual MPR121, firmware logic,
+//! wire protocol, host decoder) to the controller. "Cover off" is the same
+//! run with the tactile input zeroed: the base does not know it touches
+//! anyone.
+
+use super::experiments::Run;
+use super::world::{Record, World, DT};
+use crate::control::whole_body::Gains;
+use crate::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
+use crate::tactile::TAXELS;
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::collections::VecDeque;
+
+/// ISO/TS 15066:2016, Annex A, body region "chest": effective spring
+/// constant 25 N/mm (the body-region table, A.2).
+pub const ISO_CHEST_STIFFNESS_N_PER_M: f64 = 25_000.0;
+/// ISO/TS 15066:2016, Annex A, body region "chest": effective mass 40 kg
+/// (the body model's effective masses, A.3).
+pub const ISO_CHEST_MASS_KG: f64 = 40.0;
+/// The taxel foam: 100 N over 11.4 mm (the paper's Table I, PU foam LD30).
+pub const FOAM_STIFFNESS_N_PER_M: f64 = 100.0 / 0.0114;
+
+/// Points on the ellipse's outline the contact is computed from.
+const OUTLINE_POINTS: usize = 180;
+/// Contact force above which the person counts as touched, N.
+pub const TOUCH_N: f64 = 1.0;
+
+/// A standing person, seen from above: the chest as an ellipse whose
+/// centre can move in the plane (it does not turn), held by a spring and a
+/// damper to where the person stands.
+#[derive(Clone, Debug, Serialize)]
+pub struct Person {
+    /// Where the person stands (centre of the chest at rest), world, m.
+    pub rest: [f64; 2],
+    /// Centre of the chest now, world, m.
+    pub position: [f64; 2],
+    /// Its velocity, m/s.
+    pub velocity: [f64; 2],
+    /// Half the chest's width and half its depth, m (along the ellipse's
+    /// own x and y).
+    pub semi_axes: [f64; 2],
+    /// Direction of the ellipse's x axis (the chest's width), world, rad.
+    pub heading: f64,
+    /// Effective mass, kg.
+    pub mass: f64,
+    /// Contact stiffness: the chest in series with the foam, N/m.
+    pub contact_stiffness: f64,
+    /// Contact damping, N·s/m.
+    pub contact_damping: f64,
+    /// The spring to the ground, N/m.
+    pub stance_stiffness: f64,
+    /// The damper to the ground, N·s/m.
+    pub stance_damping: f64,
+}
+
+impl Person {
+    /// The ISO/TS 15066 chest standing at `rest`, its width along world x
+    /// (facing a base that comes along y). Ours: a chest 0.32 m wide and
+    /// 0.22 m deep; a spring of 30 N/m and a damper of 60 N·s/m to the
+    /// ground (a person gives way to a slow push and steps back: 10 N
+    /// moves them 0.33 m); contact damping 150 N·s/m (a damping ratio of
+    /// about 0.3 with the chest's mass on the series stiffness).
+    pub fn chest(rest: [f64; 2]) -> Self {
+        Person {
+            rest,
+            position: rest,
+            velocity: [0.0; 2],
+            semi_axes: [0.16, 0.11],
+            heading: 0.0,
+            mass: ISO_CHEST_MASS_KG,
+            contact_stiffness: series(ISO_CHEST_STIFFNESS_N_PER_M, FOAM_STIFFNESS_N_PER_M),
+            contact_damping: 150.0,
+            stance_stiffness: 30.0,
+            stance_damping: 60.0,
+        }
+    }
+
+    /// With the chest's stiffness scaled by `k` (the foam stays), and
+    /// effective mass `mass`.
+    pub fn scaled(mut self, k: f64, mass: f64) -> Self {
+        self.contact_stiffness = series(ISO_CHEST_STIFFNESS_N_PER_M * k, FOAM_STIFFNESS_N_PER_M);
+        self.mass = mass;
+        self
+    }
+
+    /// One step of `dt` under the external force `force` (world, N):
+    /// `m ẍ = F − k_s (x − x_rest) − c_s ẋ`, semi-implicit Euler.
+    pub fn step(&mut self, force: [f64; 2], dt: f64) {
+        for i in 0..2 {
+            let spring = self.stance_stiffness * (self.position[i] - self.rest[i]);
+            let acc = (force[i] - spring - self.stance_damping * self.velocity[i]) / self.mass;
+            self.velocity[i] += acc * dt;
+            self.position[i] += self.velocity[i] * dt;
+        }
+    }
+
+    /// How far the person stands from where they stood, m.
+    pub fn displacement(&self) -> f64 {
+        (self.position[0] - self.rest[0]).hypot(self.position[1] - self.rest[1])
+    }
+}
+
+fn series(a: f64, b: f64) -> f64 {
+    1.0 / (1.0 / a + 1.0 / b)
+}
+
+/// A side of the base's outline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    /// +x.
+    Front,
+    /// −x (no taxels).
+    Rear,
+    /// +y (T1–T4).
+    Left,
+    /// −y (T8–T11).
+    Right,
+}
+
+impl Side {
+    /// Outward normal, base frame.
+    pub fn normal(self) -> [f64; 2] {
+        match self {
+            Side::Front => [1.0, 0.0],
+            Side::Rear => [-1.0, 0.0],
+            Side::Left => [0.0, 1.0],
+            Side::Right => [0.0, -1.0],
+        }
+    }
+}
+
+/// Where the person's outline overlaps the base's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Overlap {
+    /// The deepest outline point's distance inside the base, m.
+    pub depth: f64,
+    /// The side it is nearest to.
+    pub side: Side,
+    /// The stretch of that side the overlap covers (base-frame x for the
+    /// left and right sides, y for the front and rear), m.
+    pub span: [f64; 2],
+}
+
+/// The overlap of a person's chest with the base at `base` (x, y, yaw):
+/// the chest's outline sampled at 180 points; of those inside the base's
+/// rectangle, the deepest (by its distance to the nearest side) gives the
+/// depth and the side; the ones nearest that side give the span. `None`
+/// when they do not overlap. A contact model of ours: a soft contact whose
+/// depth is a penetration, not a volume.
+pub fn overlap(base: &Vector3<f64>, person: &Person) -> Option<Overlap> {
+    let (s, c) = base.z.sin_cos();
+    let (ph_s, ph_c) = (person.heading - base.z).sin_cos();
+    let dx = person.position[0] - base.x;
+    let dy = person.position[1] - base.y;
+    // The chest's centre in the base frame.
+    let (cx, cy) = (c * dx + s * dy, -s * dx + c * dy);
+    let mut best: Option<(f64, Side)> = None;
+    let mut points: Vec<(f64, Side, f64, f64)> = Vec::new();
+    for k in 0..OUTLINE_POINTS {
+        let a = std::f64::consts::TAU * k as f64 / OUTLINE_POINTS as f64;
+        let (u, v) = (person.semi_axes[0] * a.cos(), person.semi_axes[1] * a.sin());
+        let x = cx + ph_c * u - ph_s * v;
+        let y = cy + ph_s * u + ph_c * v;
+        if x.abs() >= HALF_LENGTH_M || y.abs() >= HALF_WIDTH_M {
+            continue;
+        }
+        let sides = [
+            (HALF_LENGTH_M - x, Side::Front),
+            (HALF_LENGTH_M + x, Side::Rear),
+            (HALF_WIDTH_M - y, Side::Left),
+            (HALF_WIDTH_M + y, Side::Right),
+        ];
+        let (d, side) = sides
+            .into_iter()
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap_or((0.0, Side::Rear));
+        points.push((d, side, x, y));
+        if best.is_none_or(|(bd, _)| d > bd) {
+            best = Some((d, side));
+        }
+    }
+    let (depth, side) = best?;
+    let along = |x: f64, y: f64| match side {
+        Side::Left | Side::Right => x,
+        Side::Front | Side::Rear => y,
+    };
+    let mut span = [f64::INFINITY, f64::NEG_INFINITY];
+    for &(_, _, x, y) in points.iter().filter(|p| p.1 == side) {
+        let a = along(x, y);
+        span = [span[0].min(a), span[1].max(a)];
+    }
+    Some(Overlap { depth, side, span })
+}
+
+/// Each taxel's share of a contact on `side` over `span`: the taxels of
+/// that side, each covering the stretch from halfway to its neighbour on
+/// one side to halfway to its neighbour on the other (the side's ends at
+/// the corners), in the layout's positions; shares by overlap length,
+/// summing to one (all zero on the rear, which has no taxels).
+pub fn taxel_shares(layout: &Layout, side: Side, span: [f64; 2]) -> [f64; TAXELS] {
+    let mut shares = [0.0; TAXELS];
+    let (normal_angle, half) = match side {
+        Side::Front => (180.0, HALF_WIDTH_M),
+        Side::Left => (-90.0, HALF_LENGTH_M),
+        Side::Right => (90.0, HALF_LENGTH_M),
+        Side::Rear => return shares,
+    };
+    let mut on_side: Vec<(usize, f64)> = layout
+        .taxel
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| (t.angle_deg - normal_angle).abs() < 1.0)
+        .map(|(i, t)| (i, if side == Side::Front { t.y_m } else { t.x_m }))
+        .collect();
+    if on_side.is_empty() {
+        return shares;
+    }
+    on_side.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let n = on_side.len();
+    let bounds: Vec<[f64; 2]> = (0..n)
+        .map(|k| {
+            let lo = if k == 0 {
+                -half
+            } else {
+                0.5 * (on_side[k - 1].1 + on_side[k].1)
+            };
+            let hi = if k + 1 == n {
+                half
+            } else {
+                0.5 * (on_side[k].1 + on_side[k + 1].1)
+            };
+            [lo, hi]
+        })
+        .collect();
+    let width = span[1] - span[0];
+    if width > 1e-6 {
+        for (k, b) in bounds.iter().enumerate() {
+            let o = (span[1].min(b[1]) - span[0].max(b[0])).max(0.0);
+            shares[on_side[k].0] = o / width;
+        }
+    } else {
+        let mid = 0.5 * (span[0] + span[1]);
+        let k = bounds.iter().position(|b| mid < b[1]).unwrap_or(n - 1);
+        shares[on_side[k].0] = 1.0;
+    }
+    shares
+}
+
+/// One collision run's settings.
+#[derive(Clone, Debug, Serialize)]
+pub struct CollisionCase {
+    /// The end-effector target's speed along world +y, m/s.
+    pub speed_m_s: f64,
+    /// How far the target travels, m.
+    pub travel_m: f64,
+    /// The chest's contact stiffness relative to ISO/TS 15066's.
+    pub stiffness_scale: f64,
+    /// The person's effective mass, kg.
+    pub person_mass_kg: f64,
+    /// Sensing delay added before the chip (the force reaches the taxels
+    /// this much later), ms.
+    pub delay_ms: u32,
+    /// The taxel the person stands by (1–4, the left side).
+    pub taxel: usize,
+    /// The cover reaches the controller (false: tactile input zeroed).
+    pub cover: bool,
+    /// Gap between the base's side and the chest at the start, m.
+    pub gap_m: f64,
+    /// Stop the run 2.5 s after the contact ended (the sweep).
+    pub stop_early: bool,
+}
+
+impl Default for CollisionCase {
+    /// The paper's run: 0.2 m/s, about 2 m in 10 s (Section IV-C); the
+    /// person by T1, the only taxel Fig. 7 shows loaded.
+    fn default() -> Self {
+        CollisionCase {
+            speed_m_s: 0.2,
+            travel_m: 2.0,
+            stiffness_scale: 1.0,
+            person_mass_kg: ISO_CHEST_MASS_KG,
+            delay_ms: 0,
+            taxel: 1,
+            cover: true,
+            gap_m: 0.30,
+            stop_early: false,
+        }
+    }
+}
+
+impl CollisionCase {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), String> {
+        let ok = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
+        if !ok(self.speed_m_s, 0.01, 1.0) {
+            return Err(format!("speed {} m/s: must be 0.01 to 1.0", self.speed_m_s));
+        }
+        if !ok(self.travel_m, 0.1, 10.0) {
+            return Err(format!("travel {} m: must be 0.1 to 10", self.travel_m));
+        }
+        if !ok(self.stiffness_scale, 0.1, 10.0) {
+            return Err(format!("stiffness scale {}: must be 0.1 to 10", self.stiffness_scale));
+        }
+        if !ok(self.person_mass_kg, 1.0, 200.0) {
+            return Err(format!("person mass {} kg: must be 1 to 200", self.person_mass_kg));
+        }
+        if self.delay_ms > 200 {
+            return Err(format!("delay {} ms: must be at most 200", self.delay_ms));
+        }
+        if !(1..=4).contains(&self.taxel) {
+            return Err(format!("taxel T{}: must be T1 to T4 (the left side)", self.taxel));
+        }
+        if !ok(self.gap_m, 0.0, 1.0) {
+            return Err(format!("gap {} m: must be 0 to 1", self.gap_m));
+        }
+        Ok(())
+    }
+
+    /// A short name.
+    pub fn name(&self) -> String {
+        format!(
+            "T{} {:.1} m/s k×{} {:.0} kg +{} ms cover {}",
+            self.taxel,
+            self.speed_m_s,
+            self.stiffness_scale,
+            self.person_mass_kg,
+            self.delay_ms,
+            if self.cover { "on" } else { "off" }
+        )
+    }
+}
+
+/// What one run measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct CollisionOutcome {
+    /// The settings.
+    pub case: CollisionCase,
+    /// Largest contact force (the model's), N.
+    pub peak_force_n: f64,
+    /// Largest force the cover measured (sum over taxels), N.
+    pub peak_measured_n: f64,
+    /// ∫F dt over the run, N·s.
+    pub impulse_n_s: f64,
+    /// From the first touch to the end of the last, s (0: no touch).
+    pub contact_duration_s: f64,
+    /// Separate touches (force rising through 1 N).
+    pub contacts: usize,
+    /// The first touch, s.
+    pub contact_start_s: Option<f64>,
+    /// The end of the last touch, s (`None` if still touching at the end).
+    pub contact_end_s: Option<f64>,
+    /// Largest |yaw − yaw at the start|, rad.
+    pub max_base_yaw_rad: f64,
+    /// Largest minus smallest yaw over the run, rad.
+    pub yaw_range_rad: f64,
+    /// Largest TCP tracking error while touching, m.
+    pub tracking_error_during_m: f64,
+    /// Largest TCP tracking error from 2 s to 2.5 s after the contact
+    /// ended (or over the last 0.5 s if it never ended), m.
+    pub tracking_error_after_m: f64,
+    /// Largest displacement of the person from where they stood, m.
+    pub person_displacement_m: f64,
+    /// Runaway: see [`is_runaway`].
+    pub runaway: bool,
+    /// Simulated time, s.
+    pub simulated_s: f64,
+}
+
+/// A run that has run away: the base turned by more than 1.5 rad (the
+/// paper's base turns about 1 rad in Fig. 7; an unbounded spin is the
+/// failure), or the contact had not ended when the run did, or the end
+/// effector was more than 5 cm off its target 2 s after the contact ended,
+/// or a figure is not finite.
+pub fn is_runaway(o: &CollisionOutcome) -> bool {
+    let finite = [o.peak_force_n, o.max_base_yaw_rad, o.tracking_error_after_m]
+        .iter()
+        .all(|v| v.is_finite());
+    !finite
+        || o.max_base_yaw_rad > RUNAWAY_YAW_RAD
+        || o.contact_end_s.is_none()
+        || o.tracking_error_after_m > RUNAWAY_TRACKING_M
+}
+
+/// A base turning further than this has run away, rad.
+pub const RUNAWAY_YAW_RAD: f64 = 1.5;
+/// An end effector further than this off its target 2 s after the contact
+/// has run away, m.
+pub const RUNAWAY_TRACKING_M: f64 = 0.05;
+
+/// Runs one case; the records every 10 ms.
+pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, CollisionOutcome), String> {
+    case.validate()?;
+    let layout = Layout::default();
+    let mut world = World::new(false, gains.clone(), 9);
+    let t_pos = &layout.taxel[case.taxel - 1];
+    let mut person =
+        Person::chest([t_pos.x_m, HALF_WIDTH_M + case.gap_m + 0.11]).scaled(case.stiffness_scale, case.person_mass_kg);
+    person.semi_axes = [0.16, 0.11];
+    let start = 1.0;
+    let moving_until = start + case.travel_m / case.speed_m_s;
+    let hard_end = moving_until + 3.0;
+    let mut delay: VecDeque<[f64; TAXELS]> = VecDeque::new();
+    let mut records: Vec<Record> = Vec::new();
+    let mut prev_depth = 0.0;
+    let (mut peak, mut peak_measured, mut impulse) = (0.0f64, 0.0f64, 0.0);
+    let mut contacts = 0;
+    let mut touching = false;
+    let (mut first, mut last_end): (Option<f64>, Option<f64>) = (None, None);
+    let yaw0 = world.state.base.z;
+    let (mut yaw_min, mut yaw_max) = (yaw0, yaw0);
+    let mut during: f64 = 0.0;
+    let mut after: f64 = 0.0;
+    let mut tail: VecDeque<(f64, f64)> = VecDeque::new();
+    let mut displacement: f64 = 0.0;
+    while world.t < hard_end - 1e-9 {
+        if world.t >= start && world.t < moving_until {
+            world.move_target(&Vector3::new(0.0, case.speed_m_s, 0.0));
+        } else {
+            world.hold_target();
+        }
+        // The contact at the present pose.
+        let mut taxels = [0.0; TAXELS];
+        let mut force = 0.0;
+        if let Some(o) = overlap(&world.state.base, &person) {
+            let rate = (o.depth - prev_depth) / DT;
+            force = (person.contact_stiffness * o.depth + person.contact_damping * rate).max(0.0);
+            prev_depth = o.depth;
+            let shares = taxel_shares(&layout, o.side, o.span);
+            for (t, s) in taxels.iter_mut().zip(shares) {
+                *t = force * s;
+            }
+            // On the person: along the side's outward normal, in the world.
+            let n = o.side.normal();
+            let (s, c) = world.state.base.z.sin_cos();
+            person.step([force * (c * n[0] - s * n[1]), force * (s * n[0] + c * n[1])], DT);
+        } else {
+            prev_depth = 0.0;
+            person.step([0.0, 0.0], DT);
+        }
+        displacement = displacement.max(person.displacement());
+        delay.push_back(taxels);
+        let felt = if delay.len() > case.delay_ms as usize {
+            delay.pop_front().unwrap_or([0.0; TAXELS])
+        } else {
+            [0.0; TAXELS]
+        };
+        world.taxel_push = if case.cover { felt } else { [0.0; TAXELS] };
+        world.contact_force = force;
+        let r = world.step();
+
+        let error = (Vector3::from(r.ee) - Vector3::from(r.ee_target)).norm();
+        peak = peak.max(force);
+        peak_measured = peak_measured.max(r.taxel_forces.iter().sum::<f64>());
+        impulse += force * DT;
+        yaw_min = yaw_min.min(r.base[2]);
+        yaw_max = yaw_max.max(r.base[2]);
+        let now = force > TOUCH_N;
+        if now && !touching {
+            contacts += 1;
+            first.get_or_insert(r.t);
+        }
+        if !now && touching {
+            last_end = Some(r.t);
+        }
+        touching = now;
+        if touching {
+            during = during.max(error);
+        }
+        if let (Some(end), false) = (last_end, touching) {
+            let since = r.t - end;
+            if (2.0..=2.5).contains(&since) {
+                after = after.max(error);
+            }
+        }
+        tail.push_back((r.t, error));
+        while tail.front().is_some_and(|(t, _)| r.t - t > 0.5) {
+            tail.pop_front();
+        }
+        if records.last().is_none_or(|x| r.t - x.t >= 0.00999) {
+            records.push(r);
+        }
+        if !finite(&world) {
+            break;
+        }
+        let settled = !touching && last_end.is_some_and(|end| world.t - end > 2.5);
+        if settled && (case.stop_early || world.t >= moving_until + 2.0) {
+            break;
+        }
+    }
+    let ended = !touching && last_end.is_some();
+    let contact_end_s = if ended { last_end } else { None };
+    if !ended {
+        after = tail.iter().map(|(_, e)| *e).fold(0.0, f64::max);
+    }
+    let max_yaw = (yaw_max - yaw0).abs().max((yaw_min - yaw0).abs());
+    let mut outcome = CollisionOutcome {
+        case: case.clone(),
+        peak_force_n: peak,
+        peak_measured_n: peak_measured,
+        impulse_n_s: impulse,
+        contact_duration_s: match (first, contact_end_s) {
+            (Some(a), Some(b)) => b - a,
+            (Some(a), None) => world.t - a,
+            _ => 0.0,
+        },
+        contacts,
+        contact_start_s: first,
+        contact_end_s,
+        max_base_yaw_rad: max_yaw,
+        yaw_range_rad: yaw_max - yaw_min,
+        tracking_error_during_m: during,
+        tracking_error_after_m: after,
+        person_displacement_m: displacement,
+        runaway: false,
+        simulated_s: world.t,
+    };
+    if first.is_none() {
+        // Never touched: nothing ran away, and nothing was tested.
+        outcome.tracking_error_after_m = tail.iter().map(|(_, e)| *e).fold(0.0, f64::max);
+    }
+    outcome.runaway = first.is_some() && is_runaway(&outcome);
+    Ok((records, outcome))
+}
+
+fn finite(world: &World) -> bool {
+    world.state.base.iter().all(|v| v.is_finite()) && world.state.arm.iter().all(|v| v.is_finite())
+}
+
+fn round(v: f64, places: i32) -> f64 {
+    let k = 10f64.powi(places);
+    (v * k).round() / k
+}
+
+/// The paper's run (`mocas sim collision`): cover on, plotted and
+/// reported, with the cover-off twin's figures alongside.
+pub fn paper_run(gains: &Gains) -> Result<Run, String> {
+    let case = CollisionCase::default();
+    let (records, on) = run_case(gains, &case)?;
+    let (_, off) = run_case(gains, &CollisionCase { cover: false, ..case })?;
+    let mut extra = serde_json::Map::new();
+    let mut put = |k: &str, v: serde_json::Value| {
+        extra.insert(k.into(), v);
+    };
+    put("peak_force_n", round(on.peak_force_n, 2).into());
+    put("peak_measured_t1_n", round(on.peak_measured_n, 2).into());
+    put("cover_off_peak_force_n", round(off.peak_force_n, 2).into());
+    put("max_base_yaw_rad", round(on.max_base_yaw_rad, 3).into());
+    put("tracking_error_after_m", round(on.tracking_error_after_m, 4).into());
+    put("tracking_error_during_m", round(on.tracking_error_during_m, 4).into());
+    put("contact_duration_s", round(on.contact_duration_s, 3).into());
+    put("contacts", on.contacts.into());
+    put("contact_ended", on.contact_end_s.is_some().into());
+    put("impulse_n_s", round(on.impulse_n_s, 2).into());
+    put("cover_off_impulse_n_s", round(off.impulse_n_s, 2).into());
+    put("cover_off_contact_duration_s", round(off.contact_duration_s, 3).into());
+    put("cover_off_max_base_yaw_rad", round(off.max_base_yaw_rad, 3).into());
+    put("person_displacement_m", round(on.person_displacement_m, 3).into());
+    put("target_speed_m_s", case.speed_m_s.into());
+    put("target_travel_m", case.travel_m.into());
+    put("runaway", on.runaway.into());
+    let max_tracking = records
+        .iter()
+        .map(|r| (Vector3::from(r.ee) - Vector3::from(r.ee_target)).norm())
+        .fold(0.0, f64::max);
+    put("max_tracking_error_m", round(max_tracking, 4).into());
+    let end = records.last().map_or(0.0, |r| r.t);
+    let cases = vec![super::experiments::case_figures(
+        "collision at T1",
+        &records,
+        0.0,
+        end,
+        on.contact_start_s.unwrap_or(0.0),
+    )];
+    Ok(Run { records, cases, extra })
+}
+
+/// The sweep's cases, each with the cover on and off: for each of T1–T4,
+/// the paper's run, then one setting at a time over speed (0.1, 0.3, 0.4,
+/// 0.5 m/s), chest stiffness (×0.5, ×1.5, ×2), person mass (20, 60, 75 kg)
+/// and added delay (10, 20 ms), and two corners (0.5 m/s with ×2, 75 kg
+/// and 20 ms; 0.1 m/s with ×0.5, 20 kg and 20 ms). `reduced`: T1 and T3
+/// only, and only the paper's run and the 0.5 m/s corner.
+pub fn sweep_cases(reduced: bool) -> Vec<CollisionCase> {
+    let base = CollisionCase {
+        stop_early: true,
+        ..CollisionCase::default()
+    };
+    let taxels: &[usize] = if reduced { &[1, 3] } else { &[1, 2, 3, 4] };
+    let mut out = Vec::new();
+    for &taxel in taxels {
+        let nominal = CollisionCase { taxel, ..base.clone() };
+        let mut variants = vec![nominal.clone()];
+        let corner_fast = CollisionCase {
+            speed_m_s: 0.5,
+            stiffness_scale: 2.0,
+            person_mass_kg: 75.0,
+            delay_ms: 20,
+            ..nominal.clone()
+        };
+        if !reduced {
+            for s in [0.1, 0.3, 0.4, 0.5] {
+                variants.push(CollisionCase {
+                    speed_m_s: s,
+                    ..nominal.clone()
+                });
+            }
+            for k in [0.5, 1.5, 2.0] {
+                variants.push(CollisionCase {
+                    stiffness_scale: k,
+                    ..nominal.clone()
+                });
+            }
+            for m in [20.0, 60.0, 75.0] {
+                variants.push(CollisionCase {
+                    person_mass_kg: m,
+                    ..nominal.clone()
+                });
+            }
+            for d in [10, 20] {
+                variants.push(CollisionCase {
+                    delay_ms: d,
+                    ..nominal.clone()
+                });
+            }
+            variants.push(CollisionCase {
+                speed_m_s: 0.1,
+                stiffness_scale: 0.5,
+                person_mass_kg: 20.0,
+                delay_ms: 20,
+                ..nominal.clone()
+            });
+        }
+        variants.push(corner_fast);
+        for v in variants {
+            out.push(CollisionCase {
+                cover: true,
+                ..v.clone()
+            });
+            out.push(CollisionCase { cover: false, ..v });
+        }
+    }
+    out
+}
+
+/// One case of the sweep: the cover-on run and its cover-off twin.
+#[derive(Clone, Debug, Serialize)]
+pub struct SweepPair {
+    /// Cover on.
+    pub on: CollisionOutcome,
+    /// Cover off (tactile input zeroed).
+    pub off: CollisionOutcome,
+    /// The cover made it worse: see [`is_worse`].
+    pub cover_on_worse: bool,
+}
+
+/// With the cover on, a case is worse than with it off when its peak
+/// contact force is higher, or its contact impulse (∫F dt) is larger: the
+/// person was pushed harder or for longer.
+pub fn is_worse(on: &CollisionOutcome, off: &CollisionOutcome) -> bool {
+    on.peak_force_n > off.peak_force_n || on.impulse_n_s > off.impulse_n_s
+}
+
+/// The sweep's result.
+#[derive(Clone, Debug, Serialize)]
+pub struct SweepReport {
+    /// Per case.
+    pub pairs: Vec<SweepPair>,
+    /// Cases (cover-on/cover-off pairs).
+    pub cases: usize,
+    /// Cases where the cover made it worse.
+    pub cover_on_worse_cases: usize,
+    /// Cover-on runs that ran away.
+    pub runaway_cases: usize,
+    /// Cover-off runs that ran away (for comparison).
+    pub cover_off_runaway_cases: usize,
+    /// Largest peak force with the cover on, N.
+    pub max_peak_force_n: f64,
+    /// Largest peak force with the cover off, N.
+    pub cover_off_max_peak_force_n: f64,
+    /// Largest yaw with the cover on, rad.
+    pub max_base_yaw_rad: f64,
+    /// Largest tracking error 2 s after contact, cover on, m.
+    pub max_tracking_error_after_m: f64,
+}
+
+/// Runs `cases` (pairs: on, then off) on `threads` threads.
+pub fn sweep(gains: &Gains, cases: &[CollisionCase], threads: usize) -> Result<SweepReport, String> {
+    for c in cases {
+        c.validate()?;
+    }
+    let threads = threads.clamp(1, 64);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: std::sync::Mutex<Vec<(usize, Result<CollisionOutcome, String>)>> = Default::default();
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(case) = cases.get(i) else { break };
+                let r = run_case(gains, case).map(|(_, o)| o);
+                if let Ok(mut v) = results.lock() {
+                    v.push((i, r));
+                }
+            });
+        }
+    });
+    let mut results = results
+        .into_inner()
+        .map_err(|_| "a sweep thread panicked".to_string())?;
+    results.sort_by_key(|(i, _)| *i);
+    let mut on_runs = Vec::new();
+    let mut off_runs = Vec::new();
+    for (_, r) in results {
+        let o = r?;
+        if o.case.cover {
+            on_runs.push(o);
+        } else {
+            off_runs.push(o);
+        }
+    }
+    let mut pairs = Vec::new();
+    for on in on_runs {
+        let twin = off_runs.iter().position(|off| {
+            let (a, b) = (&on.case, &off.case);
+            a.taxel == b.taxel
+                && a.speed_m_s == b.speed_m_s
+                && a.stiffness_scale == b.stiffness_scale
+                && a.person_mass_kg == b.person_mass_kg
+                && a.delay_ms == b.delay_ms
+        });
+        let Some(k) = twin else {
+            return Err(format!("{}: no cover-off twin", on.case.name()));
+        };
+        let off = off_runs.remove(k);
+        let worse = is_worse(&on, &off);
+        pairs.push(SweepPair {
+            on,
+            off,
+            cover_on_worse: worse,
+        });
+    }
+    let fold = |f: &dyn Fn(&SweepPair) -> f64| pairs.iter().map(f).fold(0.0, f64::max);
+    Ok(SweepReport {
+        cases: pairs.len(),
+        cover_on_worse_cases: pairs.iter().filter(|p| p.cover_on_worse).count(),
+        runaway_cases: pairs.iter().filter(|p| p.on.runaway).count(),
+        cover_off_runaway_cases: pairs.iter().filter(|p| p.off.runaway).count(),
+        max_peak_force_n: fold(&|p| p.on.peak_force_n),
+        cover_off_max_peak_force_n: fold(&|p| p.off.peak_force_n),
+        max_base_yaw_rad: fold(&|p| p.on.max_base_yaw_rad),
+        max_tracking_error_after_m: fold(&|p| p.on.tracking_error_after_m),
+        pairs,
+    })
+}

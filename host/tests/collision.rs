@@ -1,0 +1,270 @@
+//! The paper's collision as the paper ran it (Section IV-C, Fig. 7), the
+//! person model, the sweep's verdicts and the stop on stale data.
+use mocas_host::control::whole_body::Gains;
+use mocas_host::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
+use mocas_host::sim::collision::{
+    is_runaway, is_worse, overlap, paper_run, run_case, sweep, sweep_cases, taxel_shares, CollisionCase, Person, Side,
+};
+use mocas_host::sim::world::{World, DT};
+use nalgebra::Vector3;
+
+#[test]
+fn the_papers_run_meets_its_figures_and_the_cover_beats_no_cover() {
+    let run = paper_run(&Gains::default()).unwrap();
+    let x = |k: &str| run.extra[k].as_f64().unwrap_or(f64::NAN);
+    let peak = x("peak_force_n");
+    let off = x("cover_off_peak_force_n");
+    // Done-when figures (issue 15) and the paper: less than 25 N (Section
+    // IV-C), the base turns about 1 rad (Fig. 7), the target is tracked.
+    assert!(peak > 5.0, "the base never met the person ({peak} N)");
+    assert!(peak < 25.0, "peak contact force {peak} N");
+    assert!(off > peak, "cover off {off} N, cover on {peak} N");
+    let yaw = x("max_base_yaw_rad");
+    assert!(yaw < 1.5, "yaw {yaw} rad");
+    assert!(yaw > 0.3, "the base should turn as in Fig. 7 ({yaw} rad)");
+    assert!(run.extra["contact_ended"].as_bool().unwrap(), "{:?}", run.extra);
+    let after = x("tracking_error_after_m");
+    assert!(after < 0.02, "tracking error 2 s after the contact {after} m");
+    assert!(x("contact_duration_s") > 0.2, "{:?}", run.extra);
+    // The cover measured it on T1.
+    assert!(x("peak_measured_t1_n") > 5.0, "{:?}", run.extra);
+    // The target moved through the contact: about 2 m in 10 s.
+    let first = run.records.first().unwrap();
+    let last = run.records.last().unwrap();
+    let travel = last.ee_target[1] - first.ee_target[1];
+    assert!((travel - 2.0).abs() < 0.01, "target travel {travel} m");
+    assert!(!run.extra["runaway"].as_bool().unwrap());
+}
+
+#[test]
+fn a_small_sweep_has_no_runaway_and_the_cover_never_makes_it_worse() {
+    let cases = sweep_cases(true);
+    assert_eq!(cases.len(), 8);
+    let report = sweep(&Gains::default(), &cases, 2).unwrap();
+    assert_eq!(report.cases, 4);
+    for p in &report.pairs {
+        assert!(!p.on.runaway, "{:?}", p.on);
+        assert!(!p.cover_on_worse, "on {:?}\noff {:?}", p.on, p.off);
+        assert!(p.on.contacts > 0, "{:?}", p.on);
+    }
+    assert_eq!(report.runaway_cases, 0);
+    assert_eq!(report.cover_on_worse_cases, 0);
+    assert!(report.max_peak_force_n < report.cover_off_max_peak_force_n);
+}
+
+#[test]
+fn worse_and_runaway_are_what_the_docs_say() {
+    let (_, mut a) = run_case(
+        &Gains::default(),
+        &CollisionCase {
+            travel_m: 0.1,
+            ..CollisionCase::default()
+        },
+    )
+    .unwrap();
+    // A short travel never reaches the person: nothing to judge.
+    assert_eq!(a.contacts, 0);
+    assert!(!a.runaway);
+    let mut b = a.clone();
+    a.peak_force_n = 20.0;
+    a.impulse_n_s = 10.0;
+    b.peak_force_n = 30.0;
+    b.impulse_n_s = 12.0;
+    assert!(!is_worse(&a, &b));
+    assert!(is_worse(&b, &a));
+    b.peak_force_n = 19.0;
+    assert!(is_worse(&b, &a), "a larger impulse alone is worse");
+    a.contact_end_s = Some(5.0);
+    a.max_base_yaw_rad = 1.2;
+    a.tracking_error_after_m = 0.01;
+    assert!(!is_runaway(&a));
+    a.max_base_yaw_rad = 1.6;
+    assert!(is_runaway(&a));
+    a.max_base_yaw_rad = 1.2;
+    a.contact_end_s = None;
+    assert!(is_runaway(&a));
+    a.contact_end_s = Some(5.0);
+    a.tracking_error_after_m = 0.06;
+    assert!(is_runaway(&a));
+}
+
+#[test]
+fn bad_settings_are_refused() {
+    let g = Gains::default();
+    for case in [
+        CollisionCase {
+            speed_m_s: f64::NAN,
+            ..CollisionCase::default()
+        },
+        CollisionCase {
+            taxel: 7,
+            ..CollisionCase::default()
+        },
+        CollisionCase {
+            person_mass_kg: -1.0,
+            ..CollisionCase::default()
+        },
+    ] {
+        assert!(run_case(&g, &case).is_err(), "{case:?}");
+    }
+}
+
+#[test]
+fn a_free_person_pushed_steps_back_and_returns_against_the_spring() {
+    // 10 N for 12 s, then released. m = 40 kg, k = 30 N/m, c = 60 N·s/m:
+    // ω = √(k/m) = 0.866 rad/s, ζ = c/(2√(km)) = 0.866; the step response
+    // x(t) = F/k·[1 − e^(−ζωt)(cos ω_d t + ζ/√(1−ζ²) sin ω_d t)],
+    // ω_d = ω√(1−ζ²) = 0.433 rad/s. At rest: F/k = 0.333 m.
+    let mut p = Person::chest([0.0, 0.0]);
+    assert_eq!((p.mass, p.stance_stiffness, p.stance_damping), (40.0, 30.0, 60.0));
+    let (f, k, m, c): (f64, f64, f64, f64) = (10.0, 30.0, 40.0, 60.0);
+    let w: f64 = (k / m).sqrt();
+    let z = c / (2.0 * (k * m).sqrt());
+    let wd = w * (1.0 - z * z).sqrt();
+    let exact =
+        |t: f64| f / k * (1.0 - (-z * w * t).exp() * ((wd * t).cos() + z / (1.0 - z * z).sqrt() * (wd * t).sin()));
+    let dt = 0.001;
+    let mut t = 0.0;
+    for check in [1.0, 2.0, 4.0, 12.0] {
+        while t < check - 1e-9 {
+            p.step([0.0, f], dt);
+            t += dt;
+        }
+        let want = exact(t);
+        assert!(
+            (p.position[1] - want).abs() < 0.01 * want + 1e-4,
+            "t {t}: {} vs {want}",
+            p.position[1]
+        );
+        assert!(p.position[0].abs() < 1e-12);
+    }
+    assert!((p.position[1] - 1.0 / 3.0).abs() < 0.003, "{}", p.position[1]);
+    // Released: back to where they stood.
+    for _ in 0..20_000 {
+        p.step([0.0, 0.0], dt);
+    }
+    assert!(p.displacement() < 0.002, "{}", p.displacement());
+    // The contact stiffness is the ISO/TS 15066 chest (25 N/mm) in series
+    // with the foam (100 N over 11.4 mm): 1/(1/25000 + 0.0114/100).
+    let series: f64 = 1.0 / (1.0 / 25_000.0 + 0.0114 / 100.0);
+    assert!((Person::chest([0.0; 2]).contact_stiffness - series).abs() < 1e-6);
+    assert!((series - 6_493.5).abs() < 0.1, "{series}");
+}
+
+#[test]
+fn the_contact_follows_the_base_outline_as_it_turns() {
+    let layout = Layout::default();
+    // A chest 4 mm into the left side, centred on T1.
+    let mut p = Person::chest([-0.27, HALF_WIDTH_M + 0.11 - 0.004]);
+    let o = overlap(&Vector3::zeros(), &p).unwrap();
+    assert_eq!(o.side, Side::Left);
+    assert!((o.depth - 0.004).abs() < 2e-4, "{o:?}");
+    let shares = taxel_shares(&layout, o.side, o.span);
+    assert!((shares[0] - 1.0).abs() < 1e-9, "{shares:?}");
+    // The span is the chord of the ellipse 4 mm deep: 2a√(1 − (1 − d/b)²).
+    let chord = 2.0 * 0.16 * (1.0 - (1.0 - 0.004 / 0.11f64).powi(2)).sqrt();
+    assert!(((o.span[1] - o.span[0]) - chord).abs() < 0.01, "{o:?} vs {chord}");
+    // Half over T1 and half over T2: shared.
+    p.position = [-0.18, HALF_WIDTH_M + 0.11 - 0.004];
+    let o = overlap(&Vector3::zeros(), &p).unwrap();
+    let shares = taxel_shares(&layout, o.side, o.span);
+    assert!(
+        (shares[0] - 0.5).abs() < 0.05 && (shares[1] - 0.5).abs() < 0.05,
+        "{shares:?}"
+    );
+    assert!((shares.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    // Turned by 90°: the base's left side faces world −x. The same chest
+    // 4 mm into it, now at world (−(W + b − 4 mm), −0.27), rotated too.
+    let base = Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+    p.position = [-(HALF_WIDTH_M + 0.11 - 0.004), -0.27];
+    p.heading = std::f64::consts::FRAC_PI_2;
+    let o = overlap(&base, &p).unwrap();
+    assert_eq!(o.side, Side::Left);
+    assert!((o.depth - 0.004).abs() < 2e-4, "{o:?}");
+    // Unturned, that chest is at the rear corner, off the left side.
+    assert_eq!(overlap(&Vector3::zeros(), &p).map(|o| o.side), Some(Side::Rear));
+    // Clear of the base: no contact.
+    p.position = [-0.9, 0.0];
+    assert!(overlap(&base, &p).is_none());
+    // A front contact loads T6; the rear has no taxels.
+    let front = Person::chest([HALF_LENGTH_M + 0.11 - 0.003, 0.0]);
+    let mut front = front;
+    front.heading = std::f64::consts::FRAC_PI_2;
+    let o = overlap(&Vector3::zeros(), &front).unwrap();
+    assert_eq!(o.side, Side::Front);
+    assert!((taxel_shares(&layout, o.side, o.span)[5] - 1.0).abs() < 1e-9);
+    assert_eq!(taxel_shares(&layout, Side::Rear, [-0.1, 0.1]), [0.0; 11]);
+}
+
+#[test]
+fn stale_tactile_data_ramps_the_base_down_and_the_arm_keeps_its_target() {
+    let mut world = World::new(false, Gains::default(), 3);
+    // The target moving sideways at 0.4 m/s gets the base moving.
+    while world.t < 3.0 {
+        world.move_target(&Vector3::new(0.0, 0.4, 0.0));
+        world.step();
+    }
+    world.hold_target();
+    let before = world.last_command().base_velocity;
+    assert!(before.xy().norm() > 0.2, "{before}");
+    let decel = world.base_limits().max_deceleration;
+    // The link goes down.
+    world.link_up = false;
+    let mut v = before;
+    let mut stale_steps = 0;
+    let mut worst_error: f64 = 0.0;
+    let target = world.target_world();
+    let ee0 = world.model.tcp(&world.state).origin;
+    let start_error = (ee0 - target).norm();
+    let mut end_error = f64::NAN;
+    let mut rest_at = None;
+    for i in 0..1000 {
+        let r = world.step();
+        let now = Vector3::from(r.base_velocity);
+        if r.stale {
+            stale_steps += 1;
+            let dv = (now - v) / DT;
+            assert!(dv.xy().norm() <= decel[0] * 1.05, "step {i}: {v} → {now}");
+            assert!(dv.z.abs() <= decel[2] * 1.05, "step {i}: {v} → {now}");
+            // Never a step to zero: it slows by at most one period's worth.
+            assert!(now.xy().norm() >= v.xy().norm() - decel[0] * DT * 1.05);
+        }
+        if now.norm() == 0.0 && rest_at.is_none() {
+            rest_at = Some(i);
+        }
+        v = now;
+        // The arm command is there and holds the target.
+        let tau = world.last_command().arm_torque;
+        assert!(tau.iter().all(|t| t.is_finite()));
+        end_error = (Vector3::from(r.ee) - target).norm();
+        worst_error = worst_error.max(end_error);
+    }
+    // Stale after the 20 ms limit, for the rest of the outage.
+    assert!(stale_steps >= 975, "{stale_steps}");
+    // Over 0.2 m/s at 3 m/s²: more than 66 ms after the 20 ms limit, and at
+    // rest within 0.4 s.
+    let rest_at = rest_at.expect("the base came to rest");
+    assert!((86..400).contains(&rest_at), "at rest after {rest_at} ms");
+    // The end effector (lagging the moving target by `start_error` when
+    // the link went down) closes on the held target and stays there.
+    assert!(
+        worst_error <= start_error + 0.002,
+        "the end effector left its target: {worst_error} m (was {start_error} m)"
+    );
+    // It does not close on it either: with the base stopped, the arm alone
+    // carries its share of the task and the posture task is not in the
+    // arm's own null space (docs/experiments.md, stale data).
+    assert!(
+        end_error <= start_error + 0.002,
+        "{end_error} m off the target after 1 s"
+    );
+    let tau = world.last_command().arm_torque;
+    assert!(tau.norm() > 0.0, "the arm command vanished");
+    // The link comes back: fresh again.
+    world.link_up = true;
+    let mut fresh = false;
+    for _ in 0..10 {
+        fresh |= !world.step().stale;
+    }
+    assert!(fresh);
+}
