@@ -304,6 +304,8 @@ impl Config {
             check.f64("whole_body.nullspace_damping", d, DAMPING)?;
         }
         check.base("whole_body.base", &g.base)?;
+        check.f64("whole_body.heading_stiffness", g.heading_stiffness, STIFFNESS)?;
+        check.f64("whole_body.heading_margin", g.heading_margin, HEADING_MARGIN)?;
         #[cfg(feature = "ros2")]
         {
             // DDS binds its sockets to this one address (RustDDS listens on
@@ -688,6 +690,11 @@ const DAMPING: Range<f64> = Range {
     min: 0.0,
     max: 10_000.0,
     unit: "N·s/m or N·m·s/rad",
+};
+const HEADING_MARGIN: Range<f64> = Range {
+    min: 0.0,
+    max: 10.0,
+    unit: "rad",
 };
 const ETA: Range<f64> = Range {
     min: 0.001,

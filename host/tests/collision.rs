@@ -268,3 +268,15 @@ fn stale_tactile_data_ramps_the_base_down_and_the_arm_keeps_its_target() {
     }
     assert!(fresh);
 }
+
+#[test]
+fn the_heading_spring_acts_only_beyond_its_margin() {
+    use mocas_host::control::whole_body::heading_torque;
+    let g = Gains::default();
+    assert_eq!((g.heading_margin, g.heading_stiffness), (1.0, 10.0));
+    assert_eq!(heading_torque(0.9, 1.0, 10.0), 0.0);
+    assert_eq!(heading_torque(-1.0, 1.0, 10.0), 0.0);
+    assert!((heading_torque(1.2, 1.0, 10.0) + 2.0).abs() < 1e-12);
+    assert!((heading_torque(-1.3, 1.0, 10.0) - 3.0).abs() < 1e-12);
+    assert_eq!(heading_torque(f64::NAN, 1.0, 10.0), 0.0);
+}

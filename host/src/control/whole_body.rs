@@ -49,6 +49,13 @@ pub struct Gains {
     pub joint_limit_margin: f64,
     /// Its stiffness (N·m/rad of penetration into the margin).
     pub joint_limit_stiffness: f64,
+    /// Impedance controller: the base turns freely up to this far (rad)
+    /// from its heading when the controller started; beyond, a spring
+    /// pulls it back (docs/controllers.md, "Yaw").
+    pub heading_margin: f64,
+    /// That spring's stiffness (N·m/rad beyond the margin), in the base's
+    /// null-space torque; 0: none.
+    pub heading_stiffness: f64,
 }
 
 impl Default for Gains {
@@ -64,7 +71,13 @@ impl Default for Gains {
             eta_base: 4.0,
             eta_arm: 1.0,
             base: AdmittanceConfig {
-                mass: [20.0, 20.0, 5.0],
+                // Ours. 13 kg in x and y (docs/controllers.md, "Yaw and
+                // the collision"): with a 0.22 s time constant the base
+                // gives way to a person within the chest contact's first
+                // quarter period (about 60 ms); 20 kg took 27 N in the
+                // paper's collision run (below 25 N in the paper), 10 kg
+                // moved the end effector 3.1 cm in the T1 demo push.
+                mass: [13.0, 13.0, 5.0],
                 damping: [60.0, 60.0, 20.0],
                 // The SUMMIT-XL STEEL driver's limits (Robotnik's
                 // rbsummit_steel_ros2_control.yaml, robotnik_simulation):
@@ -77,6 +90,11 @@ impl Default for Gains {
             // the limit, within the 12 N·m of the wrist joints.
             joint_limit_margin: 0.2,
             joint_limit_stiffness: 40.0,
+            // Ours (docs/controllers.md, "Yaw"): the paper's base turns
+            // about 1 rad in its collision (Fig. 7); beyond 1 rad, 10 N·m/rad
+            // holds a 2.7 N·m task yaw moment at 1.27 rad.
+            heading_margin: 1.0,
+            heading_stiffness: 10.0,
         }
     }
 }
@@ -136,6 +154,22 @@ pub fn joint_limit_torque(
         }
     }
     tau
+}
+
+/// The yaw torque that keeps the base's heading within `margin` of where
+/// it started: zero while `|offset| ≤ margin`, then `−stiffness·(|offset| −
+/// margin)` towards it. It goes into the base's null-space torque, so the
+/// end-effector task does not feel it.
+pub fn heading_torque(offset: f64, margin: f64, stiffness: f64) -> f64 {
+    if !offset.is_finite() {
+        return 0.0;
+    }
+    let beyond = offset.abs() - margin.max(0.0);
+    if beyond > 0.0 {
+        -stiffness * beyond * offset.signum()
+    } else {
+        0.0
+    }
 }
 
 /// Below this eigenvalue the damped inverse ([`damped_inverse`]) damps:
@@ -332,6 +366,7 @@ pub struct CartesianImpedance {
     pub posture: ArmVector,
     admittance: BaseAdmittance,
     limiter: TorqueLimiter,
+    heading: Option<f64>,
 }
 
 impl CartesianImpedance {
@@ -344,6 +379,7 @@ impl CartesianImpedance {
             posture,
             admittance,
             limiter: TorqueLimiter::default(),
+            heading: None,
         }
     }
 
@@ -359,8 +395,14 @@ impl CartesianImpedance {
             force[i] = k[i] * error[i] + d[i] * (self.target.twist[i] - twist[i]);
         }
         let mut tau0 = BodyVector::zeros();
-        tau0.fixed_rows_mut::<BASE_DOF>(0)
-            .copy_from(&base_to_world(taxel_wrench, state.base.z));
+        let mut base0 = base_to_world(taxel_wrench, state.base.z);
+        let heading = *self.heading.get_or_insert(state.base.z);
+        base0.z += heading_torque(
+            state.base.z - heading,
+            self.gains.heading_margin,
+            self.gains.heading_stiffness,
+        );
+        tau0.fixed_rows_mut::<BASE_DOF>(0).copy_from(&base0);
         let k0 = self.gains.nullspace_stiffness;
         let d0 = self.gains.nullspace_damping();
         let posture = (self.posture - state.arm) * k0 - state.arm_velocity * d0

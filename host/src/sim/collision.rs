@@ -412,7 +412,10 @@ pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, Col
     person.semi_axes = [0.16, 0.11];
     let start = 1.0;
     let moving_until = start + case.travel_m / case.speed_m_s;
-    let hard_end = moving_until + 3.0;
+    // The run lasts until 2.5 s after the target stopped, longer while the
+    // contact lasts or until 2.6 s after it ended, at most 15 s longer.
+    let cap = moving_until + 15.0;
+    let mut hard_end = moving_until + 2.5;
     let mut delay: VecDeque<[f64; TAXELS]> = VecDeque::new();
     let mut records: Vec<Record> = Vec::new();
     let mut prev_depth = 0.0;
@@ -479,6 +482,9 @@ pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, Col
         touching = now;
         if touching {
             during = during.max(error);
+            hard_end = hard_end.max((r.t + 0.1).min(cap));
+        } else if let Some(end) = last_end {
+            hard_end = hard_end.max((end + 2.6).min(cap));
         }
         if let (Some(end), false) = (last_end, touching) {
             let since = r.t - end;
