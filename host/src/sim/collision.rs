@@ -409,7 +409,6 @@ pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, Col
     let t_pos = &layout.taxel[case.taxel - 1];
     let mut person =
         Person::chest([t_pos.x_m, HALF_WIDTH_M + case.gap_m + 0.11]).scaled(case.stiffness_scale, case.person_mass_kg);
-    person.semi_axes = [0.16, 0.11];
     let start = 1.0;
     let moving_until = start + case.travel_m / case.speed_m_s;
     // The run lasts until 2.5 s after the target stopped, longer while the
