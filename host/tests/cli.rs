@@ -65,6 +65,14 @@ fn sim_collision_json_reports_a_soft_contact() {
     let v: serde_json::Value = serde_json::from_str(&last).unwrap();
     assert!(v["peak_force_n"].as_f64().unwrap() < 25.0, "{v}");
     assert!(v["max_tracking_error_m"].as_f64().unwrap() < 0.03, "{v}");
+    // The done-when figures of the paper's run (docs/experiments.md).
+    assert!(
+        v["cover_off_peak_force_n"].as_f64().unwrap() > v["peak_force_n"].as_f64().unwrap(),
+        "{v}"
+    );
+    assert!(v["max_base_yaw_rad"].as_f64().unwrap() < 1.5, "{v}");
+    assert!(v["tracking_error_after_m"].as_f64().unwrap() < 0.02, "{v}");
+    assert!(v["contact_duration_s"].as_f64().unwrap() > 0.0, "{v}");
     assert!(dir.path().join("collision.png").metadata().unwrap().len() > 10_000);
     assert!(
         std::fs::read_to_string(dir.path().join("collision.csv"))

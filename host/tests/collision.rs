@@ -26,6 +26,8 @@ fn the_papers_run_meets_its_figures_and_the_cover_beats_no_cover() {
     let after = x("tracking_error_after_m");
     assert!(after < 0.02, "tracking error 2 s after the contact {after} m");
     assert!(x("contact_duration_s") > 0.2, "{:?}", run.extra);
+    // The base bounces: more than one touch (Fig. 7 shows three peaks).
+    assert!(x("contacts") >= 2.0, "{:?}", run.extra);
     // The cover measured it on T1.
     assert!(x("peak_measured_t1_n") > 5.0, "{:?}", run.extra);
     // The target moved through the contact: about 2 m in 10 s.
