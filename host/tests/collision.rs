@@ -253,12 +253,12 @@ fn stale_tactile_data_ramps_the_base_down_and_the_arm_keeps_its_target() {
         worst_error <= start_error + 0.002,
         "the end effector left its target: {worst_error} m (was {start_error} m)"
     );
-    // It does not close on it either: with the base stopped, the arm alone
-    // carries its share of the task and the posture task is not in the
-    // arm's own null space (docs/experiments.md, stale data).
+    // With the base out of the task the arm alone holds it (the posture
+    // task in the arm's own null space): within 1 cm after 1 s (the whole-
+    // body law left it 3 cm off, where it was).
     assert!(
-        end_error <= start_error + 0.002,
-        "{end_error} m off the target after 1 s"
+        end_error < 0.01,
+        "{end_error} m off the target after 1 s (was {start_error} m)"
     );
     let tau = world.last_command().arm_torque;
     assert!(tau.norm() > 0.0, "the arm command vanished");

@@ -439,6 +439,51 @@ impl CartesianImpedance {
     pub fn halt(&mut self) {
         self.admittance.halt_motion();
     }
+
+    /// One step with the base out of the task (stale input: the base is
+    /// ramping down and will not do its share): the base admittance is
+    /// halted and the arm alone holds the end-effector target, `τ_A =
+    /// J_Aᵀ F + (I − J_Aᵀ Λ_A J_A M_A⁻¹) τ₀` with `J_A` the arm's columns of
+    /// the world TCP Jacobian and the posture task in the arm's own null
+    /// space (follow-me's arm law, eq. 15). The command's base velocity is
+    /// zero; the robot's base ramps to it at its deceleration.
+    pub fn hold(&mut self, state: &BodyState, terms: &BodyTerms, dt: f64) -> Command {
+        self.admittance.halt_motion();
+        let twist = terms.jacobian * state.qd();
+        let error = pose_error(&self.target, &terms.tcp);
+        let k = self.gains.stiffness;
+        let d = self.gains.damping();
+        let mut force = Vector6::zeros();
+        for i in 0..6 {
+            force[i] = k[i] * error[i] + d[i] * (self.target.twist[i] - twist[i]);
+        }
+        let ja: SMatrix<f64, 6, ARM_DOF> = terms.jacobian.fixed_columns::<ARM_DOF>(BASE_DOF).into_owned();
+        let m_inv: ArmMatrix = terms
+            .mass_inv
+            .fixed_view::<ARM_DOF, ARM_DOF>(BASE_DOF, BASE_DOF)
+            .into_owned();
+        let lambda = damped_inverse(&(ja * m_inv * ja.transpose()), SINGULAR_THRESHOLD).unwrap_or_else(Matrix6::zeros);
+        let k0 = self.gains.nullspace_stiffness;
+        let d0 = self.gains.nullspace_damping();
+        let tau0 = (self.posture - state.arm) * k0 - state.arm_velocity * d0
+            + joint_limit_torque(
+                &state.arm,
+                &state.arm_velocity,
+                self.gains.arm.joint_limits(),
+                self.gains.joint_limit_margin,
+                self.gains.joint_limit_stiffness,
+            );
+        let n = ArmMatrix::identity() - ja.transpose() * lambda * ja * m_inv;
+        let tau_arm = ja.transpose() * force + n * tau0;
+        let mut tau_c = BodyVector::zeros();
+        tau_c.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&tau_arm);
+        Command {
+            base_velocity: Vector3::zeros(),
+            arm_torque: self.limiter.limit(tau_arm + terms.coriolis, dt),
+            tau_c,
+            task_force: force,
+        }
+    }
 }
 
 /// The planar wrench about the base origin of an end-effector wrench

@@ -315,9 +315,10 @@ impl World {
         let mut command = match &mut self.controller {
             WorldController::Impedance(c) => {
                 if stale {
-                    c.halt();
+                    c.hold(&self.state, &terms, DT)
+                } else {
+                    c.step(&self.state, &terms, &taxel_wrench, DT)
                 }
-                c.step(&self.state, &terms, &taxel_wrench, DT)
             }
             WorldController::FollowMe(c) => {
                 if stale {
@@ -337,7 +338,8 @@ impl World {
 
         // Stale data: the base ramps to zero at its deceleration (the
         // robot loop's `BaseShaper`), never a step; the arm's command is
-        // the controller's, holding its target. Fresh: the controller's
+        // the controller's, holding its target (the impedance controller's
+        // arm alone: `CartesianImpedance::hold`). Fresh: the controller's
         // twist as it is (already within the speed and acceleration
         // limits), and the ramp starts from it.
         if stale {
