@@ -24,11 +24,15 @@ use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::VecDeque;
 
-/// ISO/TS 15066:2016, Annex A, body region "chest": effective spring
-/// constant 25 N/mm (the body-region table, A.2).
+/// ISO/TS 15066:2016, Annex A, body region 2.2 "chest": effective spring
+/// constant 25 N/mm (Table A.2's body regions; the value as listed from
+/// that table by inmotion's ISO/TS 15066 body-region reference, the
+/// standard itself not being public).
 pub const ISO_CHEST_STIFFNESS_N_PER_M: f64 = 25_000.0;
 /// ISO/TS 15066:2016, Annex A, body region "chest": effective mass 40 kg
-/// (the body model's effective masses, A.3).
+/// (the body model's effective masses, the table after A.2; the value the
+/// project has used since the first collision model, not re-read from the
+/// standard's text).
 pub const ISO_CHEST_MASS_KG: f64 = 40.0;
 /// The taxel foam: 100 N over 11.4 mm (the paper's Table I, PU foam LD30).
 pub const FOAM_STIFFNESS_N_PER_M: f64 = 100.0 / 0.0114;
