@@ -1,11 +1,9 @@
 //! The paper's demo experiments in simulation, against what its figures
 //! show: each case's direction and its magnitude within a factor of
-//! [`FACTOR`] of the paper's (Figs. 5–6, read as docs/experiments.md says),
-//! and the collision's safety figures.
+//! [`FACTOR`] of the paper's (Figs. 5–6, read as docs/experiments.md says).
+//! The collision is host/tests/collision.rs's.
 use mocas_host::control::whole_body::Gains;
-use mocas_host::sim::experiments::{
-    collision, demo_gains, follow_me_demo, impedance_demo, run_pushes, CaseFigures, Push,
-};
+use mocas_host::sim::experiments::{demo_gains, follow_me_demo, impedance_demo, run_pushes, CaseFigures, Push};
 
 /// Ours within this factor of the paper's, either way: the figures are read
 /// off plots to a few millimetres and centiradians, and one demo's gains
@@ -122,15 +120,4 @@ fn follow_me_demo_cases_match_fig_6() {
     assert!(opposite.base_yaw_rad.abs() < 0.1, "{opposite:?}");
 }
 
-#[test]
-fn collision_is_soft_and_the_target_is_tracked() {
-    let run = collision(&Gains::default());
-    let peak = run.extra["peak_force_n"].as_f64().unwrap();
-    let tracking = run.extra["max_tracking_error_m"].as_f64().unwrap();
-    // Paper, Section IV-C: peak contact force below 25 N, target tracked.
-    assert!(peak > 5.0, "the base never met the person ({peak} N)");
-    assert!(peak < 25.0, "peak contact force {peak} N");
-    assert!(tracking < 0.03, "tracking error {tracking} m");
-    // The cover measured the contact on T1.
-    assert!(run.extra["peak_measured_t1_n"].as_f64().unwrap() > 5.0);
-}
+// The collision (Section IV-C) is checked in tests/collision.rs.
