@@ -215,14 +215,22 @@ pub const IMPEDANCE_DEMO_NULLSPACE_STIFFNESS: f64 = 60.0;
 /// The follow-me demo's base damping, fitted to Fig. 6 (ours, as above);
 /// every other gain as configured.
 pub const FOLLOW_ME_DEMO_BASE_DAMPING: [f64; 3] = [100.0, 100.0, 24.0];
+/// The base's virtual mass both demos were fitted with (x, y: kg; yaw:
+/// kg·m²). The configuration's default is lighter (13 kg, so the base
+/// gives way to a chest within a collision's first instants:
+/// docs/controllers.md); the demos keep the mass their damping was fitted
+/// against, as the paper's experiments each ran their own settings.
+pub const DEMO_BASE_MASS: [f64; 3] = [20.0, 20.0, 5.0];
 
 /// The gains a demo runs with: `gains` (the configuration's
 /// `[whole_body]`) with the demo's fitted values in place
 /// ([`IMPEDANCE_DEMO_BASE_DAMPING`], [`IMPEDANCE_DEMO_ETA_BASE`],
-/// [`IMPEDANCE_DEMO_NULLSPACE_STIFFNESS`]; [`FOLLOW_ME_DEMO_BASE_DAMPING`]);
-/// the base's mass and limits and every other gain as configured.
+/// [`IMPEDANCE_DEMO_NULLSPACE_STIFFNESS`]; [`FOLLOW_ME_DEMO_BASE_DAMPING`];
+/// [`DEMO_BASE_MASS`]); the base's limits and every other gain as
+/// configured.
 pub fn demo_gains(gains: &Gains, follow_me: bool) -> Gains {
     let mut g = gains.clone();
+    g.base.mass = DEMO_BASE_MASS;
     if follow_me {
         g.base.damping = FOLLOW_ME_DEMO_BASE_DAMPING;
     } else {
