@@ -86,6 +86,16 @@ impl Default for ControllerConfig {
 
 pub use crate::control::admittance::AdmittanceConfig;
 
+impl From<&Config> for crate::output::record::ReplaySettings {
+    fn from(config: &Config) -> Self {
+        crate::output::record::ReplaySettings {
+            calibration: config.calibration.clone(),
+            geometry: config.geometry.clone(),
+            control_rate_hz: config.controller.rate_hz,
+        }
+    }
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 struct CalibrationFile {

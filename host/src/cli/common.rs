@@ -96,3 +96,15 @@ pub fn no_answer(link_error: Option<String>, what: &str) -> anyhow::Error {
         None => anyhow::anyhow!("{what}: the port opened but the device did not answer"),
     }
 }
+
+/// The robot the outputs draw: a simulated MOCA whose base follows the
+/// controller's command, on the default mount (`mocas drive` draws the
+/// robot it drives).
+pub fn attach_simulated_moca(bridge: &mut mocas_host::bridge::Bridge) {
+    let moca = mocas_host::robot::sim::run_moca(
+        bridge.control.clone(),
+        bridge.robot_sender(),
+        mocas_host::model::whole_body::Mount::default(),
+    );
+    bridge.spawn("simulated MOCA", moca);
+}

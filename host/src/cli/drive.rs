@@ -121,7 +121,7 @@ impl Drive {
             let (spec, board) = match (&port, &robot.simulation.push) {
                 (None, Some(push)) => {
                     let options = mocas_host::sim::SimOptions {
-                        script: push.script(),
+                        script: push_script(push),
                         ..Default::default()
                     };
                     let board = SimulatedBoard::start(options).context("cannot start the simulated Touch Board")?;
@@ -289,6 +289,17 @@ impl Drive {
         }
         self.bridge.shutdown().await;
         result
+    }
+}
+
+/// `[simulation.push]` as the simulated board's touch script.
+fn push_script(push: &mocas_host::robot::config::PushConfig) -> mocas_host::sim::TouchScript {
+    let mut forces = [0.0; 12];
+    forces[(push.taxel as usize).clamp(1, mocas_host::tactile::TAXELS) - 1] = push.force_n;
+    mocas_host::sim::TouchScript::Pulse {
+        from_s: push.during_s[0],
+        to_s: push.during_s[1],
+        forces,
     }
 }
 

@@ -100,7 +100,7 @@ async fn record_to(session: Session, file: &Path, caps: &Caps, mut stop: Stop) -
     let (spec, _board) = open_target(port)?;
     let law = make_controller(ControllerKind::Impedance, &config);
     let mut bridge = Bridge::start_recording(&config, spec, law, Some(recorder));
-    super::run::attach_simulated_moca(&mut bridge);
+    super::common::attach_simulated_moca(&mut bridge);
     eprintln!("recording to {} (Ctrl-C stops)", file.display());
     let deadline = async {
         match duration {

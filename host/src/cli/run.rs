@@ -1,7 +1,7 @@
 //! `mocas run`: the bridge with a live view, JSON lines, a recording or
 //! ROS 2 topics.
 
-use super::common::{make_controller, open_target, round, setup};
+use super::common::{attach_simulated_moca, make_controller, open_target, round, setup};
 use super::stop::Stop;
 use super::{ControllerKind, Session};
 use anyhow::Result;
@@ -42,18 +42,6 @@ pub struct RunArgs {
     /// value): the cover in 3D, the forces, the health.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     foxglove: Option<std::net::SocketAddr>,
-}
-
-/// The robot the outputs draw: a simulated MOCA whose base follows the
-/// controller's command, on the default mount (`mocas drive` draws the
-/// robot it drives).
-pub fn attach_simulated_moca(bridge: &mut Bridge) {
-    let moca = mocas_host::robot::sim::run_moca(
-        bridge.control.clone(),
-        bridge.robot_sender(),
-        mocas_host::model::whole_body::Mount::default(),
-    );
-    bridge.spawn("simulated MOCA", moca);
 }
 
 /// `--rate`: lines a second.

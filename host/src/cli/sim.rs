@@ -26,7 +26,7 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
             "Expanded follow-me controller",
         ),
         Experiment::Collision => (
-            experiments::collision(gains).map_err(anyhow::Error::msg)?,
+            mocas_host::sim::collision::paper_run(gains).map_err(anyhow::Error::msg)?,
             "Unexpected collision at T1",
         ),
         Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),

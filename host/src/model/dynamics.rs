@@ -10,8 +10,8 @@
 //! they need, with each joint's sine and cosine computed
 //! once per call. No allocation, no 6×6 matrices.
 
-use super::joint::{add, cross, scale, sub, BodyInertia, JointFrame};
-use super::panda::{inertials, Inertial, DH};
+use super::joint::{add, cross, each_joint, scale, sub, BodyInertia, JointFrames};
+use super::panda::{inertials, Inertial};
 use super::{ArmMatrix, ArmVector, ARM_DOF};
 
 /// Standard gravity, m/s².
@@ -27,35 +27,6 @@ pub struct ArmDynamics {
 impl Default for ArmDynamics {
     fn default() -> Self {
         ArmDynamics::new(inertials())
-    }
-}
-
-/// Runs `$body` once for each listed joint index, written out: with the
-/// index a literal, each joint's twist is a constant and its matches and
-/// zero offsets fold away at compile time.
-macro_rules! each_joint {
-    ($i:ident in [$($n:literal)*] $body:block) => {
-        $( { let $i: usize = $n; $body } )*
-    };
-}
-pub(crate) use each_joint;
-
-/// The seven joint frames at one arm configuration: each joint's sine and
-/// cosine computed once, for every pass at that configuration to share
-/// ([`ArmDynamics::mass_matrix_at`], [`ArmDynamics::rnea_at`],
-/// [`Kinematics::at`](super::kinematics::Kinematics::at)).
-#[derive(Clone, Copy, Debug)]
-pub struct JointFrames(pub(crate) [JointFrame; ARM_DOF]);
-
-impl JointFrames {
-    /// The frames at `q`.
-    #[inline(always)]
-    pub fn new(q: &ArmVector) -> Self {
-        let mut x = [JointFrame::with_sin_cos(&DH[0], 0.0, 1.0); ARM_DOF];
-        each_joint!(i in [0 1 2 3 4 5 6] {
-            x[i] = JointFrame::new(&DH[i], q[i]);
-        });
-        JointFrames(x)
     }
 }
 

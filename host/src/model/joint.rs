@@ -10,7 +10,8 @@
 //! (computed once, by [`sin_cos`]) and applies these rotations to vectors
 //! and symmetric inertia tensors without forming a matrix.
 
-use super::panda::DhRow;
+use super::panda::{DhRow, DH};
+use super::{ArmVector, ARM_DOF};
 use nalgebra::{Matrix3, Vector3};
 
 /// The fixed twist α of a joint frame about its parent's x axis.
@@ -507,5 +508,35 @@ mod tests {
                 assert!((got6 - expected).abs().max() < 1e-13, "{row:?} {q}");
             }
         }
+    }
+}
+
+/// Runs `$body` once for each listed joint index, written out: with the
+/// index a literal, each joint's twist is a constant and its matches and
+/// zero offsets fold away at compile time.
+macro_rules! each_joint {
+    ($i:ident in [$($n:literal)*] $body:block) => {
+        $( { let $i: usize = $n; $body } )*
+    };
+}
+pub(crate) use each_joint;
+
+/// The seven joint frames at one arm configuration: each joint's sine and
+/// cosine computed once, for every pass at that configuration to share
+/// ([`ArmDynamics::mass_matrix_at`](super::dynamics::ArmDynamics::mass_matrix_at),
+/// [`ArmDynamics::rnea_at`](super::dynamics::ArmDynamics::rnea_at),
+/// [`Kinematics::at`](super::kinematics::Kinematics::at)).
+#[derive(Clone, Copy, Debug)]
+pub struct JointFrames(pub(crate) [JointFrame; ARM_DOF]);
+
+impl JointFrames {
+    /// The frames at `q`.
+    #[inline(always)]
+    pub fn new(q: &ArmVector) -> Self {
+        let mut x = [JointFrame::with_sin_cos(&DH[0], 0.0, 1.0); ARM_DOF];
+        each_joint!(i in [0 1 2 3 4 5 6] {
+            x[i] = JointFrame::new(&DH[i], q[i]);
+        });
+        JointFrames(x)
     }
 }

@@ -1,7 +1,7 @@
 //! Panda forward kinematics and the geometric Jacobian.
 
-use super::dynamics::{each_joint, JointFrames};
 use super::joint::{add, scale};
+use super::joint::{each_joint, JointFrames};
 use super::panda::{DhRow, FLANGE_D, HAND_TCP_D, HAND_YAW};
 use super::spatial::{rot_x, rot_z, Pose};
 use super::{ArmJacobian, ArmVector, ARM_DOF};

@@ -2,7 +2,8 @@
 //! as the paper's virtual mass (eq. 3: `M = diag(M_v, M_A(q_A))`) and the
 //! 6×10 Jacobian of the TCP in the world frame.
 
-use super::dynamics::{ArmDynamics, JointFrames, GRAVITY};
+use super::dynamics::{ArmDynamics, GRAVITY};
+use super::joint::JointFrames;
 use super::kinematics::Kinematics;
 use super::spatial::{rot_z, Pose};
 use super::{ArmJacobian, ArmVector, ARM_DOF, BASE_DOF, DOF};

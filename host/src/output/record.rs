@@ -967,6 +967,19 @@ pub struct ReplayReport {
     pub no_hello: bool,
 }
 
+/// What a replay decodes with: the calibration and the cover's layout, and
+/// the control rate its controller steps at. `From<&Config>` (in
+/// `config`) takes them from a configuration.
+#[derive(Clone, Debug)]
+pub struct ReplaySettings {
+    /// Counts to newtons.
+    pub calibration: crate::calibration::Calibration,
+    /// Where the taxels are (for the wrench).
+    pub geometry: crate::geometry::Layout,
+    /// The controller's step rate, Hz.
+    pub control_rate_hz: f64,
+}
+
 /// A replay in progress: raw bytes in, samples and a comparison out.
 struct Replayer<'a> {
     decoder: crate::frames::FrameDecoder,
@@ -981,13 +994,13 @@ struct Replayer<'a> {
 }
 
 impl<'a> Replayer<'a> {
-    fn new(config: &crate::config::Config, controller: &'a mut dyn crate::control::Controller) -> Replayer<'a> {
+    fn new(settings: ReplaySettings, controller: &'a mut dyn crate::control::Controller) -> Replayer<'a> {
         use crate::frames::FrameDecoder;
         use crate::geometry::WrenchMap;
         Replayer {
-            decoder: FrameDecoder::new(config.calibration.clone(), WrenchMap::new(&config.geometry)),
+            decoder: FrameDecoder::new(settings.calibration, WrenchMap::new(&settings.geometry)),
             controller,
-            dt: 1.0 / config.controller.rate_hz,
+            dt: 1.0 / settings.control_rate_hz,
             now: Instant::now(),
             replayed: VecDeque::new(),
             recorded: VecDeque::new(),
@@ -1055,15 +1068,15 @@ impl<'a> Replayer<'a> {
     }
 }
 
-/// Feeds a recording's raw bytes through decoding, calibration (`config`)
-/// and `controller` (one step a sample); returns the replayed samples and a
-/// comparison with the recorded wrench.
+/// Feeds a recording's raw bytes through decoding, calibration
+/// (`settings`, or a `&Config`) and `controller` (one step a sample);
+/// returns the replayed samples and a comparison with the recorded wrench.
 pub fn replay(
     recording: &Recording,
-    config: &crate::config::Config,
+    settings: impl Into<ReplaySettings>,
     controller: &mut dyn crate::control::Controller,
 ) -> (Vec<TactileSample>, ReplayReport) {
-    let mut r = Replayer::new(config, controller);
+    let mut r = Replayer::new(settings.into(), controller);
     let mut samples = Vec::new();
     for w in &recording.wrenches {
         r.recorded.push_back(*w);
@@ -1080,11 +1093,11 @@ pub fn replay(
 /// `on_sample`, and the report compares them with the recorded wrenches.
 pub fn replay_file(
     path: &Path,
-    config: &crate::config::Config,
+    settings: impl Into<ReplaySettings>,
     controller: &mut dyn crate::control::Controller,
     mut on_sample: impl FnMut(&TactileSample),
 ) -> Result<ReplayReport, RecordError> {
-    let mut r = Replayer::new(config, controller);
+    let mut r = Replayer::new(settings.into(), controller);
     let mut topics = BTreeMap::new();
     for_each_message(path, |topic, _, data| {
         *topics.entry(topic.to_string()).or_default() += 1;

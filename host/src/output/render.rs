@@ -15,6 +15,21 @@ use plotters::style::Color as _;
 use std::collections::HashMap;
 use std::path::Path;
 
+/// DejaVu Sans, subset to the characters the drawings and plots use
+/// (host/assets, with its licence): built in, so they draw on any machine
+/// `mocas` is installed on.
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-subset.ttf");
+
+/// Makes the built-in font plotters' `sans-serif` (once a process).
+pub(crate) fn register_font() -> Result<(), String> {
+    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
+            .map_err(|_| "the built-in plot font is not usable".to_string())
+    })
+    .clone()
+}
+
 fn isometry(
     translation: Option<&foxglove::messages::Vector3>,
     rotation: Option<&foxglove::messages::Quaternion>,
@@ -229,7 +244,7 @@ fn draw(
     title: &str,
     size: (u32, u32),
 ) -> Result<(), String> {
-    crate::sim::plot::register_font()?;
+    register_font()?;
     let poses = resolve(frames);
     root.fill(&RGBColor(30, 31, 36)).map_err(err)?;
     let (header, body) = root.split_vertically(40);

@@ -206,19 +206,6 @@ pub struct PushConfig {
     pub during_s: [f64; 2],
 }
 
-impl PushConfig {
-    /// As a touch script.
-    pub fn script(&self) -> crate::sim::TouchScript {
-        let mut forces = [0.0; 12];
-        forces[(self.taxel as usize).clamp(1, crate::tactile::TAXELS) - 1] = self.force_n;
-        crate::sim::TouchScript::Pulse {
-            from_s: self.during_s[0],
-            to_s: self.during_s[1],
-            forces,
-        }
-    }
-}
-
 /// robot.toml.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -1,14 +1,64 @@
 //! The simulated MOCA behind the seam: the Panda's forward dynamics
-//! (`sim::world::integrate_arm`: the robot adds its own gravity, as the
-//! Panda does) and a base that tracks its twist exactly
-//! (`sim::world::integrate_base`), with odometry that is always fresh.
+//! ([`integrate_arm`]: the robot adds its own gravity, as the Panda does)
+//! and a base that tracks its twist exactly ([`integrate_base`]), with
+//! odometry that is always fresh. The experiments' world (`sim::world`)
+//! moves its robot with the same two functions.
 
 use super::{ArmState, BaseInterface, BaseState, PolledArm};
+use crate::model::panda::{QD_MAX, Q_MAX, Q_MIN};
 use crate::model::whole_body::{Mount, WholeBody};
 use crate::model::{ArmVector, ARM_DOF};
-use crate::sim::world::{integrate_arm, integrate_base};
 use nalgebra::{Vector3, Vector6};
 use std::time::Instant;
+
+/// Integration sub-steps of the arm in one control period.
+const SUBSTEPS: usize = 4;
+
+/// The simulated arm's physics (also `sim::world::integrate_robot`'s):
+/// forward dynamics under `torque`
+/// (gravity excluded) and an external TCP wrench, four sub-steps, the
+/// Panda's velocity limits and its position limits as hard stops.
+pub fn integrate_arm(
+    model: &WholeBody,
+    q: &mut ArmVector,
+    qd: &mut ArmVector,
+    torque: &ArmVector,
+    wrench_arm: &Vector6<f64>,
+    dt: f64,
+) {
+    let h = dt / SUBSTEPS as f64;
+    for _ in 0..SUBSTEPS {
+        let m = model.arm.mass_matrix(q);
+        let jt_f = crate::model::kinematics::Kinematics::new(q).jacobian().transpose() * wrench_arm;
+        let bias = model.arm.coriolis(q, qd);
+        let qdd = m
+            .cholesky()
+            .map(|c| c.solve(&(torque + jt_f - bias)))
+            .unwrap_or_else(ArmVector::zeros);
+        *qd += qdd * h;
+        // The Panda's velocity limits, and its position limits as hard
+        // stops.
+        for i in 0..crate::model::ARM_DOF {
+            qd[i] = qd[i].clamp(-QD_MAX[i], QD_MAX[i]);
+        }
+        *q += *qd * h;
+        for i in 0..crate::model::ARM_DOF {
+            if q[i] < Q_MIN[i] || q[i] > Q_MAX[i] {
+                q[i] = q[i].clamp(Q_MIN[i], Q_MAX[i]);
+                qd[i] = 0.0;
+            }
+        }
+    }
+}
+
+/// The simulated base's motion (also `sim::world::integrate_robot`'s):
+/// ideal tracking of the base-frame
+/// velocity `v`; `velocity` becomes its world-frame value.
+pub fn integrate_base(pose: &mut Vector3<f64>, velocity: &mut Vector3<f64>, v: &Vector3<f64>, dt: f64) {
+    let (s, c) = pose.z.sin_cos();
+    *velocity = Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
+    *pose += *velocity * dt;
+}
 
 /// The simulated Panda.
 pub struct SimArm {

@@ -1,5 +1,6 @@
-//! The paper's experiments (Section IV-B and IV-C) in simulation:
-//! `mocas sim impedance-demo | follow-me-demo | collision`.
+//! The paper's demo experiments (Section IV-B) in simulation:
+//! `mocas sim impedance-demo | follow-me-demo` (the collision is
+//! `sim::collision`'s).
 
 use super::world::{Record, World};
 use crate::control::whole_body::Gains;
@@ -370,13 +371,6 @@ pub fn follow_me_demo(gains: &Gains) -> Run {
         },
     ];
     run_pushes(gains, true, &pushes)
-}
-
-/// Section IV-C as the paper ran it: the TCP target moves along +y at
-/// 0.2 m/s, about 2 m in 10 s, and keeps moving through the contact with a
-/// person standing by T1 (`sim::collision`).
-pub fn collision(gains: &Gains) -> Result<Run, String> {
-    super::collision::paper_run(gains)
 }
 
 /// Writes the records as CSV.

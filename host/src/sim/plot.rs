@@ -4,20 +4,8 @@
 use super::world::Record;
 use plotters::prelude::*;
 use std::path::Path;
-use std::sync::OnceLock;
 
-/// DejaVu Sans, subset to the characters plots use (host/assets, with its
-/// licence): built in, so plots draw on any machine `mocas` is installed on.
-const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-subset.ttf");
-
-pub(crate) fn register_font() -> Result<(), String> {
-    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
-    DONE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-            .map_err(|_| "the built-in plot font is not usable".to_string())
-    })
-    .clone()
-}
+use crate::output::render::register_font;
 
 type Series<'a> = (&'a str, RGBColor, Box<dyn Fn(&Record) -> f64 + 'a>);
 

@@ -10,10 +10,10 @@ use crate::calibration::Calibration;
 use crate::control::whole_body::{CartesianImpedance, Command, FollowMe, Gains, Target};
 use crate::frames::FrameDecoder;
 use crate::geometry::{Layout, WrenchMap};
-use crate::model::panda::{QD_MAX, Q_MAX, Q_MIN};
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
 use crate::robot::control::{BaseLimits, BaseShaper};
+use crate::robot::sim::{integrate_arm, integrate_base};
 use crate::tactile::{TactileSample, TAXELS};
 use mocas_firmware::mpr121::Config as SensorConfig;
 use mocas_firmware::sim::SimSensor;
@@ -24,7 +24,6 @@ use std::time::Instant;
 
 /// Control period, s.
 pub const DT: f64 = 0.001;
-const SUBSTEPS: usize = 4;
 
 /// Bytes the simulated firmware sends, straight to the decoder.
 #[derive(Default)]
@@ -133,50 +132,6 @@ pub fn integrate_robot(
         dt,
     );
     integrate_base(&mut state.base, &mut state.base_velocity, &command.base_velocity, dt);
-}
-
-/// The arm part of [`integrate_robot`]: forward dynamics under `torque`
-/// (gravity excluded) and an external TCP wrench, four sub-steps, the
-/// Panda's velocity limits and its position limits as hard stops.
-pub fn integrate_arm(
-    model: &WholeBody,
-    q: &mut ArmVector,
-    qd: &mut ArmVector,
-    torque: &ArmVector,
-    wrench_arm: &Vector6<f64>,
-    dt: f64,
-) {
-    let h = dt / SUBSTEPS as f64;
-    for _ in 0..SUBSTEPS {
-        let m = model.arm.mass_matrix(q);
-        let jt_f = crate::model::kinematics::Kinematics::new(q).jacobian().transpose() * wrench_arm;
-        let bias = model.arm.coriolis(q, qd);
-        let qdd = m
-            .cholesky()
-            .map(|c| c.solve(&(torque + jt_f - bias)))
-            .unwrap_or_else(ArmVector::zeros);
-        *qd += qdd * h;
-        // The Panda's velocity limits, and its position limits as hard
-        // stops.
-        for i in 0..crate::model::ARM_DOF {
-            qd[i] = qd[i].clamp(-QD_MAX[i], QD_MAX[i]);
-        }
-        *q += *qd * h;
-        for i in 0..crate::model::ARM_DOF {
-            if q[i] < Q_MIN[i] || q[i] > Q_MAX[i] {
-                q[i] = q[i].clamp(Q_MIN[i], Q_MAX[i]);
-                qd[i] = 0.0;
-            }
-        }
-    }
-}
-
-/// The base part of [`integrate_robot`]: ideal tracking of the base-frame
-/// velocity `v`; `velocity` becomes its world-frame value.
-pub fn integrate_base(pose: &mut Vector3<f64>, velocity: &mut Vector3<f64>, v: &Vector3<f64>, dt: f64) {
-    let (s, c) = pose.z.sin_cos();
-    *velocity = Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
-    *pose += *velocity * dt;
 }
 
 /// Which controller runs.
