@@ -7,8 +7,8 @@ use std::path::PathBuf;
 
 /// Flashes the board on `port` (or the only Touch Board).
 pub fn flash(port: Option<&str>, file: Option<PathBuf>) -> Result<()> {
-    let hex = find_firmware(file).map_err(anyhow::Error::msg)?;
-    mocas_host::link::flash::flash(port, &hex).map_err(anyhow::Error::msg)?;
+    let hex = find_firmware(file)?;
+    mocas_host::link::flash::flash(port, &hex)?;
     eprintln!("flashed {}", hex.display());
     Ok(())
 }

@@ -38,9 +38,65 @@ pub fn touch_boards() -> Vec<PortInfo> {
     ports::list().into_iter().filter(|p| p.touch_board).collect()
 }
 
+/// Why a board could not be flashed.
+#[derive(Debug, thiserror::Error)]
+pub enum FlashError {
+    /// The firmware image is not there.
+    #[error("{}: no such firmware file (build it with `cargo xtask firmware`)", .0.display())]
+    NoImage(PathBuf),
+    /// No image in any of the places looked at.
+    #[error(
+        "no firmware image found; looked at:\n{}\nbuild it with `cargo xtask firmware` in the mocas checkout, \
+         or name the file: `mocas flash FILE.hex` (or set MOCAS_FIRMWARE)",
+        .0.iter().map(|p| format!("  {}", p.display())).collect::<Vec<_>>().join("\n")
+    )]
+    NoImageFound(Vec<PathBuf>),
+    /// avrdude is missing.
+    #[error("avrdude is not installed (Debian: apt-get install avrdude)")]
+    NoAvrdude,
+    /// No Touch Board to flash.
+    #[error(
+        "no Touch Board found (USB vendor 0x2A6E); plug it in, give --port, \
+         or double-tap its reset button to start the bootloader"
+    )]
+    NoBoard,
+    /// More than one, and no `--port`.
+    #[error("several Touch Boards ({}): choose one with --port", .0.join(", "))]
+    SeveralBoards(Vec<String>),
+    /// The port named does not exist.
+    #[error("{0}: no such serial port")]
+    NoSuchPort(String),
+    /// The port could not be opened for the bootloader touch.
+    #[error("{port}: {source}")]
+    Port {
+        /// The port.
+        port: String,
+        /// What opening it said.
+        source: serialport::Error,
+    },
+    /// The bootloader's port never appeared.
+    #[error(
+        "no bootloader port (0x2A6E:0x0003) appeared within {} s after resetting {port}; \
+         double-tap the reset button and run again",
+        .waited.as_secs()
+    )]
+    NoBootloader {
+        /// The board's port before the reset.
+        port: String,
+        /// How long it was waited for.
+        waited: Duration,
+    },
+    /// avrdude could not be started.
+    #[error("avrdude: {0}")]
+    Avrdude(std::io::Error),
+    /// avrdude ran and failed.
+    #[error("avrdude failed ({0})")]
+    AvrdudeFailed(std::process::ExitStatus),
+}
+
 /// Asks the firmware on `port` to enter its bootloader: the protocol
 /// command, then the 1200-baud touch (open at 1200 baud, drop DTR, close).
-pub fn request_bootloader(port: &str) -> Result<(), String> {
+pub fn request_bootloader(port: &str) -> Result<(), FlashError> {
     let frame = super::command_frame(&mocas_protocol::Command::EnterBootloader);
     if let Ok(mut p) = serialport::new(port, 1_000_000)
         .timeout(Duration::from_millis(50))
@@ -61,7 +117,10 @@ pub fn request_bootloader(port: &str) -> Result<(), String> {
         // The board may already be resetting after the command: its port
         // is gone, or going.
         Err(e) if e.kind() == serialport::ErrorKind::NoDevice || !Path::new(port).exists() => Ok(()),
-        Err(e) => Err(format!("{port}: {e}")),
+        Err(source) => Err(FlashError::Port {
+            port: port.to_string(),
+            source,
+        }),
     }
 }
 
@@ -80,15 +139,12 @@ pub fn wait_for_bootloader(timeout: Duration) -> Option<String> {
 use std::io::Write as _;
 
 /// Flashes `hex` to the board on `port` (or the only Touch Board found).
-pub fn flash(port: Option<&str>, hex: &Path) -> Result<(), String> {
+pub fn flash(port: Option<&str>, hex: &Path) -> Result<(), FlashError> {
     if !hex.is_file() {
-        return Err(format!(
-            "{}: no such firmware file (build it with `cargo xtask firmware`)",
-            hex.display()
-        ));
+        return Err(FlashError::NoImage(hex.to_path_buf()));
     }
     if !avrdude_available() {
-        return Err("avrdude is not installed (Debian: apt-get install avrdude)".into());
+        return Err(FlashError::NoAvrdude);
     }
     // A board already in its bootloader (reset double-tapped) is used as is.
     let target = match ports::list().into_iter().find(|p| p.bootloader) {
@@ -99,43 +155,30 @@ pub fn flash(port: Option<&str>, hex: &Path) -> Result<(), String> {
                 None => {
                     let boards = touch_boards();
                     match boards.as_slice() {
-                        [] => {
-                            return Err("no Touch Board found (USB vendor 0x2A6E); plug it in, give --port, \
-                                 or double-tap its reset button to start the bootloader"
-                                .into())
-                        }
+                        [] => return Err(FlashError::NoBoard),
                         [one] => one.path.clone(),
-                        many => {
-                            let list: Vec<_> = many.iter().map(|p| p.path.as_str()).collect();
-                            return Err(format!(
-                                "several Touch Boards ({}): choose one with --port",
-                                list.join(", ")
-                            ));
-                        }
+                        many => return Err(FlashError::SeveralBoards(many.iter().map(|p| p.path.clone()).collect())),
                     }
                 }
             };
             if !Path::new(&port).exists() {
-                return Err(format!("{port}: no such serial port"));
+                return Err(FlashError::NoSuchPort(port));
             }
             request_bootloader(&port)?;
-            wait_for_bootloader(BOOTLOADER_WAIT).ok_or_else(|| {
-                format!(
-                    "no bootloader port (0x2A6E:0x0003) appeared within {} s after resetting {port}; \
-                     double-tap the reset button and run again",
-                    BOOTLOADER_WAIT.as_secs()
-                )
+            wait_for_bootloader(BOOTLOADER_WAIT).ok_or(FlashError::NoBootloader {
+                port,
+                waited: BOOTLOADER_WAIT,
             })?
         }
     };
     let status = Command::new("avrdude")
         .args(avrdude_args(&target, hex))
         .status()
-        .map_err(|e| format!("avrdude: {e}"))?;
+        .map_err(FlashError::Avrdude)?;
     if status.success() {
         Ok(())
     } else {
-        Err(format!("avrdude failed ({status})"))
+        Err(FlashError::AvrdudeFailed(status))
     }
 }
 
@@ -164,10 +207,10 @@ pub fn candidates(exe: Option<&Path>, env: Option<PathBuf>) -> Vec<PathBuf> {
 }
 
 /// The HEX to flash: `file` if given, else the first candidate that exists.
-pub fn find_firmware(file: Option<PathBuf>) -> Result<PathBuf, String> {
+pub fn find_firmware(file: Option<PathBuf>) -> Result<PathBuf, FlashError> {
     if let Some(f) = file {
         if !f.is_file() {
-            return Err(format!("{}: no such firmware file", f.display()));
+            return Err(FlashError::NoImage(f));
         }
         return Ok(f);
     }
@@ -175,15 +218,7 @@ pub fn find_firmware(file: Option<PathBuf>) -> Result<PathBuf, String> {
     let tried = candidates(exe.as_deref(), std::env::var_os("MOCAS_FIRMWARE").map(PathBuf::from));
     match tried.iter().find(|p| p.is_file()) {
         Some(p) => Ok(p.clone()),
-        None => Err(format!(
-            "no firmware image found; looked at:\n{}\nbuild it with `cargo xtask firmware` in the mocas checkout, \
-             or name the file: `mocas flash FILE.hex` (or set MOCAS_FIRMWARE)",
-            tried
-                .iter()
-                .map(|p| format!("  {}", p.display()))
-                .collect::<Vec<_>>()
-                .join("\n")
-        )),
+        None => Err(FlashError::NoImageFound(tried)),
     }
 }
 
@@ -206,6 +241,10 @@ mod tests {
     #[test]
     fn a_missing_named_file_is_an_error() {
         let e = find_firmware(Some(PathBuf::from("/nonexistent/fw.hex"))).unwrap_err();
-        assert!(e.contains("/nonexistent/fw.hex"), "{e}");
+        assert!(
+            matches!(&e, FlashError::NoImage(p) if p == Path::new("/nonexistent/fw.hex")),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("/nonexistent/fw.hex"), "{e}");
     }
 }
