@@ -438,7 +438,9 @@ fn diagnostics(h: &Health, counts: PublishCounts) -> DiagnosticArray {
     }
 }
 
-fn split_name(name: &str, namespace: &str) -> Result<Name, String> {
+/// A topic or service name: absolute (`/a/b`) as given, relative under
+/// `namespace`.
+pub fn name(name: &str, namespace: &str) -> Result<Name, String> {
     let (ns, base) = if let Some(rest) = name.strip_prefix('/') {
         match rest.rsplit_once('/') {
             Some((ns, base)) => (format!("/{ns}"), base.to_string()),
@@ -504,7 +506,7 @@ impl Topics {
     pub fn create(node: &ros2_client::Node, config: &Ros2Config) -> Result<Topics, String> {
         let topic = |name: &str, package: &str, ty: &str, qos: &QosProfile| {
             node.create_topic(
-                &split_name(name, &config.namespace)?,
+                &self::name(name, &config.namespace)?,
                 MessageTypeName::new(package, ty),
                 qos,
             )

@@ -384,15 +384,7 @@ fn twist_msg(t: &[f64; 3]) -> Twist {
 
 /// A topic or service name (relative names go under the namespace).
 pub fn name(name: &str, namespace: &str) -> Result<Name, String> {
-    let (ns, base) = if let Some(rest) = name.strip_prefix('/') {
-        match rest.rsplit_once('/') {
-            Some((ns, base)) => (format!("/{ns}"), base.to_string()),
-            None => ("/".to_string(), rest.to_string()),
-        }
-    } else {
-        (namespace.to_string(), name.to_string())
-    };
-    Name::new(&ns, &base).map_err(|e| format!("ROS 2 name {name}: {e}"))
+    crate::output::ros2::name(name, namespace)
 }
 
 /// The QoS of the twist and odometry: ROS 2's default (reliable, keep
