@@ -37,6 +37,49 @@ pub const ISO_CHEST_MASS_KG: f64 = 40.0;
 /// The taxel foam: 100 N over 11.4 mm (the paper's Table I, PU foam LD30).
 pub const FOAM_STIFFNESS_N_PER_M: f64 = 100.0 / 0.0114;
 
+/// The person's spring to the ground, N/m. Ours: see [`Person::chest`].
+pub const STANCE_STIFFNESS_N_PER_M: f64 = 30.0;
+/// The person's damper to the ground, N·s/m. Ours: see [`Person::chest`].
+pub const STANCE_DAMPING_N_S_PER_M: f64 = 60.0;
+
+/// The penetration at which a Hunt–Crossley contact's damping equals the
+/// person's `contact_damping`, m. Ours: 3 mm, about 20 N on the chest and
+/// foam.
+pub const HUNT_CROSSLEY_REFERENCE_DEPTH_M: f64 = 0.003;
+
+/// How the contact's damping acts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactLaw {
+    /// A spring and a damper in parallel, `F = kδ + cδ̇`: the force jumps
+    /// by `cδ̇` at the touch.
+    #[default]
+    KelvinVoigt,
+    /// Hunt and Crossley's `F = kδ + λδδ̇`: the damping grows with the
+    /// penetration, so the force starts from zero at the touch and the
+    /// cover feels the contact later.
+    HuntCrossley,
+}
+
+impl Person {
+    /// The contact force at penetration `depth` (m) growing at `rate`
+    /// (m/s), N; never pulling.
+    pub fn contact_force(&self, depth: f64, rate: f64) -> f64 {
+        let damping = match self.contact_law {
+            ContactLaw::KelvinVoigt => self.contact_damping,
+            ContactLaw::HuntCrossley => self.contact_damping * depth / HUNT_CROSSLEY_REFERENCE_DEPTH_M,
+        };
+        (self.contact_stiffness * depth + damping * rate).max(0.0)
+    }
+}
+/// The chest pushed this far from the feet makes the person step, m. Ours:
+/// see [`Person::chest`].
+pub const STEP_THRESHOLD_M: f64 = 0.0;
+/// How far a step moves the feet, m. Ours.
+pub const STEP_LENGTH_M: f64 = 0.15;
+/// How long a step takes, s. Ours.
+pub const STEP_DURATION_S: f64 = 0.4;
+
 /// Points on the ellipse's outline the contact is computed from.
 const OUTLINE_POINTS: usize = 180;
 /// Contact force above which the person counts as touched, N.
@@ -62,12 +105,29 @@ pub struct Person {
     pub mass: f64,
     /// Contact stiffness: the chest in series with the foam, N/m.
     pub contact_stiffness: f64,
-    /// Contact damping, N·s/m.
+    /// Contact damping, N·s/m (for [`ContactLaw::HuntCrossley`], its value
+    /// at [`HUNT_CROSSLEY_REFERENCE_DEPTH_M`]).
     pub contact_damping: f64,
+    /// How the contact's damping acts.
+    pub contact_law: ContactLaw,
     /// The spring to the ground, N/m.
     pub stance_stiffness: f64,
     /// The damper to the ground, N·s/m.
     pub stance_damping: f64,
+    /// Where the feet are: the spring's anchor, world, m. It starts at
+    /// `rest` and moves when the person takes a step.
+    pub stance: [f64; 2],
+    /// The chest pushed this far from the feet makes the person step, m
+    /// (0: never steps).
+    pub step_threshold_m: f64,
+    /// How far a step moves the feet, m.
+    pub step_length_m: f64,
+    /// How long a step takes, s.
+    pub step_duration_s: f64,
+    /// The step under way: from, to, time into it.
+    step: Option<([f64; 2], [f64; 2], f64)>,
+    /// Steps taken.
+    pub steps: usize,
 }
 
 impl Person {
@@ -87,8 +147,15 @@ impl Person {
             mass: ISO_CHEST_MASS_KG,
             contact_stiffness: series(ISO_CHEST_STIFFNESS_N_PER_M, FOAM_STIFFNESS_N_PER_M),
             contact_damping: 150.0,
-            stance_stiffness: 30.0,
-            stance_damping: 60.0,
+            contact_law: ContactLaw::KelvinVoigt,
+            stance_stiffness: STANCE_STIFFNESS_N_PER_M,
+            stance_damping: STANCE_DAMPING_N_S_PER_M,
+            stance: rest,
+            step_threshold_m: STEP_THRESHOLD_M,
+            step_length_m: STEP_LENGTH_M,
+            step_duration_s: STEP_DURATION_S,
+            step: None,
+            steps: 0,
         }
     }
 
@@ -101,13 +168,39 @@ impl Person {
     }
 
     /// One step of `dt` under the external force `force` (world, N):
-    /// `m ẍ = F − k_s (x − x_rest) − c_s ẋ`, semi-implicit Euler.
+    /// `m ẍ = F − k_s (x − x_feet) − c_s ẋ`, semi-implicit Euler. When the
+    /// chest has been pushed `step_threshold_m` from the feet, the person
+    /// steps: the feet move `step_length_m` the way the chest went, over
+    /// `step_duration_s` (a smooth start and stop), and the spring follows
+    /// them. One step at a time.
     pub fn step(&mut self, force: [f64; 2], dt: f64) {
         for i in 0..2 {
-            let spring = self.stance_stiffness * (self.position[i] - self.rest[i]);
+            let spring = self.stance_stiffness * (self.position[i] - self.stance[i]);
             let acc = (force[i] - spring - self.stance_damping * self.velocity[i]) / self.mass;
             self.velocity[i] += acc * dt;
             self.position[i] += self.velocity[i] * dt;
+        }
+        if let Some((from, to, elapsed)) = self.step.as_mut() {
+            *elapsed += dt;
+            let u = (*elapsed / self.step_duration_s.max(1e-6)).min(1.0);
+            let s = u * u * (3.0 - 2.0 * u);
+            for i in 0..2 {
+                self.stance[i] = from[i] + (to[i] - from[i]) * s;
+            }
+            if u >= 1.0 {
+                self.step = None;
+            }
+            return;
+        }
+        let off = [self.position[0] - self.stance[0], self.position[1] - self.stance[1]];
+        let distance = off[0].hypot(off[1]);
+        if self.step_threshold_m > 0.0 && distance > self.step_threshold_m {
+            let to = [
+                self.stance[0] + off[0] / distance * self.step_length_m,
+                self.stance[1] + off[1] / distance * self.step_length_m,
+            ];
+            self.step = Some((self.stance, to, 0.0));
+            self.steps += 1;
         }
     }
 
@@ -280,6 +373,15 @@ pub struct CollisionCase {
     pub delay_ms: u32,
     /// The taxel the person stands by (1–4, the left side).
     pub taxel: usize,
+    /// The person's spring to the ground, N/m (how firmly they stand).
+    pub stance_stiffness_n_per_m: f64,
+    /// The person's damper to the ground, N·s/m.
+    pub stance_damping_n_s_per_m: f64,
+    /// The chest pushed this far from the feet makes the person step, m
+    /// (0: never).
+    pub step_threshold_m: f64,
+    /// How the contact's damping acts.
+    pub contact_law: ContactLaw,
     /// The cover reaches the controller (false: tactile input zeroed).
     pub cover: bool,
     /// Gap between the base's side and the chest at the start, m.
@@ -299,6 +401,10 @@ impl Default for CollisionCase {
             person_mass_kg: ISO_CHEST_MASS_KG,
             delay_ms: 0,
             taxel: 1,
+            stance_stiffness_n_per_m: STANCE_STIFFNESS_N_PER_M,
+            stance_damping_n_s_per_m: STANCE_DAMPING_N_S_PER_M,
+            step_threshold_m: STEP_THRESHOLD_M,
+            contact_law: ContactLaw::KelvinVoigt,
             cover: true,
             gap_m: 0.30,
             stop_early: false,
@@ -328,6 +434,21 @@ impl CollisionCase {
         if !(1..=4).contains(&self.taxel) {
             return Err(format!("taxel T{}: must be T1 to T4 (the left side)", self.taxel));
         }
+        if !ok(self.stance_stiffness_n_per_m, 0.0, 100_000.0) {
+            return Err(format!(
+                "stance stiffness {} N/m: must be 0 to 100000",
+                self.stance_stiffness_n_per_m
+            ));
+        }
+        if !ok(self.stance_damping_n_s_per_m, 0.0, 100_000.0) {
+            return Err(format!(
+                "stance damping {} N·s/m: must be 0 to 100000",
+                self.stance_damping_n_s_per_m
+            ));
+        }
+        if !ok(self.step_threshold_m, 0.0, 1.0) {
+            return Err(format!("step threshold {} m: must be 0 to 1", self.step_threshold_m));
+        }
         if !ok(self.gap_m, 0.0, 1.0) {
             return Err(format!("gap {} m: must be 0 to 1", self.gap_m));
         }
@@ -336,8 +457,23 @@ impl CollisionCase {
 
     /// A short name.
     pub fn name(&self) -> String {
+        let stance = if self.step_threshold_m > 0.0 {
+            format!(
+                " stance {:.0} N/m steps at {:.0} cm",
+                self.stance_stiffness_n_per_m,
+                self.step_threshold_m * 100.0
+            )
+        } else if self.stance_stiffness_n_per_m != STANCE_STIFFNESS_N_PER_M {
+            format!(" stance {:.0} N/m", self.stance_stiffness_n_per_m)
+        } else {
+            String::new()
+        };
+        let law = match self.contact_law {
+            ContactLaw::KelvinVoigt => "",
+            ContactLaw::HuntCrossley => " hunt-crossley",
+        };
         format!(
-            "T{} {:.1} m/s k×{} {:.0} kg +{} ms cover {}",
+            "T{} {:.1} m/s k×{} {:.0} kg +{} ms{stance}{law} cover {}",
             self.taxel,
             self.speed_m_s,
             self.stiffness_scale,
@@ -413,6 +549,10 @@ pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, Col
     let t_pos = &layout.taxel[case.taxel - 1];
     let mut person =
         Person::chest([t_pos.x_m, HALF_WIDTH_M + case.gap_m + 0.11]).scaled(case.stiffness_scale, case.person_mass_kg);
+    person.stance_stiffness = case.stance_stiffness_n_per_m;
+    person.stance_damping = case.stance_damping_n_s_per_m;
+    person.step_threshold_m = case.step_threshold_m;
+    person.contact_law = case.contact_law;
     let start = 1.0;
     let moving_until = start + case.travel_m / case.speed_m_s;
     // The run lasts until 2.5 s after the target stopped, longer while the
@@ -443,7 +583,7 @@ pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, Col
         let mut force = 0.0;
         if let Some(o) = overlap(&world.state.base, &person) {
             let rate = (o.depth - prev_depth) / DT;
-            force = (person.contact_stiffness * o.depth + person.contact_damping * rate).max(0.0);
+            force = person.contact_force(o.depth, rate);
             prev_depth = o.depth;
             let shares = taxel_shares(&layout, o.side, o.span);
             for (t, s) in taxels.iter_mut().zip(shares) {
@@ -600,7 +740,9 @@ pub fn paper_run(gains: &Gains) -> Result<Run, String> {
 /// The sweep's cases, each with the cover on and off: for each of T1–T4,
 /// the paper's run, then one setting at a time over speed (0.1, 0.3, 0.4,
 /// 0.5 m/s), chest stiffness (×0.5, ×1.5, ×2), person mass (20, 60, 75 kg)
-/// and added delay (10, 20 ms), and two corners (0.5 m/s with ×2, 75 kg
+/// and added delay (10, 20 ms), the person's stance (firm, stepping when
+/// pushed 3 cm; softer, stepping at 6 cm), the Hunt–Crossley contact, and
+/// two corners (0.5 m/s with ×2, 75 kg
 /// and 20 ms; 0.1 m/s with ×0.5, 20 kg and 20 ms). `reduced`: T1 and T3
 /// only, and only the paper's run and the 0.5 m/s corner.
 pub fn sweep_cases(reduced: bool) -> Vec<CollisionCase> {
@@ -645,6 +787,25 @@ pub fn sweep_cases(reduced: bool) -> Vec<CollisionCase> {
                     ..nominal.clone()
                 });
             }
+            // How the person stands: firm, stepping back when pushed 3 cm
+            // from their feet, and softer, stepping at 6 cm; and the
+            // paper's run with the Hunt–Crossley contact.
+            variants.push(CollisionCase {
+                stance_stiffness_n_per_m: 500.0,
+                stance_damping_n_s_per_m: 250.0,
+                step_threshold_m: 0.03,
+                ..nominal.clone()
+            });
+            variants.push(CollisionCase {
+                stance_stiffness_n_per_m: 200.0,
+                stance_damping_n_s_per_m: 100.0,
+                step_threshold_m: 0.06,
+                ..nominal.clone()
+            });
+            variants.push(CollisionCase {
+                contact_law: ContactLaw::HuntCrossley,
+                ..nominal.clone()
+            });
             variants.push(CollisionCase {
                 speed_m_s: 0.1,
                 stiffness_scale: 0.5,
