@@ -598,7 +598,7 @@ impl<I2C: I2c> App<I2C> {
     }
 
     fn execute(&mut self, command: &Command, tx: &mut impl Transport) -> Action {
-        let index = command.index();
+        let kind = command.kind();
         let mut action = Action::None;
         let outcome = match *command {
             Command::RequestInfo => {
@@ -644,8 +644,8 @@ impl<I2C: I2c> App<I2C> {
             }
         };
         self.queue(match outcome {
-            Ok(()) => Event::CommandAccepted { command: index },
-            Err(reason) => Event::CommandRejected { command: index, reason },
+            Ok(()) => Event::CommandAccepted { command: kind },
+            Err(reason) => Event::CommandRejected { command: kind, reason },
         });
         self.flush_events(tx);
         action

@@ -106,66 +106,95 @@ fn a_start_under_load_is_flagged_not_locked() {
         .contains(StatusFlags::NOT_AT_REST | StatusFlags::BASELINE_CAPTURING));
 }
 
-#[test]
-fn commands_info_rebaseline_period_filter_and_garbage() {
+/// A board past its start-up and first baseline.
+fn settled_board() -> Board {
     let mut board = Board::new(Config::default());
     board.settle();
+    board
+}
 
+#[test]
+fn request_info_answers_hello_then_accepted() {
+    let mut board = settled_board();
     assert_eq!(board.command(&encode_command(&Command::RequestInfo)), Action::None);
     let m = board.take();
-    assert!(matches!(m[0], DeviceMessage::Hello(_)));
-    assert!(matches!(
+    assert!(matches!(m[0], DeviceMessage::Hello(_)), "{m:?}");
+    assert_eq!(
         m[1],
-        DeviceMessage::Event(Event::CommandAccepted { command: 0 })
-    ));
+        DeviceMessage::Event(Event::CommandAccepted {
+            command: CommandKind::RequestInfo
+        })
+    );
+}
 
-    // Re-baseline with a push held: the push becomes the new zero.
+#[test]
+fn recapture_baseline_makes_a_held_push_the_new_zero() {
+    let mut board = settled_board();
     board.sensor().set_force(5, 40.0);
     board.run_ms(10);
     board.command(&encode_command(&Command::RecaptureBaseline));
     board.run_ms(100);
     let m = board.take();
-    assert!(Board::events(&m)
-        .iter()
-        .any(|e| matches!(e, Event::BaselineCaptured { .. })));
+    let events = Board::events(&m);
+    assert!(events.contains(&Event::CommandAccepted {
+        command: CommandKind::RecaptureBaseline
+    }));
+    assert!(events.iter().any(|e| matches!(e, Event::BaselineCaptured { .. })));
     assert!(Board::samples(&m).last().unwrap().deltas[5].abs() <= 3);
+}
 
+#[test]
+fn set_sample_period_rounds_down_and_reconfigures_the_chip() {
+    let mut board = settled_board();
     assert_eq!(
         board.command(&encode_command(&Command::SetSamplePeriod { period_us: 4500 })),
         Action::SetSamplePeriod(4000)
     );
     assert_eq!(board.app.sample_period_us(), 4000);
     assert_eq!(board.sensor().chip().sample_interval_us(), 4000);
-    board.take();
+    assert!(Board::events(&board.take()).contains(&Event::CommandAccepted {
+        command: CommandKind::SetSamplePeriod
+    }));
     board.run_ms(100);
     assert_eq!(Board::samples(&board.take()).len(), 25);
+}
 
+#[test]
+fn set_sample_period_below_the_range_is_rejected() {
+    let mut board = settled_board();
     board.command(&encode_command(&Command::SetSamplePeriod { period_us: 500 }));
-    let events = Board::events(&board.take());
     assert_eq!(
-        events,
+        Board::events(&board.take()),
         vec![Event::CommandRejected {
-            command: 2,
+            command: CommandKind::SetSamplePeriod,
             reason: CommandError::OutOfRange
         }]
     );
+    assert_eq!(board.app.sample_period_us(), 1000);
+}
 
+#[test]
+fn set_filter_accepts_up_to_six() {
+    let mut board = settled_board();
     board.command(&encode_command(&Command::SetFilter { shift: 7 }));
     board.command(&encode_command(&Command::SetFilter { shift: 3 }));
-    let events = Board::events(&board.take());
     assert_eq!(
-        events,
+        Board::events(&board.take()),
         vec![
             Event::CommandRejected {
-                command: 3,
+                command: CommandKind::SetFilter,
                 reason: CommandError::OutOfRange
             },
-            Event::CommandAccepted { command: 3 }
+            Event::CommandAccepted {
+                command: CommandKind::SetFilter
+            }
         ]
     );
+}
 
-    // Garbage, then a valid command: the garbage is counted and reported,
-    // the command still runs.
+#[test]
+fn garbage_before_a_command_is_counted_and_the_command_still_runs() {
+    let mut board = settled_board();
     let mut bytes = vec![0x00, 0x13, 0x37, 0xFF, 0x00, 0x42];
     bytes.extend(encode_command(&Command::RequestInfo));
     board.command(&bytes);
@@ -177,11 +206,18 @@ fn commands_info_rebaseline_period_filter_and_garbage() {
         _ => None,
     });
     assert_eq!(reported, Some(2));
+}
 
+#[test]
+fn enter_bootloader_is_accepted_and_asks_for_the_reset() {
+    let mut board = settled_board();
     assert_eq!(
         board.command(&encode_command(&Command::EnterBootloader)),
         Action::EnterBootloader
     );
+    assert!(Board::events(&board.take()).contains(&Event::CommandAccepted {
+        command: CommandKind::EnterBootloader
+    }));
 }
 
 fn fault_cycle(fault: BusFaultMode) {

@@ -2,7 +2,7 @@
 //! and garbage on the command link.
 use mocas_hil::board::{SimTarget, Target};
 use mocas_hil::{scenarios, stream};
-use mocas_protocol::{Command, CommandError, Event};
+use mocas_protocol::{Command, CommandError, CommandKind, Event};
 
 #[test]
 fn info_rebaseline_period_and_garbage() {
@@ -20,7 +20,12 @@ fn info_rebaseline_period_and_garbage() {
     target.run_ms(200);
     let messages = target.take();
     let events = stream::events(&messages);
-    assert!(events.contains(&Event::CommandAccepted { command: 1 }), "{events:?}");
+    assert!(
+        events.contains(&Event::CommandAccepted {
+            command: CommandKind::RecaptureBaseline
+        }),
+        "{events:?}"
+    );
     assert!(events.iter().any(|e| matches!(e, Event::BaselineCaptured { .. })));
     assert!(scenarios::last_sample(&messages).unwrap().deltas[2].abs() <= 3);
 
@@ -44,7 +49,7 @@ fn info_rebaseline_period_and_garbage() {
     let events = stream::events(&target.take());
     assert!(
         events.contains(&Event::CommandRejected {
-            command: 2,
+            command: CommandKind::SetSamplePeriod,
             reason: CommandError::OutOfRange
         }),
         "{events:?}"
@@ -55,7 +60,12 @@ fn info_rebaseline_period_and_garbage() {
     target.send(&stream::command(&Command::SetFilter { shift: 2 }));
     target.run_ms(1100);
     let events = stream::events(&target.take());
-    assert!(events.contains(&Event::CommandAccepted { command: 3 }), "{events:?}");
+    assert!(
+        events.contains(&Event::CommandAccepted {
+            command: CommandKind::SetFilter
+        }),
+        "{events:?}"
+    );
     let total = events.iter().find_map(|e| match e {
         Event::CommandLinkErrors { total } => Some(*total),
         _ => None,

@@ -4,7 +4,7 @@
 
 use mocas_hil::board::{BoardTarget, Target};
 use mocas_hil::{scenarios, stream};
-use mocas_protocol::{Command, Event, PROTOCOL_VERSION, SCHEMA_HASH};
+use mocas_protocol::{Command, CommandKind, Event, PROTOCOL_VERSION, SCHEMA_HASH};
 
 fn board() -> BoardTarget {
     let port = mocas_hil::real_board_port().expect("set MOCAS_HIL_PORT to the Touch Board's serial port");
@@ -40,7 +40,9 @@ fn board_commands_and_rebaseline() {
     let mut b = board();
     b.send(&stream::command(&Command::RecaptureBaseline));
     let seen = scenarios::settle(&mut b, 3000);
-    assert!(stream::events(&seen).contains(&Event::CommandAccepted { command: 1 }));
+    assert!(stream::events(&seen).contains(&Event::CommandAccepted {
+        command: CommandKind::RecaptureBaseline
+    }));
     b.send(&[0x00, 0x12, 0x34, 0x00]);
     b.send(&stream::command(&Command::SetSamplePeriod { period_us: 2000 }));
     b.run_ms(50);

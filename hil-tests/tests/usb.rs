@@ -7,7 +7,7 @@
 //! build can skip them (`--skip usb_`).
 use mocas_hil::board::{SimTarget, Target};
 use mocas_hil::{scenarios, stream, usb};
-use mocas_protocol::{Command, DeviceMessage, Event, ResetCause};
+use mocas_protocol::{Command, CommandKind, DeviceMessage, Event, ResetCause};
 
 fn open_port(seed: u64) -> SimTarget {
     let mut target = SimTarget::boot(seed);
@@ -85,7 +85,12 @@ fn usb_commands_arrive_on_bulk_out() {
     target.send(&stream::command(&Command::SetFilter { shift: 3 }));
     target.run_ms(20);
     let events = stream::events(&target.take());
-    assert!(events.contains(&Event::CommandAccepted { command: 3 }), "{events:?}");
+    assert!(
+        events.contains(&Event::CommandAccepted {
+            command: CommandKind::SetFilter
+        }),
+        "{events:?}"
+    );
     assert_eq!(scenarios::request_info(&mut target).filter_shift, 3);
 }
 

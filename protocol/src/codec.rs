@@ -191,11 +191,12 @@ fn write_event(w: &mut FrameWriter<'_>, event: &Event) {
         }
         Event::CommandAccepted { command } => {
             w.byte(5);
-            w.byte(command);
+            // A variant index below 128 is one varint byte.
+            w.byte(command as u8);
         }
         Event::CommandRejected { command, reason } => {
             w.byte(6);
-            w.byte(command);
+            w.byte(command as u8);
             w.byte(reason as u8);
         }
         Event::CommandLinkErrors { total } => {

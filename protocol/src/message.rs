@@ -211,6 +211,26 @@ pub enum CommandError {
     Busy,
 }
 
+/// Which [`Command`] an [`Event::CommandAccepted`] or
+/// [`Event::CommandRejected`] answers: the command's variant without its
+/// fields. Its variants are [`Command`]'s, in the same order, so on the wire
+/// it is the command's variant index (one byte for all five).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, MaxSize)]
+#[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
+#[repr(u8)]
+pub enum CommandKind {
+    /// [`Command::RequestInfo`].
+    RequestInfo,
+    /// [`Command::RecaptureBaseline`].
+    RecaptureBaseline,
+    /// [`Command::SetSamplePeriod`].
+    SetSamplePeriod,
+    /// [`Command::SetFilter`].
+    SetFilter,
+    /// [`Command::EnterBootloader`].
+    EnterBootloader,
+}
+
 /// Things that happen outside the sample stream.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
@@ -248,13 +268,13 @@ pub enum Event {
     },
     /// A command was carried out.
     CommandAccepted {
-        /// Which command, as the index of its [`Command`] variant.
-        command: u8,
+        /// Which command.
+        command: CommandKind,
     },
     /// A command could not be carried out.
     CommandRejected {
-        /// Which command, as the index of its [`Command`] variant.
-        command: u8,
+        /// Which command.
+        command: CommandKind,
         /// Why.
         reason: CommandError,
     },
@@ -300,15 +320,15 @@ pub enum Command {
 }
 
 impl Command {
-    /// The variant index used in [`Event::CommandAccepted`] and
-    /// [`Event::CommandRejected`].
-    pub fn index(&self) -> u8 {
+    /// Which command this is, as [`Event::CommandAccepted`] and
+    /// [`Event::CommandRejected`] name it.
+    pub const fn kind(&self) -> CommandKind {
         match self {
-            Command::RequestInfo => 0,
-            Command::RecaptureBaseline => 1,
-            Command::SetSamplePeriod { .. } => 2,
-            Command::SetFilter { .. } => 3,
-            Command::EnterBootloader => 4,
+            Command::RequestInfo => CommandKind::RequestInfo,
+            Command::RecaptureBaseline => CommandKind::RecaptureBaseline,
+            Command::SetSamplePeriod { .. } => CommandKind::SetSamplePeriod,
+            Command::SetFilter { .. } => CommandKind::SetFilter,
+            Command::EnterBootloader => CommandKind::EnterBootloader,
         }
     }
 }

@@ -11,14 +11,15 @@ DeviceMessage=Hello(DeviceInfo)|Sample(Sample)|Event(Event);\
 DeviceInfo{protocol_version:u16,schema_hash:u32,firmware_version:FirmwareVersion,electrode_count:u8,sample_period_us:u32,filter_shift:u8,sensor:SensorConfig};\
 FirmwareVersion{major:u8,minor:u8,patch:u8};\
 SensorConfig{afe1:u8,afe2:u8,ecr:u8,auto_config:u8,usl:u8,lsl:u8,target_level:u8,cdc:[u8;12],cdt:[u8;6],out_of_range:u16};\
-StatusFlags(u16);\
 Sample{sequence:u32,timestamp_us:u32,status:StatusFlags,dropped_frames:u32,deltas:[i16;12]};\
-ResetCause=PowerOn|External|BrownOut|Watchdog|Other;\
-BusFault=AddressNack|DataNack|ArbitrationLost|Timeout|BusStuck|Verify;\
-CommandError=OutOfRange|Busy;\
+StatusFlags(u16);\
 Event=Boot{cause:ResetCause}|BusFault{fault:BusFault,consecutive:u16}|SensorRecovered{failed_attempts:u16}\
 |BaselineCaptured{baseline:[u16;12],spread:u16}|BaselineNotAtRest{spread:u16,electrode:u8}\
-|CommandAccepted{command:u8}|CommandRejected{command:u8,reason:CommandError}|CommandLinkErrors{total:u16}|OutOfRange{status:u16};\
+|CommandAccepted{command:CommandKind}|CommandRejected{command:CommandKind,reason:CommandError}|CommandLinkErrors{total:u16}|OutOfRange{status:u16};\
+ResetCause=PowerOn|External|BrownOut|Watchdog|Other;\
+BusFault=AddressNack|DataNack|ArbitrationLost|Timeout|BusStuck|Verify;\
+CommandKind=RequestInfo|RecaptureBaseline|SetSamplePeriod|SetFilter|EnterBootloader;\
+CommandError=OutOfRange|Busy;\
 Command=RequestInfo|RecaptureBaseline|SetSamplePeriod{period_us:u32}|SetFilter{shift:u8}|EnterBootloader;\
 frame=0x00,COBS(postcard||crc16_ibm3740_le),0x00";
 

@@ -87,9 +87,11 @@ fn every_event_kind_matches_postcard() {
             spread: 0,
             electrode: 11,
         },
-        Event::CommandAccepted { command: 4 },
+        Event::CommandAccepted {
+            command: CommandKind::EnterBootloader,
+        },
         Event::CommandRejected {
-            command: 2,
+            command: CommandKind::SetSamplePeriod,
             reason: CommandError::Busy,
         },
         Event::CommandLinkErrors { total: 127 },

@@ -139,8 +139,8 @@ fn decode_cases_table_matches_the_decoders() {
                     Some(v) => {
                         // Only the field-less commands can be a bare index.
                         assert!([0, 1, 4].contains(&v), "{what}: use a command without fields");
-                        assert_eq!(firmware.map(|c| i64::from(c.index())), Ok(v), "{what}");
-                        assert_eq!(postcard.map(|c| i64::from(c.index())), Ok(v), "{what}");
+                        assert_eq!(firmware.map(|c| i64::from(c.kind() as u8)), Ok(v), "{what}");
+                        assert_eq!(postcard.map(|c| i64::from(c.kind() as u8)), Ok(v), "{what}");
                     }
                     None => {
                         assert_eq!(firmware, Err(DecodeError::Decode), "{what}");
@@ -182,10 +182,12 @@ fn every_u16_decodes_as_the_zigzag_inverse() {
 
 #[test]
 fn trailing_and_missing_bytes() {
-    let mut payload = vec![2u8, 5, 0]; // Event::CommandAccepted { command: 0 }
+    let mut payload = vec![2u8, 5, 0]; // Event::CommandAccepted { command: RequestInfo }
     assert_eq!(
         host_results(&frame_as_specified(&payload)),
-        vec![Ok(DeviceMessage::Event(Event::CommandAccepted { command: 0 }))]
+        vec![Ok(DeviceMessage::Event(Event::CommandAccepted {
+            command: CommandKind::RequestInfo
+        }))]
     );
     payload.push(0);
     assert_eq!(
@@ -198,10 +200,24 @@ fn trailing_and_missing_bytes() {
     );
     assert_eq!(decode_command(&[0, 0]), Err(DecodeError::TrailingBytes));
     assert_eq!(decode_command(&[2]), Err(DecodeError::Decode));
-    // u8 fields take any value: command index 255 in an event decodes.
+    // A command kind is an enum: index 4 is the last one, 5 an error.
     assert_eq!(
-        host_results(&frame_as_specified(&[2, 5, 0xFF])),
-        vec![Ok(DeviceMessage::Event(Event::CommandAccepted { command: 255 }))]
+        host_results(&frame_as_specified(&[2, 5, 4])),
+        vec![Ok(DeviceMessage::Event(Event::CommandAccepted {
+            command: CommandKind::EnterBootloader
+        }))]
+    );
+    assert_eq!(
+        host_results(&frame_as_specified(&[2, 5, 5])),
+        vec![Err(DecodeError::Decode)]
+    );
+    // u8 fields take any value: an electrode 255 in an event decodes.
+    assert_eq!(
+        host_results(&frame_as_specified(&[2, 4, 0, 0xFF])),
+        vec![Ok(DeviceMessage::Event(Event::BaselineNotAtRest {
+            spread: 0,
+            electrode: 255
+        }))]
     );
     // No range check beyond the type: a SetFilter shift of 255 decodes.
     assert_eq!(decode_command(&[3, 0xFF]), Ok(Command::SetFilter { shift: 255 }));
@@ -430,7 +446,10 @@ fn fnv1a_worked_example_in_the_spec() {
     );
     assert_eq!(hash_of(last), SCHEMA_HASH);
     // The varint the spec says the hash is sent as.
-    assert!(spec_doc::SPEC.contains("`0x78596b73`, sent as the varint `f3 d6 e5 c2 07`"));
+    let mut varint = [0u8; 8];
+    let varint = postcard::to_slice(&SCHEMA_HASH, &mut varint).unwrap();
+    let sentence = format!("`{SCHEMA_HASH:#010x}`, sent as the varint `{}`", hex(varint));
+    assert!(spec_doc::SPEC.contains(&sentence), "{sentence}");
 }
 
 /// A type in the schema text.

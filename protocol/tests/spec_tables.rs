@@ -117,7 +117,10 @@ fn event_table() {
 #[test]
 fn command_table() {
     check_enum_table(variant_table("## 6. Host → device", Some(2)), "Command", true);
-    // The indices the device reports in CommandAccepted/Rejected.
+    // CommandAccepted/Rejected name a command by a CommandKind: the same
+    // variants in the same order, so the same index on the wire.
+    let names = |schema| -> Vec<String> { schema_variants(schema).into_iter().map(|(n, _)| n).collect() };
+    assert_eq!(names("CommandKind"), names("Command"));
     let commands = [
         Command::RequestInfo,
         Command::RecaptureBaseline,
@@ -126,9 +129,12 @@ fn command_table() {
         Command::EnterBootloader,
     ];
     for (i, command) in commands.iter().enumerate() {
-        assert_eq!(usize::from(command.index()), i);
+        assert_eq!(usize::from(command.kind() as u8), i);
         let mut buf = [0u8; 8];
         assert_eq!(usize::from(postcard::to_slice(command, &mut buf).unwrap()[0]), i);
+        let mut kind = [0u8; 8];
+        assert_eq!(postcard::to_slice(&command.kind(), &mut kind).unwrap(), [i as u8]);
+        assert_eq!(format!("{:?}", command.kind()), names("Command")[i]);
     }
 }
 
@@ -138,6 +144,7 @@ fn small_enums_in_prose() {
         ("`ResetCause` (from", "ResetCause"),
         ("`BusFault`: 0", "BusFault"),
         ("`CommandError`: 0", "CommandError"),
+        ("`CommandKind`: the", "CommandKind"),
     ] {
         let doc = prose_variants(anchor);
         let expected: Vec<(usize, String)> = schema_variants(schema)

@@ -6,7 +6,7 @@ use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
 use mocas_host::frames::Notice;
 use mocas_host::tactile::TAXELS;
-use mocas_protocol::{Command, Event};
+use mocas_protocol::{Command, CommandKind, Event};
 use std::time::Duration;
 
 /// Asks for a baseline and waits for the device to lock one.
@@ -35,7 +35,10 @@ pub async fn rebaseline(port: Option<String>) -> Result<()> {
             );
             None
         }
-        Notice::Event(Event::CommandRejected { command: 1, reason }) => Some(Err(anyhow!("refused: {reason:?}"))),
+        Notice::Event(Event::CommandRejected {
+            command: CommandKind::RecaptureBaseline,
+            reason,
+        }) => Some(Err(anyhow!("refused: {reason:?}"))),
         _ => None,
     })
     .await;

@@ -94,6 +94,16 @@ pub fn bus_fault() -> impl Strategy<Value = BusFault> {
     ]
 }
 
+pub fn command_kind() -> impl Strategy<Value = CommandKind> {
+    prop_oneof![
+        Just(CommandKind::RequestInfo),
+        Just(CommandKind::RecaptureBaseline),
+        Just(CommandKind::SetSamplePeriod),
+        Just(CommandKind::SetFilter),
+        Just(CommandKind::EnterBootloader),
+    ]
+}
+
 pub fn event() -> impl Strategy<Value = Event> {
     let reason = prop_oneof![Just(CommandError::OutOfRange), Just(CommandError::Busy)];
     prop_oneof![
@@ -102,8 +112,8 @@ pub fn event() -> impl Strategy<Value = Event> {
         any::<u16>().prop_map(|failed_attempts| Event::SensorRecovered { failed_attempts }),
         (any::<[u16; 12]>(), any::<u16>()).prop_map(|(baseline, spread)| Event::BaselineCaptured { baseline, spread }),
         (any::<u16>(), any::<u8>()).prop_map(|(spread, electrode)| Event::BaselineNotAtRest { spread, electrode }),
-        any::<u8>().prop_map(|command| Event::CommandAccepted { command }),
-        (any::<u8>(), reason).prop_map(|(command, reason)| Event::CommandRejected { command, reason }),
+        command_kind().prop_map(|command| Event::CommandAccepted { command }),
+        (command_kind(), reason).prop_map(|(command, reason)| Event::CommandRejected { command, reason }),
         any::<u16>().prop_map(|total| Event::CommandLinkErrors { total }),
         any::<u16>().prop_map(|status| Event::OutOfRange { status }),
     ]
