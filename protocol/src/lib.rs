@@ -32,4 +32,4 @@ pub use frame::{
     MAX_DEVICE_FRAME_LEN,
 };
 pub use message::*;
-pub use schema::{PROTOCOL_VERSION, SCHEMA_HASH};
+pub use schema::{Schema, PROTOCOL_VERSION, SCHEMA_HASH};

@@ -1,13 +1,14 @@
 //! The messages: device → host ([`DeviceMessage`]) and host → device
 //! ([`Command`]).
 //!
-//! Field order is wire order. Any change here other than a new status bit
-//! (a field, an enum variant even at the end, a reordering) is written into
-//! the schema text (`schema.rs`) and so changes [`crate::SCHEMA_HASH`]; one
-//! that old peers would misread also needs a new
-//! [`crate::PROTOCOL_VERSION`] (docs/protocol.md, section 10).
+//! Field order is wire order. The schema text (`schema.rs`) is derived from
+//! these types, so any change here other than a new status bit (a field, an
+//! enum variant even at the end, a reordering, a renaming) changes
+//! [`crate::SCHEMA_HASH`] by itself; one that old peers would misread also
+//! needs a new [`crate::PROTOCOL_VERSION`] (docs/protocol.md, section 10).
 
 use postcard::experimental::max_size::MaxSize;
+use postcard_derive::Schema;
 use serde::{Deserialize, Serialize};
 
 /// The MPR121 has twelve electrodes; every sample carries all twelve slots so
@@ -15,7 +16,8 @@ use serde::{Deserialize, Serialize};
 pub const MAX_ELECTRODES: usize = 12;
 
 /// Everything the Touch Board sends.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub enum DeviceMessage {
     /// Sent once after reset and in answer to [`Command::RequestInfo`].
@@ -27,7 +29,8 @@ pub enum DeviceMessage {
 }
 
 /// Firmware version, semantic-versioning style.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub struct FirmwareVersion {
     /// Incompatible changes.
@@ -39,7 +42,8 @@ pub struct FirmwareVersion {
 }
 
 /// Who the device is and how it is configured right now.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub struct DeviceInfo {
     /// [`crate::PROTOCOL_VERSION`] of the firmware's protocol crate.
@@ -66,7 +70,8 @@ pub struct DeviceInfo {
 /// Raw values are sent instead of decoded ones so that nothing is lost; the
 /// register meanings are in the MPR121 datasheet (register map, section 5).
 /// `Default` is all zeros: what a hello reports when the chip cannot be read.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub struct SensorConfig {
     /// AFE configuration 1 (0x5C): FFI and global CDC.
@@ -96,7 +101,8 @@ pub struct SensorConfig {
 
 /// Per-sample status bits. Unknown bits are kept, not rejected, so that a
 /// newer firmware can add flags without breaking an older host.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub struct StatusFlags(pub u16);
 
@@ -147,7 +153,8 @@ impl StatusFlags {
 }
 
 /// One sample of all electrodes (`Default`: all zeros).
-#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub struct Sample {
     /// Increments by one for every sample taken, sent or dropped; wraps at
@@ -168,7 +175,8 @@ pub struct Sample {
 }
 
 /// Why the chip was last reset, from MCUSR.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub enum ResetCause {
     /// Power-on reset.
@@ -184,7 +192,8 @@ pub enum ResetCause {
 }
 
 /// Kinds of I2C failure the firmware distinguishes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub enum BusFault {
     /// No device acknowledged its address.
@@ -202,7 +211,8 @@ pub enum BusFault {
 }
 
 /// Reasons a command is refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub enum CommandError {
     /// A parameter is outside the range the device supports.
@@ -215,7 +225,8 @@ pub enum CommandError {
 /// [`Event::CommandRejected`] answers: the command's variant without its
 /// fields. Its variants are [`Command`]'s, in the same order, so on the wire
 /// it is the command's variant index (one byte for all five).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 #[repr(u8)]
 pub enum CommandKind {
@@ -232,7 +243,8 @@ pub enum CommandKind {
 }
 
 /// Things that happen outside the sample stream.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub enum Event {
     /// The firmware started; sent before the first hello.
@@ -296,7 +308,8 @@ pub enum Event {
 }
 
 /// Everything the host sends.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize, Schema)]
+#[postcard(crate = crate)]
 #[cfg_attr(feature = "arbitrary", derive(arbitrary::Arbitrary))]
 pub enum Command {
     /// Answer with a [`DeviceMessage::Hello`].
