@@ -39,7 +39,7 @@ pub fn firmware_elf() -> PathBuf {
         let status = Command::new("cargo")
             .args(["+nightly", "build", "--release", "--quiet", "--target-dir"])
             .arg(&target)
-            .current_dir(root.join("firmware/board"))
+            .current_dir(root.join("firmware/touchboard"))
             .env_remove("RUSTUP_TOOLCHAIN")
             .env_remove("CARGO")
             .env_remove("RUSTFLAGS")

@@ -2,7 +2,7 @@
 //! with its oscillator off by −2000 to +2000 ppm and at different phases
 //! (the seed sets it), the sample read starts soon after the conversion it
 //! returns, the rate follows the chip and no period is lost. (The lock's
-//! logic alone is run over a wider range in firmware/tests/phase_lock.rs.)
+//! logic alone is run over a wider range in firmware/logic/tests/phase_lock.rs.)
 use mocas_firmware::pipeline::phase::RELOCK_DELAY_US;
 use mocas_firmware::sim::{ChipBehaviour, SimSensor, DEFAULT_NOISE_COUNTS};
 use mocas_hil::board::SimTarget;

@@ -263,7 +263,7 @@ fn test_all() -> Result {
             "--all",
             "--check",
             "--manifest-path",
-            "firmware/board/Cargo.toml",
+            "firmware/touchboard/Cargo.toml",
         ]),
     )?;
     step(
@@ -288,14 +288,14 @@ fn test_all() -> Result {
         cargo(&[NIGHTLY, "clippy", "--release", "--locked", "--target-dir"])
             .arg(target_dir().join("avr"))
             .args(["--", "-D", "warnings"])
-            .current_dir(root().join("firmware/board")),
+            .current_dir(root().join("firmware/touchboard")),
     )?;
     step(
         "clippy (firmware board, USART1 build)",
         cargo(&[NIGHTLY, "clippy", "--release", "--locked", "--target-dir"])
             .arg(target_dir().join("avr"))
             .args(["--no-default-features", "--features", "usart", "--", "-D", "warnings"])
-            .current_dir(root().join("firmware/board")),
+            .current_dir(root().join("firmware/touchboard")),
     )?;
     let (usb_elf, usart_elf) = firmwares()?;
     step(
@@ -426,7 +426,7 @@ const FIRMWARE_BUILDS: [(&[&str], &str); 2] = [
 /// Builds both firmware builds, the USB one last so that it is what
 /// `mocas-touchboard.elf` holds; returns (USB ELF, USART1 ELF).
 pub fn firmwares() -> Result<(PathBuf, PathBuf)> {
-    let board = root().join("firmware/board");
+    let board = root().join("firmware/touchboard");
     let target = target_dir().join("avr");
     let built = target.join("avr-none/release/mocas-touchboard.elf");
     let mut elves = Vec::new();

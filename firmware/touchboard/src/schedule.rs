@@ -3,8 +3,8 @@
 //! loop is doing, and the bus transfer overlaps the previous sample's
 //! processing.
 
-use crate::shared::{SharedBool, SharedU8};
-use crate::{clock, twi};
+use crate::hal::{clock, twi};
+use crate::rt::shared::{SharedBool, SharedU8};
 use avr_device::interrupt::{self, Mutex};
 use core::cell::Cell;
 
@@ -20,7 +20,7 @@ static TRIM_CARRY: Mutex<Cell<i16>> = Mutex::new(Cell::new(0));
 pub fn steer(delay_us: u16, trim_256ths_us: i16) {
     interrupt::free(|cs| {
         if delay_us > 0 {
-            crate::clock::delay_next_tick(delay_us.saturating_mul(2));
+            crate::hal::clock::delay_next_tick(delay_us.saturating_mul(2));
         }
         TRIM.borrow(cs).set(trim_256ths_us.saturating_mul(2));
     });
@@ -93,7 +93,7 @@ pub fn on_millisecond() {
         return;
     }
     COUNTDOWN.set(PERIOD_MS.get());
-    crate::sleep::notify();
+    crate::hal::sleep::notify();
     let started = twi::start_burst(
         NEXT_POINTER.get(),
         usize::from(NEXT_LEN.get()),

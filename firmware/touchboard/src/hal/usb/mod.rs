@@ -19,7 +19,7 @@
 mod bits;
 mod bus;
 
-use crate::ring::Ring;
+use crate::rt::ring::Ring;
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 use mocas_firmware::Transport;
@@ -188,7 +188,7 @@ impl<'d, 'a> UsbSerial<'d, 'a> {
         // moment between a poll reading it and unmasking its interrupt
         // raises no new interrupt on a model that triggers on edges, as the
         // simulator's does (the chip's interrupts are levels).
-        let now = crate::clock::micros();
+        let now = crate::hal::clock::micros();
         if self.device.bus().needs_poll() || now.wrapping_sub(self.last_poll_us) >= 4000 {
             self.last_poll_us = now;
             self.device.poll(&mut [&mut *self.class]);
@@ -222,7 +222,7 @@ impl<'d, 'a> UsbSerial<'d, 'a> {
             if TX.is_empty() {
                 return;
             }
-            crate::watchdog::feed();
+            crate::hal::watchdog::feed();
             self.receive(&mut scratch);
             // About 250 µs a pass at 16 MHz.
             avr_device::asm::delay_cycles(4000);

@@ -15,9 +15,9 @@
 //! or bus error triggers the usual recovery: clock SCL until the slave
 //! releases SDA, then a STOP.
 
-use crate::regs::{self, write_reg};
-use crate::shared::{SharedBool, SharedU8};
-use crate::sleep;
+use crate::hal::regs::{self, write_reg};
+use crate::hal::sleep;
+use crate::rt::shared::{SharedBool, SharedU8};
 use avr_device::interrupt::{self, Mutex};
 use core::cell::Cell;
 use core::cell::UnsafeCell;

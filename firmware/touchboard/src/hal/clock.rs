@@ -6,7 +6,7 @@
 //! and the sample schedule (`schedule.rs`), so the rate is exact without
 //! drift.
 
-use crate::regs::{self, write_reg};
+use crate::hal::regs::{self, write_reg};
 use avr_device::interrupt::{self, Mutex};
 use core::cell::Cell;
 
@@ -62,7 +62,7 @@ fn TIMER1_COMPA() {
         .wrapping_add(crate::schedule::period_adjust() as u16);
     // Any 16-bit value is a valid compare value.
     write_reg!(tc.ocr1a(), next);
-    crate::twi::on_millisecond();
+    crate::hal::twi::on_millisecond();
     crate::schedule::on_millisecond();
 }
 

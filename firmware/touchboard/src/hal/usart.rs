@@ -2,8 +2,8 @@
 //! (ATmega32U4 datasheet section 18: U2X1 = 1 and UBRR1 = 1 give exactly
 //! 1 Mbaud at 16 MHz, table 18-12).
 
-use crate::regs::{self, write_reg};
-use crate::ring::Ring;
+use crate::hal::regs::{self, write_reg};
+use crate::rt::ring::Ring;
 use avr_device::interrupt;
 use mocas_firmware::Transport;
 
@@ -151,5 +151,5 @@ fn USART1_RX() {
     let byte = regs::usart1().udr1().read().bits();
     // A full ring drops the byte; the de-framer resyncs and counts it.
     RX.push(byte);
-    crate::sleep::notify();
+    crate::hal::sleep::notify();
 }

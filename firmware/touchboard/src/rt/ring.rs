@@ -5,7 +5,7 @@
 //! update is a single-byte store (atomic on AVR) and wrapping is free. One
 //! side only ever writes `head`, the other only `tail`.
 
-use crate::shared::SharedU8;
+use crate::rt::shared::SharedU8;
 use core::cell::UnsafeCell;
 
 /// A ring of `N` bytes (a power of two, at most 256) holding up to `N - 1`.

@@ -7,24 +7,20 @@
 #![no_main]
 #![feature(asm_experimental_arch, abi_avr_interrupt)]
 
-mod clock;
-mod mem;
-mod regs;
-mod ring;
+mod hal;
+mod rt;
 mod schedule;
-mod shared;
-mod sleep;
-mod twi;
-#[cfg(feature = "usart")]
-mod usart;
-#[cfg(feature = "usb")]
-mod usb;
-mod watchdog;
 
 #[cfg(all(feature = "usb", feature = "usart"))]
 compile_error!("choose one transport: feature `usb` (the default) or `usart` (with --no-default-features)");
 #[cfg(not(any(feature = "usb", feature = "usart")))]
 compile_error!("no transport: enable feature `usb` or `usart`");
+
+#[cfg(feature = "usart")]
+use hal::usart;
+#[cfg(feature = "usb")]
+use hal::usb;
+use hal::{clock, sleep, twi, watchdog};
 
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;

@@ -6,7 +6,7 @@
 //! - [`app`]: bring-up, the per-sample tick, fault recovery, host commands;
 //! - `sim` (feature `sim`): a register-level virtual MPR121 with a foam model.
 //!
-//! The ATmega32U4 binary in `firmware/board/` only wires these to the TWI,
+//! The ATmega32U4 binary in `firmware/touchboard/` only wires these to the TWI,
 //! a timer, the watchdog and the serial transport.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(unsafe_code, missing_docs)]

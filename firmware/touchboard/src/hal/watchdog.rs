@@ -1,6 +1,6 @@
 //! Watchdog, reset cause, and the jump into the Caterina bootloader.
 
-use crate::regs::{self, write_reg};
+use crate::hal::regs::{self, write_reg};
 use avr_device::interrupt;
 use mocas_protocol::ResetCause;
 

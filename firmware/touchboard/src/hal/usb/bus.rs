@@ -13,9 +13,9 @@
 //! endpoint 0. Every other hardware endpoint has one direction.
 
 use super::bits::*;
-use crate::regs::{self, write_reg};
-use crate::shared::{SharedBool, SharedU8};
-use crate::sleep;
+use crate::hal::regs::{self, write_reg};
+use crate::hal::sleep;
+use crate::rt::shared::{SharedBool, SharedU8};
 use core::cell::Cell;
 use usb_device::bus::{PollResult, UsbBus, UsbBusAllocator};
 use usb_device::endpoint::{EndpointAddress, EndpointType};

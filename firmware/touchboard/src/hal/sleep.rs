@@ -1,7 +1,7 @@
 //! Idle sleep without lost wake-ups.
 
-use crate::regs::{self, write_reg};
-use crate::shared::SharedU8;
+use crate::hal::regs::{self, write_reg};
+use crate::rt::shared::SharedU8;
 use avr_device::interrupt;
 
 /// Selects idle mode (SMCR: SM = 000, SE = 1): the CPU stops, timers, TWI
