@@ -42,8 +42,8 @@ pub trait Transport {
 /// What the board must do after a call.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Action {
-    /// Carry on.
-    None,
+    /// Nothing to do: carry on.
+    Continue,
     /// Reprogram the sample timer to this period.
     SetSamplePeriod(u32),
     /// Write the bootloader magic and let the watchdog reset the chip.
@@ -584,13 +584,13 @@ impl<I2C: I2c> App<I2C> {
     /// entering the bootloader always wins.
     #[inline(never)]
     pub fn on_bytes(&mut self, bytes: &[u8], tx: &mut impl Transport) -> Action {
-        let mut action = Action::None;
+        let mut action = Action::Continue;
         for &byte in bytes {
             let Some(Ok(command)) = self.commands.push(byte) else {
                 continue;
             };
             let this = self.execute(&command, tx);
-            if action != Action::EnterBootloader && this != Action::None {
+            if action != Action::EnterBootloader && this != Action::Continue {
                 action = this;
             }
         }
@@ -599,7 +599,7 @@ impl<I2C: I2c> App<I2C> {
 
     fn execute(&mut self, command: &Command, tx: &mut impl Transport) -> Action {
         let kind = command.kind();
-        let mut action = Action::None;
+        let mut action = Action::Continue;
         let outcome = match *command {
             Command::RequestInfo => {
                 self.send_hello(tx);

@@ -116,7 +116,7 @@ fn settled_board() -> Board {
 #[test]
 fn request_info_answers_hello_then_accepted() {
     let mut board = settled_board();
-    assert_eq!(board.command(&encode_command(&Command::RequestInfo)), Action::None);
+    assert_eq!(board.command(&encode_command(&Command::RequestInfo)), Action::Continue);
     let m = board.take();
     assert!(matches!(m[0], DeviceMessage::Hello(_)), "{m:?}");
     assert_eq!(

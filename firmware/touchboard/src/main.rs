@@ -108,7 +108,7 @@ fn main() -> ! {
         }
         if n > 0 {
             match app.on_bytes(&received[..n], &mut serial) {
-                Action::None => {}
+                Action::Continue => {}
                 Action::SetSamplePeriod(_) => schedule::set_period_ms(app.sample_period_ms()),
                 Action::EnterBootloader => {
                     serial.flush();

@@ -213,7 +213,7 @@ fn run_board(
         app.tick(next_tick_us as u32, &mut out);
         while let Ok(bytes) = commands.try_recv() {
             match app.on_bytes(&bytes, &mut out) {
-                Action::None | Action::EnterBootloader => {}
+                Action::Continue | Action::EnterBootloader => {}
                 Action::SetSamplePeriod(_) => {}
             }
         }
