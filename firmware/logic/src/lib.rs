@@ -4,6 +4,7 @@
 //! - [`mpr121`]: the MPR121 driver over `embedded_hal::i2c::I2c`;
 //! - [`pipeline`]: baseline, delta, low-pass, timestamps, drop counting;
 //! - [`app`]: bring-up, the per-sample tick, fault recovery, host commands;
+//! - [`math`]: arithmetic the AVR lacks (run-time division);
 //! - `sim` (feature `sim`): a register-level virtual MPR121 with a foam model.
 //!
 //! The ATmega32U4 binary in `firmware/touchboard/` only wires these to the TWI,
@@ -15,6 +16,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod app;
+pub mod math;
 pub mod mpr121;
 pub mod pipeline;
 #[cfg(feature = "sim")]

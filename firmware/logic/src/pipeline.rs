@@ -1,7 +1,6 @@
 //! The hardware-independent sampling pipeline.
 
 pub mod baseline;
-pub mod divide;
 pub mod filter;
 pub mod phase;
 pub mod sampler;

@@ -150,7 +150,7 @@ impl AutoConfig {
         if vdd <= 700 {
             return None;
         }
-        let usl = crate::pipeline::divide::div_u32((vdd - 700) * 256, vdd);
+        let usl = crate::math::div_u32((vdd - 700) * 256, vdd);
         let usl = if usl > 255 { 255 } else { usl };
         Some(AutoConfig {
             usl: usl as u8,

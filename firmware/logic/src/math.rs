@@ -1,6 +1,6 @@
-//! Division by a divisor known only at run time, for the cold paths that
-//! need it (the auto-configuration limits, computed at compile time for the
-//! default configuration).
+//! Arithmetic the AVR lacks: division by a divisor known only at run time,
+//! for the cold paths that need it (the auto-configuration limits, computed
+//! at compile time for the default configuration).
 //!
 //! The AVR has no divide instruction, and the general `u32` division that
 //! the compiler otherwise links in is over a kilobyte of flash; this
