@@ -24,7 +24,8 @@ pub fn while_equal(flag: &SharedU8, value: u8) -> u8 {
             unsafe { interrupt::enable() };
             return now;
         }
-        // Safety: see `until`.
+        // Safety: SEI then SLEEP, as the doc above says: an interrupt pending
+        // after the check wakes the sleep instead of being lost.
         unsafe { core::arch::asm!("sei", "sleep") };
     }
 }

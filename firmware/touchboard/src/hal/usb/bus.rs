@@ -41,8 +41,9 @@ pub struct Bus {
     suspended: Cell<bool>,
 }
 
-// Safety: the firmware is single-threaded; the bus lives in the main loop's
-// frame and the interrupt handlers touch registers only, never `Bus`.
+// Safety: the firmware is single-threaded; the bus (in a static, see
+// `usb::init`) is used by the main loop only, and the interrupt handlers
+// touch registers only, never `Bus`.
 unsafe impl Sync for Bus {}
 
 impl Bus {
