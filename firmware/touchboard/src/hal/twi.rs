@@ -46,16 +46,58 @@ mod status {
 }
 
 /// Progress of the current job, shared with the interrupt handler as one
-/// byte: whoever it says owns the job.
-mod outcome {
-    pub const IDLE: u8 = 0;
-    pub const RUNNING: u8 = 1;
-    pub const DONE: u8 = 2;
-    pub const ADDRESS_NACK: u8 = 3;
-    pub const DATA_NACK: u8 = 4;
-    pub const ARBITRATION: u8 = 5;
-    pub const BUS: u8 = 6;
-    pub const TIMEOUT: u8 = 7;
+/// byte ([`OutcomeCell`]): while it is `Running` the TWI interrupt owns the
+/// job, otherwise the main loop and the timer interrupt do ([`JobCell`]).
+#[repr(u8)]
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Outcome {
+    /// No job, or the last one's outcome was taken.
+    Idle,
+    /// A transfer is running.
+    Running,
+    /// The job ended well. This and every value after it mean "finished".
+    Done,
+    /// No device acknowledged its address.
+    AddressNack,
+    /// The device refused a data byte.
+    DataNack,
+    /// Another master, or noise, took the bus.
+    ArbitrationLost,
+    /// An illegal START or STOP on the bus (status 0x00), or a status the
+    /// handler does not expect.
+    BusError,
+    /// The job did not end within [`TIMEOUT_MS`].
+    Timeout,
+}
+
+impl Outcome {
+    /// Whether the job has ended, well or not: every value after `Running`.
+    fn is_finished(self) -> bool {
+        self as u8 > Outcome::Running as u8
+    }
+}
+
+/// The [`Outcome`] as one byte that the interrupt handlers and the main loop
+/// share.
+struct OutcomeCell(SharedU8);
+
+impl OutcomeCell {
+    #[inline(always)]
+    fn get(&self) -> Outcome {
+        Self::from_byte(self.0.get())
+    }
+
+    #[inline(always)]
+    fn set(&self, outcome: Outcome) {
+        self.0.set(outcome as u8);
+    }
+
+    #[inline(always)]
+    fn from_byte(byte: u8) -> Outcome {
+        // Safety: the byte is private to this cell, and `set` is the only
+        // writer, always with an `Outcome` (`repr(u8)`), so it holds one.
+        unsafe { core::mem::transmute::<u8, Outcome>(byte) }
+    }
 }
 
 /// Longest single transfer (the MPR121 burst with status is 26 bytes); a
@@ -91,13 +133,60 @@ struct Job {
     buf: [u8; BUFFER],
 }
 
-/// The job, owned by the interrupt handler while OUTCOME is RUNNING and by
-/// the main loop otherwise; ownership changes only through that one-byte
-/// atomic, so no lock is needed.
+/// The job, owned by the TWI interrupt handler while [`OUTCOME`] is
+/// `Running` and by the main loop and the timer interrupt otherwise.
+/// Ownership changes only through that one byte, so no lock is needed: the
+/// main loop or the timer fills the job and then sets `Running`
+/// ([`begin`]); the handler sets the outcome when it is done with it.
+/// The main loop and the timer interrupt do not race for it: the timer
+/// starts a burst only while no foreground transaction runs and the last
+/// burst is taken, and the main loop takes a burst with interrupts off.
 #[repr(transparent)]
 struct JobCell(UnsafeCell<Job>);
-// Safety: see above.
+// Safety: the one-byte OUTCOME passes the job between contexts, as above;
+// access goes through `main`, `wait` and `isr`, which check or require it.
 unsafe impl Sync for JobCell {}
+
+impl JobCell {
+    /// The last job's outcome and the job, unless a transfer is running
+    /// (then the job is the TWI interrupt's). For the main loop and the
+    /// timer interrupt; the borrow must end before the job's outcome can
+    /// change, that is by [`begin`], which takes it.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)] // ownership is by OUTCOME, not by borrow
+    fn main(&self) -> Option<(Outcome, &mut Job)> {
+        let outcome = OUTCOME.get();
+        if outcome == Outcome::Running {
+            return None;
+        }
+        // Safety: no transfer is running, so the interrupt handler does not
+        // touch the job (a timed-out job has TWIE cleared before its
+        // outcome is set); see the type's doc for the main loop and timer.
+        Some((outcome, unsafe { &mut *self.0.get() }))
+    }
+
+    /// Sleeps while a transfer is running; then as [`JobCell::main`].
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)] // as above
+    fn wait(&self) -> (Outcome, &mut Job) {
+        let outcome = OutcomeCell::from_byte(sleep::while_equal(&OUTCOME.0, Outcome::Running as u8));
+        // Safety: as in `main`: the outcome is not `Running`.
+        (outcome, unsafe { &mut *self.0.get() })
+    }
+
+    /// The job, for the TWI interrupt handler.
+    ///
+    /// # Safety
+    /// Only from the TWI interrupt handler, which runs only while a job is
+    /// `Running` (a timed-out job has TWIE cleared first): then nothing else
+    /// touches the job.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)] // as above
+    unsafe fn isr(&self) -> &mut Job {
+        // Safety: as the caller promises.
+        unsafe { &mut *self.0.get() }
+    }
+}
 
 static JOB: JobCell = JobCell(UnsafeCell::new(Job {
     address: 0,
@@ -108,7 +197,7 @@ static JOB: JobCell = JobCell(UnsafeCell::new(Job {
     stop: true,
     buf: [0; BUFFER],
 }));
-static OUTCOME: SharedU8 = SharedU8::new(outcome::IDLE);
+static OUTCOME: OutcomeCell = OutcomeCell(SharedU8::new(Outcome::Idle as u8));
 static MS_LEFT: SharedU8 = SharedU8::new(0);
 /// The running or finished job is a background burst (not yet taken).
 static BURST: SharedBool = SharedBool::new(false);
@@ -149,9 +238,9 @@ static PARKED: HeldCell = HeldCell(UnsafeCell::new(Held {
 /// The MPR121's address, set once by the board.
 static ADDRESS: SharedU8 = SharedU8::new(0);
 
-fn begin(address: u8, write: &[u8], read_len: usize, stop: bool) {
-    // Safety: OUTCOME is not RUNNING, so the caller owns the job.
-    let job = unsafe { &mut *JOB.0.get() };
+/// Fills the job (the caller's, from [`JobCell::main`] or
+/// [`JobCell::wait`]) and hands it to the interrupt handler.
+fn begin(job: &mut Job, address: u8, write: &[u8], read_len: usize, stop: bool) {
     job.address = address;
     job.write_len = write.len() as u8;
     job.read_len = read_len as u8;
@@ -160,16 +249,16 @@ fn begin(address: u8, write: &[u8], read_len: usize, stop: bool) {
     job.stop = stop;
     job.buf[..write.len()].copy_from_slice(write);
     MS_LEFT.set(TIMEOUT_MS);
-    OUTCOME.set(outcome::RUNNING);
+    OUTCOME.set(Outcome::Running);
     write_reg!(regs::twi().twcr(), TWINT | TWSTA | TWEN | TWIE);
 }
 
-fn error_of(outcome: u8) -> ErrorKind {
+fn error_of(outcome: Outcome) -> ErrorKind {
     match outcome {
-        outcome::ADDRESS_NACK => ErrorKind::NoAcknowledge(NoAcknowledgeSource::Address),
-        outcome::DATA_NACK => ErrorKind::NoAcknowledge(NoAcknowledgeSource::Data),
-        outcome::ARBITRATION => ErrorKind::ArbitrationLoss,
-        outcome::BUS => ErrorKind::Bus,
+        Outcome::AddressNack => ErrorKind::NoAcknowledge(NoAcknowledgeSource::Address),
+        Outcome::DataNack => ErrorKind::NoAcknowledge(NoAcknowledgeSource::Data),
+        Outcome::ArbitrationLost => ErrorKind::ArbitrationLoss,
+        Outcome::BusError => ErrorKind::Bus,
         _ => ErrorKind::Other,
     }
 }
@@ -185,11 +274,11 @@ fn settle_failure(kind: ErrorKind) {
 /// Called from the 1 ms timer interrupt: times out a stuck job.
 #[inline(always)]
 pub fn on_millisecond() {
-    if OUTCOME.get() == outcome::RUNNING {
+    if OUTCOME.get() == Outcome::Running {
         let left = MS_LEFT.get();
         if left == 0 {
             write_reg!(regs::twi().twcr(), TWEN); // no more TWI interrupts
-            OUTCOME.set(outcome::TIMEOUT);
+            OUTCOME.set(Outcome::Timeout);
             sleep::notify();
         } else {
             MS_LEFT.set(left - 1);
@@ -215,32 +304,36 @@ pub fn start_burst(pointer: u8, len: usize, with_status: bool, now_us: u32) -> b
     if !BURSTS_ENABLED.get() || FOREGROUND.get() {
         return false;
     }
-    if OUTCOME.get() == outcome::DONE && BURST.get() && !HELD.get() {
+    let Some((mut outcome, job)) = JOB.main() else {
+        return false;
+    };
+    if outcome == Outcome::Done && BURST.get() && !HELD.get() {
         // The last burst is finished but not taken: park it.
-        // Safety: in the timer interrupt, with the job ended and HELD clear,
-        // nothing else touches the job or the parked buffer.
-        let (job, parked) = unsafe { (&*JOB.0.get(), &mut *PARKED.0.get()) };
+        // Safety: in the timer interrupt with HELD clear, nothing else
+        // touches the parked buffer.
+        let parked = unsafe { &mut *PARKED.0.get() };
         parked.buf = job.buf;
         parked.len = job.read_len;
         parked.with_status = BURST_STATUS.get();
         parked.time_us = interrupt::free(|cs| BURST_TIME_US.borrow(cs).get());
         HELD.set(true);
-        OUTCOME.set(outcome::IDLE);
+        outcome = Outcome::Idle;
+        OUTCOME.set(outcome);
     }
-    if OUTCOME.get() != outcome::IDLE {
+    if outcome != Outcome::Idle {
         return false;
     }
     BURST.set(true);
     interrupt::free(|cs| BURST_TIME_US.borrow(cs).set(now_us));
     BURST_STATUS.set(with_status);
-    begin(ADDRESS.get(), &[pointer], len.min(BUFFER), true);
+    begin(job, ADDRESS.get(), &[pointer], len.min(BUFFER), true);
     true
 }
 
 /// Whether a finished burst is waiting for [`take_burst`] (checked by the
 /// sleep loop).
 pub fn burst_ready() -> bool {
-    HELD.get() || (BURST.get() && OUTCOME.get() > outcome::RUNNING)
+    HELD.get() || (BURST.get() && OUTCOME.get().is_finished())
 }
 
 /// Whether a parked burst waits (it is older than anything else pending).
@@ -274,11 +367,9 @@ fn take_finished(out: &mut [u8; BUFFER]) -> Option<(BurstResult, u32)> {
     if !burst_ready() {
         return None;
     }
-    let state = OUTCOME.get();
+    let (state, job) = JOB.main()?;
     let time = interrupt::free(|cs| BURST_TIME_US.borrow(cs).get());
-    let result = if state == outcome::DONE {
-        // Safety: the job has ended, so the main loop owns it.
-        let job = unsafe { &*JOB.0.get() };
+    let result = if state == Outcome::Done {
         let len = usize::from(job.read_len).min(BUFFER);
         out[..len].copy_from_slice(&job.buf[..len]);
         Ok((len, BURST_STATUS.get()))
@@ -288,7 +379,7 @@ fn take_finished(out: &mut [u8; BUFFER]) -> Option<(BurstResult, u32)> {
         Err(TwiError(kind))
     };
     BURST.set(false);
-    OUTCOME.set(outcome::IDLE);
+    OUTCOME.set(Outcome::Idle);
     Some((result, time))
 }
 
@@ -309,12 +400,20 @@ impl Twi {
         Twi { _private: () }
     }
 
-    fn run(&mut self, address: u8, write: &[u8], read_len: usize, stop: bool) -> Result<(), ErrorKind> {
-        begin(address, write, read_len, stop);
+    /// One job: writes `write`, then reads into `read` (either may be
+    /// empty), then a STOP if `stop`.
+    fn run(&mut self, address: u8, write: &[u8], read: &mut [u8], stop: bool) -> Result<(), ErrorKind> {
+        // Not running: the transaction waited for any burst, and every run
+        // ends its own job.
+        let Some((_, job)) = JOB.main() else {
+            return Err(ErrorKind::Other);
+        };
+        begin(job, address, write, read.len(), stop);
         // Woken by every TWI interrupt (one a byte) and the 1 ms tick.
-        let state = sleep::while_equal(&OUTCOME, outcome::RUNNING);
-        OUTCOME.set(outcome::IDLE);
-        if state == outcome::DONE {
+        let (state, job) = JOB.wait();
+        OUTCOME.set(Outcome::Idle);
+        if state == Outcome::Done {
+            read.copy_from_slice(&job.buf[..read.len()]);
             return Ok(());
         }
         let kind = error_of(state);
@@ -363,11 +462,10 @@ impl i2c::I2c for Twi {
         // A background burst may be in flight: let it finish. Its result is
         // dropped, and the board counts the sample as missed.
         while BURST.get() {
-            sleep::while_equal(&OUTCOME, outcome::RUNNING);
+            let (state, _) = JOB.wait();
             BURST.set(false);
-            let state = OUTCOME.get();
-            OUTCOME.set(outcome::IDLE);
-            if state != outcome::DONE {
+            OUTCOME.set(Outcome::Idle);
+            if state != Outcome::Done {
                 settle_failure(error_of(state));
             }
             DISCARDED.set(true);
@@ -377,17 +475,9 @@ impl i2c::I2c for Twi {
         for (i, op) in operations.iter_mut().enumerate() {
             let stop = i == last;
             let r = match op {
-                Operation::Write(bytes) if bytes.len() <= BUFFER => self.run(address, bytes, 0, stop),
+                Operation::Write(bytes) if bytes.len() <= BUFFER => self.run(address, bytes, &mut [], stop),
                 Operation::Read([]) => Ok(()),
-                Operation::Read(buf) if buf.len() <= BUFFER => {
-                    let r = self.run(address, &[], buf.len(), stop);
-                    if r.is_ok() {
-                        // Safety: the job has ended, so the caller owns it.
-                        let job = unsafe { &*JOB.0.get() };
-                        buf.copy_from_slice(&job.buf[..buf.len()]);
-                    }
-                    r
-                }
+                Operation::Read(buf) if buf.len() <= BUFFER => self.run(address, &[], buf, stop),
                 _ => Err(ErrorKind::Overrun),
             };
             if let Err(kind) = r {
@@ -477,9 +567,8 @@ core::arch::global_asm!(
 #[no_mangle]
 extern "avr-interrupt" fn twi_slow() {
     let twi = regs::twi();
-    // Safety: the handler only runs while a job is RUNNING, when it owns the
-    // job (a timed-out job has TWIE cleared first).
-    let job = unsafe { &mut *JOB.0.get() };
+    // Safety: this is the TWI interrupt handler.
+    let job = unsafe { JOB.isr() };
     let result = match twi.twsr().read().bits() & 0xF8 {
         status::START | status::REPEATED_START => {
             let rw = if job.reading { 1 } else { 0 };
@@ -502,7 +591,7 @@ extern "avr-interrupt" fn twi_slow() {
                 write_reg!(twi.twcr(), TWINT | TWSTA | TWEN | TWIE);
                 return;
             }
-            outcome::DONE
+            Outcome::Done
         }
         status::SLA_R_ACK => {
             // ACK every byte but the last.
@@ -520,20 +609,20 @@ extern "avr-interrupt" fn twi_slow() {
         status::DATA_R_NACK => {
             job.buf[usize::from(job.index) % BUFFER] = twi.twdr().read().bits();
             job.index += 1;
-            outcome::DONE
+            Outcome::Done
         }
-        status::SLA_W_NACK | status::SLA_R_NACK => outcome::ADDRESS_NACK,
-        status::DATA_W_NACK => outcome::DATA_NACK,
+        status::SLA_W_NACK | status::SLA_R_NACK => Outcome::AddressNack,
+        status::DATA_W_NACK => Outcome::DataNack,
         status::ARBITRATION_LOST => {
             // The bus is someone else's: release it without a STOP.
             write_reg!(twi.twcr(), TWINT | TWEN);
-            OUTCOME.set(outcome::ARBITRATION);
+            OUTCOME.set(Outcome::ArbitrationLost);
             sleep::notify();
             return;
         }
-        _ => outcome::BUS,
+        _ => Outcome::BusError,
     };
-    if job.stop || result != outcome::DONE {
+    if job.stop || result != Outcome::Done {
         write_reg!(twi.twcr(), TWINT | TWSTO | TWEN);
     } else {
         // Keep SCL held (TWINT stays set) for the repeated START of the next
