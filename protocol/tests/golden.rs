@@ -172,3 +172,37 @@ fn schema_hash_is_pinned() {
     assert!(spec_doc::SPEC.starts_with("# mocas wire protocol, version 2\n"));
     assert_eq!(format!("{SCHEMA_HASH:#010x}"), "0xbd05a4df");
 }
+
+#[test]
+fn command_kind_is_sent_as_the_commands_index_byte() {
+    // CommandAccepted/Rejected carried a u8 index before CommandKind; the
+    // bytes must be what that u8 was: Event variant, then one byte.
+    let kinds = [
+        CommandKind::RequestInfo,
+        CommandKind::RecaptureBaseline,
+        CommandKind::SetSamplePeriod,
+        CommandKind::SetFilter,
+        CommandKind::EnterBootloader,
+    ];
+    for (index, kind) in kinds.into_iter().enumerate() {
+        let index = index as u8;
+        let accepted = DeviceMessage::Event(Event::CommandAccepted { command: kind });
+        let rejected = DeviceMessage::Event(Event::CommandRejected {
+            command: kind,
+            reason: CommandError::Busy,
+        });
+        for (message, payload) in [(accepted, vec![2, 5, index]), (rejected, vec![2, 6, index, 1])] {
+            let mut buf = [0u8; 16];
+            assert_eq!(postcard::to_slice(&message, &mut buf).unwrap(), payload, "{message:?}");
+            let mut frame = [0u8; MAX_DEVICE_FRAME_LEN];
+            let n = encode_device_frame(&message, &mut frame);
+            assert_eq!(
+                hex(&frame[..n]),
+                hex(&frame_of(&message)),
+                "firmware encoder, {message:?}"
+            );
+            let (decoded, stats) = decode_all(&frame[..n]);
+            assert_eq!((decoded, stats.errors()), (vec![message.clone()], 0));
+        }
+    }
+}
