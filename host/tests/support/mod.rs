@@ -107,10 +107,10 @@ pub fn sample_payload(s: &FakeSample) -> Vec<u8> {
     p
 }
 
-/// Protocol version 2, schema hash 0x78596b73 (docs/protocol.md,
+/// Protocol version 2, schema hash 0xbd05a4df (docs/protocol.md,
 /// "Versioning").
 pub const PROTOCOL_VERSION: u16 = 2;
-pub const SCHEMA_HASH: u32 = 0x7859_6b73;
+pub const SCHEMA_HASH: u32 = 0xbd05_a4df;
 
 /// `DeviceMessage::Hello` (variant 0) with the given version and hash.
 pub fn hello_payload(protocol_version: u16, schema_hash: u32) -> Vec<u8> {
