@@ -668,3 +668,9 @@ fn schema_text_describes_the_decoders() {
         );
     }
 }
+
+#[test]
+fn device_info_table_names_this_hash() {
+    let row = format!("`SCHEMA_HASH`, `{SCHEMA_HASH:#010x}` for this version");
+    assert!(spec_doc::SPEC.contains(&row), "{row}");
+}
