@@ -13,9 +13,9 @@
 //! endpoint 0. Every other hardware endpoint has one direction.
 
 use super::bits::*;
-use crate::regs::{self, write_reg};
-use crate::shared::{SharedBool, SharedU8};
-use crate::sleep;
+use crate::hal::regs::{self, write_reg};
+use crate::hal::sleep;
+use crate::rt::shared::{SharedBool, SharedU8};
 use core::cell::Cell;
 use usb_device::bus::{PollResult, UsbBus, UsbBusAllocator};
 use usb_device::endpoint::{EndpointAddress, EndpointType};
@@ -41,8 +41,9 @@ pub struct Bus {
     suspended: Cell<bool>,
 }
 
-// Safety: the firmware is single-threaded; the bus lives in the main loop's
-// frame and the interrupt handlers touch registers only, never `Bus`.
+// Safety: the firmware is single-threaded; the bus (in a static, see
+// `usb::init`) is used by the main loop only, and the interrupt handlers
+// touch registers only, never `Bus`.
 unsafe impl Sync for Bus {}
 
 impl Bus {

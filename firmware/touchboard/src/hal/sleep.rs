@@ -1,7 +1,7 @@
 //! Idle sleep without lost wake-ups.
 
-use crate::regs::{self, write_reg};
-use crate::shared::SharedU8;
+use crate::hal::regs::{self, write_reg};
+use crate::rt::shared::SharedU8;
 use avr_device::interrupt;
 
 /// Selects idle mode (SMCR: SM = 000, SE = 1): the CPU stops, timers, TWI
@@ -24,7 +24,8 @@ pub fn while_equal(flag: &SharedU8, value: u8) -> u8 {
             unsafe { interrupt::enable() };
             return now;
         }
-        // Safety: see `until`.
+        // Safety: SEI then SLEEP, as the doc above says: an interrupt pending
+        // after the check wakes the sleep instead of being lost.
         unsafe { core::arch::asm!("sei", "sleep") };
     }
 }

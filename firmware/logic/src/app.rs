@@ -42,8 +42,8 @@ pub trait Transport {
 /// What the board must do after a call.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Action {
-    /// Carry on.
-    None,
+    /// Nothing to do: carry on.
+    Continue,
     /// Reprogram the sample timer to this period.
     SetSamplePeriod(u32),
     /// Write the bootloader magic and let the watchdog reset the chip.
@@ -584,13 +584,13 @@ impl<I2C: I2c> App<I2C> {
     /// entering the bootloader always wins.
     #[inline(never)]
     pub fn on_bytes(&mut self, bytes: &[u8], tx: &mut impl Transport) -> Action {
-        let mut action = Action::None;
+        let mut action = Action::Continue;
         for &byte in bytes {
             let Some(Ok(command)) = self.commands.push(byte) else {
                 continue;
             };
             let this = self.execute(&command, tx);
-            if action != Action::EnterBootloader && this != Action::None {
+            if action != Action::EnterBootloader && this != Action::Continue {
                 action = this;
             }
         }
@@ -598,8 +598,8 @@ impl<I2C: I2c> App<I2C> {
     }
 
     fn execute(&mut self, command: &Command, tx: &mut impl Transport) -> Action {
-        let index = command.index();
-        let mut action = Action::None;
+        let kind = command.kind();
+        let mut action = Action::Continue;
         let outcome = match *command {
             Command::RequestInfo => {
                 self.send_hello(tx);
@@ -644,8 +644,8 @@ impl<I2C: I2c> App<I2C> {
             }
         };
         self.queue(match outcome {
-            Ok(()) => Event::CommandAccepted { command: index },
-            Err(reason) => Event::CommandRejected { command: index, reason },
+            Ok(()) => Event::CommandAccepted { command: kind },
+            Err(reason) => Event::CommandRejected { command: kind, reason },
         });
         self.flush_events(tx);
         action
