@@ -25,6 +25,7 @@ pub mod geometry;
 pub mod link;
 pub mod model;
 pub mod output;
+pub mod realtime;
 pub mod robot;
 pub mod sim;
 pub mod tactile;

@@ -13,7 +13,7 @@
 //! a plain [`FciSample`], the torque is rate limited against the previous
 //! command, and the loop's figures go to atomics ([`FciStats`]).
 //!
-//! Real time: [`setup_realtime`] locks the process's memory (`mlockall`) and
+//! Real time ([`crate::realtime`], shared with the bridge): [`setup_realtime`] locks the process's memory (`mlockall`) and
 //! puts the calling thread on `SCHED_FIFO` when the system allows, and says
 //! what it got; libfranka's own check (`RealtimeConfig::Enforce`: a
 //! `PREEMPT_RT` kernel and the highest FIFO priority, else no connection) is
@@ -25,6 +25,8 @@ use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
+
+pub use crate::realtime::{current_fifo_priority, setup_realtime, RealtimeMode, RealtimeReport};
 
 /// Joints of a Franka arm.
 pub const JOINTS: usize = 7;
@@ -66,20 +68,6 @@ impl FciProtocol {
     }
 }
 
-/// How hard to insist on real-time scheduling.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum RealtimeMode {
-    /// Take `SCHED_FIFO` and locked memory when allowed; warn when not.
-    #[default]
-    Auto,
-    /// libfranka's rule: no `PREEMPT_RT` kernel or no FIFO priority, no
-    /// connection.
-    Enforce,
-    /// Leave the scheduler alone (simulators on a loaded machine).
-    Off,
-}
-
 /// `[arm]` of the robot file: where the arm is and how to drive it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -117,76 +105,6 @@ impl Default for FciConfig {
             max_recoveries: 3,
         }
     }
-}
-
-/// What [`setup_realtime`] got.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
-pub struct RealtimeReport {
-    /// The kernel says it is `PREEMPT_RT` (`/sys/kernel/realtime` is 1).
-    pub rt_kernel: bool,
-    /// The arm thread's `SCHED_FIFO` priority, if it got one.
-    pub fifo_priority: Option<i32>,
-    /// `mlockall(MCL_CURRENT | MCL_FUTURE)` succeeded.
-    pub memory_locked: bool,
-    /// What could not be had, in words (empty: everything).
-    pub missing: Vec<String>,
-}
-
-impl RealtimeReport {
-    /// One line for the start-up log.
-    pub fn summary(&self) -> String {
-        format!(
-            "PREEMPT_RT {}, SCHED_FIFO {}, memory {}",
-            if self.rt_kernel { "yes" } else { "no" },
-            self.fifo_priority.map_or("no".to_string(), |p| format!("priority {p}")),
-            if self.memory_locked { "locked" } else { "not locked" },
-        )
-    }
-}
-
-fn errno_text() -> String {
-    std::io::Error::last_os_error().to_string()
-}
-
-/// Locks the process's memory and puts the calling thread on `SCHED_FIFO`
-/// at `priority`, as far as the system allows (`mode` Off: neither).
-pub fn setup_realtime(mode: RealtimeMode, priority: i32) -> RealtimeReport {
-    let mut report = RealtimeReport {
-        rt_kernel: franka::realtime::has_realtime_kernel(),
-        ..RealtimeReport::default()
-    };
-    if !report.rt_kernel {
-        report
-            .missing
-            .push("the kernel is not PREEMPT_RT (/sys/kernel/realtime is not 1)".into());
-    }
-    if mode == RealtimeMode::Off {
-        report.missing.push("real time is off in the configuration".into());
-        return report;
-    }
-    // SAFETY: plain system calls with no pointers kept.
-    let locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0;
-    report.memory_locked = locked;
-    if !locked {
-        report
-            .missing
-            .push(format!("mlockall: {} (raise the memlock limit)", errno_text()));
-    }
-    let priority = priority.clamp(1, 99);
-    match franka::realtime::set_current_thread_scheduler_priority(priority) {
-        Ok(()) => report.fifo_priority = Some(priority),
-        Err(e) => report.missing.push(format!("{e} (raise the rtprio limit)")),
-    }
-    report
-}
-
-/// The current thread's `SCHED_FIFO` priority, if it runs on FIFO.
-pub fn current_fifo_priority() -> Option<i32> {
-    let mut policy = 0;
-    // SAFETY: `param` is a plain C struct the call fills in.
-    let mut param: libc::sched_param = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::pthread_getschedparam(libc::pthread_self(), &mut policy, &mut param) };
-    (rc == 0 && policy == libc::SCHED_FIFO).then_some(param.sched_priority)
 }
 
 /// The arm's state in one FCI period, copied out of franka-rs's
