@@ -44,6 +44,11 @@ struct Outbox {
 
 const OUTBOX_BYTES: usize = 4096;
 
+/// Periods behind after which the simulated board's clock jumps instead of
+/// catching up: a second, far more than a loaded machine deschedules a
+/// thread, so only a suspended process (SIGSTOP, a debugger) gets there.
+const SUSPENDED_PERIODS: u64 = 1000;
+
 impl Transport for Outbox {
     fn send(&mut self, frame: &[u8]) -> bool {
         if self.pending.len() + frame.len() > OUTBOX_BYTES {
@@ -230,9 +235,13 @@ fn run_board(
         }
         let period = u64::from(app.sample_period_us());
         next_tick_us += period;
-        // Starved for a long time (a loaded machine): skip ahead instead of
-        // bursting.
-        if now_us > next_tick_us + 20 * period {
+        // A real board's clock does not slow down when the host is loaded:
+        // a board thread descheduled for a while takes every sample it
+        // missed, each at its own time, and what the terminal cannot take
+        // is dropped whole and counted by the firmware (`device_dropped`).
+        // Only after a stop no board has (the process suspended for more
+        // than `SUSPENDED_PERIODS` periods) does its clock jump.
+        if now_us > next_tick_us + SUSPENDED_PERIODS * period {
             next_tick_us = now_us + period;
         }
     }
