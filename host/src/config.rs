@@ -305,6 +305,11 @@ impl Config {
             // DDS maps the domain to UDP ports 7400 + 250·domain + …: above
             // 232 they leave the 16-bit range (DDSI-RTPS 2.3, 9.6.1.1).
             check.u64("ros2.domain_id", u64::from(raw.ros2.domain_id), DOMAIN_ID)?;
+            check.u64(
+                "ros2.realtime_priority",
+                u64::from(raw.ros2.realtime_priority),
+                FIFO_PRIORITY,
+            )?;
         }
         let record = raw.record.options().map_err(|e| match e {
             crate::output::record::RecordError::Option { key, value, problem } => {
@@ -704,6 +709,13 @@ const BASE_ACCELERATION: Range<f64> = Range {
     min: 0.001,
     max: 50.0,
     unit: "m/s² or rad/s²",
+};
+/// Linux's `SCHED_FIFO` priorities are 1–99 (sched(7)); 0 is off.
+#[cfg(feature = "ros2")]
+const FIFO_PRIORITY: Range<u64> = Range {
+    min: 0,
+    max: 99,
+    unit: "",
 };
 #[cfg(feature = "ros2")]
 const DOMAIN_ID: Range<u64> = Range {

@@ -100,12 +100,13 @@ fn topics_reach_a_second_process() {
     }
 }
 
-/// A timed load test: on a shared 2-core machine the received rate swings
-/// with whatever else runs (856–1003 Hz seen in clean CI runs of the same
-/// code), so it is run by hand, not in CI:
-/// `cargo test -p mocas-host --test ros2 -- --ignored`.
+/// A timed load test: busy threads at normal priority on every core, the
+/// publisher and the listener with `[ros2] realtime_priority` (SCHED_FIFO
+/// for their threads), as a lab would run them on a loaded robot PC.
+/// Without it, on this 2-core machine, 499–1004 Hz were received, with the
+/// losses at the simulated board's outbox (the bridge's reader starved) and
+/// in the DDS threads of both processes (docs/integration.md).
 #[test]
-#[ignore = "timed load test, flaky on a shared machine; run with --ignored"]
 fn every_sample_reaches_a_subscriber_with_both_cores_busy() {
     // One at a time: each starts a publisher and a listener, and the load
     // test must not share the machine with another test's processes.
@@ -113,7 +114,11 @@ fn every_sample_reaches_a_subscriber_with_both_cores_busy() {
     let ns = Namespace::create("load");
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ros2.toml");
-    std::fs::write(&config, "[ros2]\ndomain_id = 48\nnetworks = [\"127.0.0.1\"]\n").unwrap();
+    std::fs::write(
+        &config,
+        "[ros2]\ndomain_id = 48\nnetworks = [\"127.0.0.1\"]\nrealtime_priority = 40\n",
+    )
+    .unwrap();
     // Busy threads on every core for the whole run.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
@@ -160,6 +165,16 @@ fn every_sample_reaches_a_subscriber_with_both_cores_busy() {
     );
     assert!(report["forces_messages"].as_u64().unwrap() >= 5 * 990, "{report}");
     assert_eq!(report["wrench_stamps_back"], 0, "{report}");
+    // The listener got its real-time threads (a refusal would make this a
+    // test of the machine's load again).
+    assert_eq!(report["realtime_refused"], 0, "{report}");
+    // By the stamps, at most 1 % of the samples between the first and the
+    // last received are missing.
+    let missing = report["wrench_missing"].as_u64().unwrap();
+    let received = report["wrench_messages"].as_u64().unwrap();
+    assert!(missing * 100 <= received, "{missing} samples missing: {report}");
+    // The board lost none on the way to the bridge.
+    assert_eq!(report["diagnostic_values"]["device_dropped"], "0", "{report}");
     // Nothing lost between the decoder and the publisher, nothing refused.
     assert_eq!(report["diagnostic_values"]["ros2_dropped"], "0", "{report}");
     assert_eq!(report["diagnostic_values"]["ros2_publish_errors"], "0", "{report}");

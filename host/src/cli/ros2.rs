@@ -26,6 +26,9 @@ pub fn start_on(context: ros2_client::Context, config: &Config, bridge: &mut Bri
         "ROS 2: domain {}, namespace {}, networks {:?}",
         c.domain_id, c.namespace, c.networks
     );
+    // The bridge's threads and the participant's exist now; those started
+    // later inherit the policy.
+    mocas_host::realtime::apply_fifo_priority(c.realtime_priority, "ROS 2 publisher");
     let tactile = bridge.tactile.clone();
     let samples = bridge.every_sample();
     let robot = bridge.robot.clone();
@@ -45,6 +48,10 @@ pub fn start(on: bool, _: &Config, _: &mut Bridge) -> Result<()> {
     Ok(())
 }
 
+/// The board's sample period at its default 1 kHz, s.
+#[cfg(feature = "ros2")]
+const SAMPLE_PERIOD_S: f64 = 0.001;
+
 /// Listens to the bridge's topics for `duration` s and prints one JSON
 /// document.
 #[cfg(feature = "ros2")]
@@ -54,6 +61,9 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     use std::time::{Duration, Instant};
     let config = super::common::load_config(config)?.ros2;
     let (_context, mut node) = ros2::node(&config, "_listener").map_err(anyhow::Error::msg)?;
+    // A subscriber that must see every sample on a loaded machine runs
+    // real time too (this runtime's threads and the participant's).
+    let realtime = mocas_host::realtime::apply_fifo_priority(config.realtime_priority, "ROS 2 listener");
     let spinner = node.spinner().map_err(|e| anyhow!("ROS 2 spinner: {e}"))?;
     tokio::spawn(spinner.spin());
     let topics = ros2::Topics::create(&node, &config).map_err(anyhow::Error::msg)?;
@@ -87,6 +97,9 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     let mut layout = None;
     let mut last_diag = None;
     let (mut last_stamp, mut stamp_gaps, mut stamps_back) = (None, 0u64, 0u64);
+    // Samples missing between received ones, by their stamps (1 ms apart),
+    // and the stamps of the first and the last.
+    let (mut missing, mut first_stamp) = (0u64, None::<f64>);
     while started.elapsed().as_secs_f64() < duration {
         let mut idle = true;
         while let Ok(Some((w, _))) = ws.take() {
@@ -100,13 +113,15 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
             // 1.5 periods is a sample that did not arrive.
             let stamp = f64::from(w.header.stamp.sec) + f64::from(w.header.stamp.nanosec) * 1e-9;
             if let Some(previous) = last_stamp {
-                let step = stamp - previous;
+                let step: f64 = stamp - previous;
                 if step < 0.0 {
                     stamps_back += 1;
                 } else if step > 0.0015 {
                     stamp_gaps += 1;
+                    missing += ((step / SAMPLE_PERIOD_S).round() as u64).saturating_sub(1);
                 }
             }
+            first_stamp.get_or_insert(stamp);
             last_stamp = Some(stamp);
             last_w = Some(w);
         }
@@ -144,6 +159,12 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
         (Some(a), Some(b)) if b > a => (nw.saturating_sub(1)) as f64 / (b - a),
         _ => 0.0,
     };
+    // The stream's own rate: samples per second of the samples' time, which
+    // the listener's wake-ups do not change (the rate above includes them).
+    let stamp_rate = match (first_stamp, last_stamp) {
+        (Some(a), Some(b)) if b > a => (nw.saturating_sub(1)) as f64 / (b - a),
+        _ => 0.0,
+    };
     let joint_rate = match (first_j, last_j_at) {
         (Some(a), Some(b)) if b > a => (nj.saturating_sub(1)) as f64 / (b - a),
         _ => 0.0,
@@ -158,6 +179,10 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
         "wrench_messages": nw,
         "wrench_rate_hz": wrench_rate,
         "wrench_stamp_gaps": stamp_gaps,
+        "wrench_missing": missing,
+        "wrench_stamp_rate_hz": stamp_rate,
+        "realtime_threads": realtime.as_ref().map(|r| r.raised + r.kept),
+        "realtime_refused": realtime.as_ref().map(|r| r.refused),
         "wrench_stamps_back": stamps_back,
         "forces_messages": nf,
         "diagnostics_messages": nd,

@@ -67,6 +67,13 @@ pub struct Ros2Config {
     pub networks: Vec<IpAddr>,
     /// Reliability of the 1 kHz streams.
     pub reliability: StreamReliability,
+    /// `SCHED_FIFO` priority (1–99) for every thread of a process that
+    /// publishes or listens to the 1 kHz streams (the board's reader, the
+    /// decoder, the publisher, DDS); 0 leaves the scheduler alone. On a
+    /// loaded machine normal threads are descheduled for tens of
+    /// milliseconds and samples are lost on the way (docs/integration.md);
+    /// below the arm thread's 80 (`[arm] priority`).
+    pub realtime_priority: u8,
 }
 
 /// Reliability of the wrench and force streams.
@@ -96,6 +103,7 @@ impl Default for Ros2Config {
             tf_topic: "/tf".into(),
             networks: vec![IpAddr::from([127, 0, 0, 1])],
             reliability: StreamReliability::BestEffort,
+            realtime_priority: 0,
         }
     }
 }
