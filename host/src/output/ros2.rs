@@ -31,11 +31,14 @@
 //! on its interface alone; loopback by default, so nothing leaves the
 //! machine until an interface is named.
 
+mod msgs;
+pub use msgs::*;
+
 use crate::output::scene::{self, RobotSnapshot};
 use crate::tactile::{Health, TactileSample, TactileState, TAXELS};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use std::net::IpAddr;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use tokio::sync::{broadcast, watch};
@@ -106,170 +109,6 @@ impl Default for Ros2Config {
             realtime_priority: 0,
         }
     }
-}
-
-/// builtin_interfaces/Time.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Time {
-    /// Seconds.
-    pub sec: i32,
-    /// Nanoseconds.
-    pub nanosec: u32,
-}
-
-/// std_msgs/Header.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Header {
-    /// Stamp.
-    pub stamp: Time,
-    /// Frame.
-    pub frame_id: String,
-}
-
-/// geometry_msgs/Vector3.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Vector3 {
-    /// x.
-    pub x: f64,
-    /// y.
-    pub y: f64,
-    /// z.
-    pub z: f64,
-}
-
-/// geometry_msgs/Wrench.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Wrench {
-    /// Force, N.
-    pub force: Vector3,
-    /// Torque, N·m.
-    pub torque: Vector3,
-}
-
-/// geometry_msgs/WrenchStamped.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct WrenchStamped {
-    /// Header.
-    pub header: Header,
-    /// Wrench.
-    pub wrench: Wrench,
-}
-
-/// std_msgs/MultiArrayDimension.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct MultiArrayDimension {
-    /// Label.
-    pub label: String,
-    /// Size.
-    pub size: u32,
-    /// Stride.
-    pub stride: u32,
-}
-
-/// std_msgs/MultiArrayLayout.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct MultiArrayLayout {
-    /// Dimensions.
-    pub dim: Vec<MultiArrayDimension>,
-    /// Offset.
-    pub data_offset: u32,
-}
-
-/// std_msgs/Float32MultiArray.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Float32MultiArray {
-    /// Layout.
-    pub layout: MultiArrayLayout,
-    /// Data.
-    pub data: Vec<f32>,
-}
-
-/// diagnostic_msgs/KeyValue.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct KeyValue {
-    /// Key.
-    pub key: String,
-    /// Value.
-    pub value: String,
-}
-
-/// diagnostic_msgs/DiagnosticStatus.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct DiagnosticStatus {
-    /// 0 OK, 1 WARN, 2 ERROR, 3 STALE.
-    pub level: u8,
-    /// Name.
-    pub name: String,
-    /// Message.
-    pub message: String,
-    /// Hardware id.
-    pub hardware_id: String,
-    /// Values.
-    pub values: Vec<KeyValue>,
-}
-
-/// diagnostic_msgs/DiagnosticArray.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct DiagnosticArray {
-    /// Header.
-    pub header: Header,
-    /// Statuses.
-    pub status: Vec<DiagnosticStatus>,
-}
-
-/// geometry_msgs/Quaternion.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Quaternion {
-    /// x.
-    pub x: f64,
-    /// y.
-    pub y: f64,
-    /// z.
-    pub z: f64,
-    /// w.
-    pub w: f64,
-}
-
-/// geometry_msgs/Transform.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Transform {
-    /// Translation, m.
-    pub translation: Vector3,
-    /// Rotation.
-    pub rotation: Quaternion,
-}
-
-/// geometry_msgs/TransformStamped.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct TransformStamped {
-    /// Header: stamp and parent frame.
-    pub header: Header,
-    /// Child frame.
-    pub child_frame_id: String,
-    /// The child's pose in the parent.
-    pub transform: Transform,
-}
-
-/// tf2_msgs/TFMessage.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct TFMessage {
-    /// Transforms.
-    pub transforms: Vec<TransformStamped>,
-}
-
-/// sensor_msgs/JointState.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct JointState {
-    /// Header.
-    pub header: Header,
-    /// Joint names.
-    pub name: Vec<String>,
-    /// Positions, rad.
-    pub position: Vec<f64>,
-    /// Velocities, rad/s (empty: not reported).
-    pub velocity: Vec<f64>,
-    /// Efforts, N·m (empty: not reported).
-    pub effort: Vec<f64>,
 }
 
 /// The robot's `/tf` at `stamp`.
