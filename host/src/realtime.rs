@@ -5,8 +5,9 @@
 //!
 //! Linux only: `SCHED_FIFO` threads run before every normal (`SCHED_OTHER`)
 //! thread, whatever the load; the kernel's RT throttling
-//! (`/proc/sys/kernel/sched_rt_runtime_us`, 95 % by default) still leaves
-//! the rest of the system some time should one of them spin.
+//! (`/proc/sys/kernel/sched_rt_runtime_us`, 950,000 µs of every second by
+//! default; sched(7)) still leaves the rest of the system some time should
+//! one of them spin.
 
 use serde::{Deserialize, Serialize};
 
@@ -114,7 +115,9 @@ pub struct ProcessRealtime {
 /// Puts every thread of this process on `SCHED_FIFO` at `priority`
 /// (clamped to 1–99), except those already on a real-time policy at that
 /// priority or above. Threads started afterwards inherit their creator's
-/// policy (glibc's `PTHREAD_INHERIT_SCHED`), so calling this once the
+/// policy (`PTHREAD_INHERIT_SCHED`, the default of
+/// pthread_attr_setinheritsched(3); a new thread's policy is the creator's,
+/// sched(7)), so calling this once the
 /// process's threads exist covers those started later too: the tokio
 /// workers, the link's reader, DDS's own threads and whatever they spawn.
 pub fn process_to_fifo(priority: i32) -> ProcessRealtime {

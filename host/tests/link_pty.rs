@@ -161,3 +161,34 @@ async fn silent_board_is_a_disconnect() {
     .await;
     bridge.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stalled_board_keeps_its_clock_and_sends_every_sample() {
+    // A real board's clock does not slow down when the host is loaded: a
+    // board thread held up for 150 ms takes the samples of that time, each
+    // at its own time, and the terminal carries them whole.
+    let b = board(TouchScript::Idle, 3);
+    let bridge = Bridge::start(&Config::default(), PortSpec::Path(b.path().into()));
+    let mut samples = bridge.every_sample();
+    wait_until(&bridge, Duration::from_secs(5), "300 frames", |s| s.health.frames > 300).await;
+    let before = bridge.tactile.borrow().health.clone();
+    while samples.try_recv().is_ok() {}
+    tokio::task::block_in_place(|| b.stall(Duration::from_millis(150)));
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut got = Vec::new();
+    while let Ok(s) = samples.try_recv() {
+        got.push((s.sequence, s.device_time_us));
+    }
+    let h = bridge.tactile.borrow().health.clone();
+    bridge.shutdown().await;
+    // 150 ms of stall and 500 ms after it, at 1 kHz.
+    assert!(got.len() > 550, "only {} samples: {h:?}", got.len());
+    for w in got.windows(2) {
+        let (seq, time) = (w[1].0.wrapping_sub(w[0].0), w[1].1.wrapping_sub(w[0].1));
+        // The default sample period, 1000 µs (1 kHz).
+        assert_eq!((seq, time), (1, 1000), "from {:?} to {:?}", w[0], w[1]);
+    }
+    assert_eq!(h.device_dropped, before.device_dropped, "{h:?}");
+    assert_eq!(h.lost, 0, "{h:?}");
+    assert_eq!(h.errors.total(), 0, "{:?}", h.errors);
+}

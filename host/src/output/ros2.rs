@@ -20,6 +20,14 @@
 //! loaded machine catches up instead of skipping. Samples lost because the
 //! queue overflowed are counted (`ros2_dropped` in the diagnostics).
 //!
+//! On a loaded machine normal threads wait for a core long enough for
+//! samples to be lost before the queue (the board's outbox) and after it
+//! (inside DDS): `realtime_priority` puts the process's threads on
+//! `SCHED_FIFO` ([`crate::realtime::process_to_fifo`]; docs/integration.md
+//! has the rates measured with and without it).
+//!
+//! The message types are mirrors of the ROS ones (`msgs`, re-exported here).
+//!
 //! A best-effort writer matches only best-effort readers: a subscriber with
 //! rclcpp's default QoS (reliable) receives nothing from it; it needs
 //! `rclcpp::SensorDataQoS()` (docs/integration.md). `reliability =

@@ -154,6 +154,14 @@ impl SimulatedBoard {
         self.control.lock().expect("board control").paused = paused;
     }
 
+    /// Holds the board thread for `d`, as a loaded machine that does not
+    /// schedule it does (tests): returns after `d`, and the board then
+    /// catches up on the samples of that time.
+    pub fn stall(&self, d: Duration) {
+        let _held = self.control.lock().expect("board control");
+        std::thread::sleep(d);
+    }
+
     /// Stops the board and closes the terminal, as pulling the USB cable
     /// does: readers of the device path get an error.
     pub fn unplug(mut self) {
