@@ -287,8 +287,6 @@ impl Config {
         check.base("whole_body.base", &g.base)?;
         check.f64("whole_body.heading_stiffness", g.heading_stiffness, STIFFNESS)?;
         check.f64("whole_body.heading_margin", g.heading_margin, HEADING_MARGIN)?;
-        check.f64("whole_body.contact_yield_rate", g.contact_yield_rate, CONTACT_YIELD_RATE)?;
-        check.f64("whole_body.contact_yield_fade_s", g.contact_yield_fade_s, CONTACT_YIELD_FADE)?;
         #[cfg(feature = "ros2")]
         {
             // DDS binds its sockets to this one address (RustDDS listens on
@@ -683,16 +681,6 @@ const HEADING_MARGIN: Range<f64> = Range {
     min: 0.0,
     max: 10.0,
     unit: "rad",
-};
-const CONTACT_YIELD_RATE: Range<f64> = Range {
-    min: 0.0,
-    max: 100.0,
-    unit: "1/s",
-};
-const CONTACT_YIELD_FADE: Range<f64> = Range {
-    min: 0.001,
-    max: 100.0,
-    unit: "s",
 };
 const ETA: Range<f64> = Range {
     min: 0.001,

@@ -56,16 +56,6 @@ pub struct Gains {
     /// That spring's stiffness (N·m/rad beyond the margin), in the base's
     /// null-space torque; 0: none.
     pub heading_stiffness: f64,
-    /// Impedance controller: how fast a contact the base is held against
-    /// adds to the cover's push on it (1/s): the base's null-space torque
-    /// gets `∫ k_y w dt` on top of the taxel wrench `w` while the base is
-    /// not moving away from the push ([`contact_yield_step`]), so a base
-    /// resting on a person backs off until the force is gone
-    /// (docs/controllers.md, "Contact that lasts"); 0: none.
-    pub contact_yield_rate: f64,
-    /// Once the cover feels nothing, that integral fades with this time
-    /// constant, s.
-    pub contact_yield_fade_s: f64,
 }
 
 impl Default for Gains {
@@ -105,59 +95,8 @@ impl Default for Gains {
             // holds a 2.7 N·m task yaw moment at 1.27 rad.
             heading_margin: 1.0,
             heading_stiffness: 10.0,
-            // Ours (docs/controllers.md, "Contact that lasts"): a contact
-            // held for 1/3 s pushes the base with twice its force; 1/s
-            // left a base resting on a person who steps back in the
-            // collision sweep chattering against them for 3 s.
-            contact_yield_rate: 3.0,
-            contact_yield_fade_s: 0.5,
         }
     }
-}
-
-/// Below this speed away from a push, a base counts as held against what
-/// pushes it, m/s. Ours: a base giving way to a 10 N push with the default
-/// damping moves at about 0.17 m/s.
-pub const CONTACT_YIELD_STALL_SPEED: f64 = 0.05;
-/// The same for turning away from a push's moment, rad/s. Ours.
-pub const CONTACT_YIELD_STALL_TURN: f64 = 0.1;
-
-/// One step of the contact-yield integral `y`: while the cover feels a
-/// wrench `w` and the base is not moving away from it, `ẏ = k w`, scaled
-/// from 1 at rest down to 0 at [`CONTACT_YIELD_STALL_SPEED`] away (for the
-/// force; [`CONTACT_YIELD_STALL_TURN`] for the moment); once the cover
-/// feels nothing, `y` fades with time constant `fade_s`. A base that gives
-/// way to a push it is given does not build it up; a base resting on a
-/// person who does not move does, until it has backed off.
-/// `base_velocity` is the base's, in its own frame.
-pub fn contact_yield_step(
-    y: &Vector3<f64>,
-    w: &Vector3<f64>,
-    base_velocity: &Vector3<f64>,
-    rate: f64,
-    fade_s: f64,
-    dt: f64,
-) -> Vector3<f64> {
-    if rate <= 0.0 {
-        return Vector3::zeros();
-    }
-    if *w == Vector3::zeros() {
-        return y * (-dt / fade_s.max(1e-3)).exp();
-    }
-    let held = |away: f64, stall: f64| (1.0 - away / stall).clamp(0.0, 1.0);
-    let force = w.xy().norm();
-    let linear = if force > 0.0 {
-        held(base_velocity.xy().dot(&w.xy()) / force, CONTACT_YIELD_STALL_SPEED)
-    } else {
-        0.0
-    };
-    let turning = held(base_velocity.z * w.z.signum(), CONTACT_YIELD_STALL_TURN);
-    let k = rate * dt;
-    Vector3::new(
-        y.x + w.x * k * linear,
-        y.y + w.y * k * linear,
-        y.z + w.z * k * turning,
-    )
 }
 
 /// A Franka arm model, for its joint limits.
@@ -428,8 +367,6 @@ pub struct CartesianImpedance {
     admittance: BaseAdmittance,
     limiter: TorqueLimiter,
     heading: Option<f64>,
-    /// `∫ k_y w dt` of the taxel wrench, base frame.
-    contact_yield: Vector3<f64>,
 }
 
 impl CartesianImpedance {
@@ -443,7 +380,6 @@ impl CartesianImpedance {
             admittance,
             limiter: TorqueLimiter::default(),
             heading: None,
-            contact_yield: Vector3::zeros(),
         }
     }
 
@@ -459,15 +395,7 @@ impl CartesianImpedance {
             force[i] = k[i] * error[i] + d[i] * (self.target.twist[i] - twist[i]);
         }
         let mut tau0 = BodyVector::zeros();
-        self.contact_yield = contact_yield_step(
-            &self.contact_yield,
-            taxel_wrench,
-            &world_to_base(&state.base_velocity, state.base.z),
-            self.gains.contact_yield_rate,
-            self.gains.contact_yield_fade_s,
-            dt,
-        );
-        let mut base0 = base_to_world(&(taxel_wrench + self.contact_yield), state.base.z);
+        let mut base0 = base_to_world(taxel_wrench, state.base.z);
         let heading = *self.heading.get_or_insert(state.base.z);
         base0.z += heading_torque(
             state.base.z - heading,
@@ -510,7 +438,6 @@ impl CartesianImpedance {
     /// Stops the base and drops the torque history (stale input).
     pub fn halt(&mut self) {
         self.admittance.halt_motion();
-        self.contact_yield = Vector3::zeros();
     }
 
     /// One step with the base out of the task (stale input: the base is
@@ -522,7 +449,6 @@ impl CartesianImpedance {
     /// zero; the robot's base ramps to it at its deceleration.
     pub fn hold(&mut self, state: &BodyState, terms: &BodyTerms, dt: f64) -> Command {
         self.admittance.halt_motion();
-        self.contact_yield = Vector3::zeros();
         let twist = terms.jacobian * state.qd();
         let error = pose_error(&self.target, &terms.tcp);
         let k = self.gains.stiffness;
