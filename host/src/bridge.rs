@@ -248,7 +248,7 @@ impl Bridge {
                         told = false;
                     }
                     LinkEvent::Disconnected { reason } => {
-                        if reason == crate::link::STOPPED {
+                        if matches!(reason, crate::link::DisconnectReason::Stopped) {
                             tracing::debug!("link closed");
                         } else {
                             tracing::warn!("link down: {reason}");

@@ -48,8 +48,22 @@ pub struct LinkSettings {
     pub max_backoff: Duration,
 }
 
-/// The disconnect reason when the link was shut down on purpose.
-pub const STOPPED: &str = "stopped";
+/// Why the link closed its port.
+#[derive(Debug, thiserror::Error)]
+pub enum DisconnectReason {
+    /// The link was shut down on purpose ([`Link`] dropped).
+    #[error("stopped")]
+    Stopped,
+    /// The port reported end of stream (the device went away).
+    #[error("end of stream")]
+    EndOfStream,
+    /// No byte arrived for the heartbeat timeout.
+    #[error("no data for {} ms", .0.as_millis())]
+    Silent(Duration),
+    /// Reading the port failed.
+    #[error("read: {0}")]
+    Read(#[source] std::io::Error),
+}
 
 /// What the link thread reports.
 #[derive(Debug)]
@@ -64,7 +78,7 @@ pub enum LinkEvent {
     /// The port was closed.
     Disconnected {
         /// Why.
-        reason: String,
+        reason: DisconnectReason,
     },
 }
 
@@ -218,7 +232,7 @@ fn run(
         let mut last_byte = Instant::now();
         let reason = loop {
             if stop.load(Ordering::SeqCst) {
-                break STOPPED.to_string();
+                break DisconnectReason::Stopped;
             }
             while let Ok(bytes) = commands.try_recv() {
                 if let Err(e) = port.write_all(&bytes) {
@@ -226,7 +240,7 @@ fn run(
                 }
             }
             match port.read(&mut buf) {
-                Ok(0) => break "end of stream".to_string(),
+                Ok(0) => break DisconnectReason::EndOfStream,
                 Ok(n) => {
                     let now = Instant::now();
                     last_byte = now;
@@ -236,11 +250,11 @@ fn run(
                 }
                 Err(e) if e.kind() == ErrorKind::TimedOut || e.kind() == ErrorKind::WouldBlock => {
                     if last_byte.elapsed() > settings.heartbeat_timeout {
-                        break format!("no data for {} ms", settings.heartbeat_timeout.as_millis());
+                        break DisconnectReason::Silent(settings.heartbeat_timeout);
                     }
                 }
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) => break format!("read: {e}"),
+                Err(e) => break DisconnectReason::Read(e),
             }
         };
         drop(port);
@@ -266,5 +280,18 @@ mod tests {
         assert!(text.contains("/dev/ttyACM0") && text.contains("Permission denied") && text.contains("dialout"));
         let gone = serialport::Error::new(serialport::ErrorKind::NoDevice, "gone");
         assert!(describe_open_error("/dev/x", &gone).contains("mocas devices"));
+    }
+
+    #[test]
+    fn disconnect_reasons_read_as_before() {
+        assert_eq!(DisconnectReason::Stopped.to_string(), "stopped");
+        assert_eq!(DisconnectReason::EndOfStream.to_string(), "end of stream");
+        assert_eq!(
+            DisconnectReason::Silent(Duration::from_millis(500)).to_string(),
+            "no data for 500 ms"
+        );
+        let read = DisconnectReason::Read(std::io::Error::other("broken"));
+        assert_eq!(read.to_string(), "read: broken");
+        assert!(std::error::Error::source(&read).is_some());
     }
 }
