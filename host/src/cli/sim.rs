@@ -38,7 +38,6 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
     let png = out.join(format!("{name}.png"));
     experiments::write_csv(&csv, &run.records).with_context(|| format!("cannot write {}", csv.display()))?;
     plot::plot(&png, title, &run.records, experiment == Experiment::Collision)
-        .map_err(anyhow::Error::msg)
         .with_context(|| format!("cannot draw {}", png.display()))?;
     eprintln!(
         "{name}: {:.1} s simulated in {:.2} s; wrote {} and {}",

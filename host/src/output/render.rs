@@ -20,14 +20,41 @@ use std::path::Path;
 /// `mocas` is installed on.
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-subset.ttf");
 
+/// What plotters reports when it cannot draw into, or write, a bitmap.
+pub type DrawError =
+    plotters::drawing::DrawingAreaErrorKind<<BitMapBackend<'static> as plotters::backend::DrawingBackend>::ErrorType>;
+
+/// Why a drawing or a plot could not be made.
+///
+/// Like [`RecordError`](crate::output::record::RecordError), it holds
+/// plotters' error and says it in its own message, rather than as a
+/// `source()`, so that an error chain printed with `{:#}` says it once.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// plotters refused the built-in font.
+    #[error("the built-in plot font is not usable")]
+    Font,
+    /// Drawing, or writing the image file, failed.
+    #[error("drawing: {0}")]
+    Draw(DrawError),
+}
+
+impl From<DrawError> for PlotError {
+    fn from(error: DrawError) -> PlotError {
+        PlotError::Draw(error)
+    }
+}
+
 /// Makes the built-in font plotters' `sans-serif` (once a process).
-pub(crate) fn register_font() -> Result<(), String> {
-    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    DONE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT)
-            .map_err(|_| "the built-in plot font is not usable".to_string())
-    })
-    .clone()
+pub(crate) fn register_font() -> Result<(), PlotError> {
+    static USABLE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let usable = *USABLE
+        .get_or_init(|| plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT).is_ok());
+    if usable {
+        Ok(())
+    } else {
+        Err(PlotError::Font)
+    }
 }
 
 fn isometry(
@@ -136,7 +163,7 @@ fn draw_shape(
     shape: &Shape,
     top: bool,
     project: &dyn Fn(&Point3<f64>) -> (i32, i32),
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     match shape {
         Shape::Cube { corners, colour } => {
             // From above, the footprint (the top face's corners in order);
@@ -151,25 +178,23 @@ fn draw_shape(
                 let y1 = p.iter().map(|q| q.1).max().unwrap_or(0);
                 vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
             };
-            area.draw(&Polygon::new(outline.clone(), colour.filled()))
-                .map_err(err)?;
+            area.draw(&Polygon::new(outline.clone(), colour.filled()))?;
             let mut closed = outline.clone();
             closed.push(outline[0]);
             area.draw(&PathElement::new(closed, RGBColor(200, 200, 210).stroke_width(1)))
-                .map_err(err)
+                .map_err(PlotError::from)
         }
         Shape::Arrow { points, colour } => {
             let [tail, tip, left, right] = points;
             area.draw(&PathElement::new(
                 vec![project(tail), project(tip)],
                 colour.stroke_width(4),
-            ))
-            .map_err(err)?;
+            ))?;
             area.draw(&Polygon::new(
                 vec![project(left), project(tip), project(right)],
                 colour.filled(),
             ))
-            .map_err(err)
+            .map_err(PlotError::from)
         }
         Shape::Label { at, text } => {
             let (x, y) = project(at);
@@ -178,7 +203,7 @@ fn draw_shape(
                 (x - 18, y - 7),
                 ("sans-serif", 13).into_font().color(&WHITE),
             ))
-            .map_err(err)
+            .map_err(PlotError::from)
         }
         Shape::Chain { points } => {
             let mut px: Vec<(i32, i32)> = points.iter().map(project).collect();
@@ -190,20 +215,14 @@ fn draw_shape(
                 area.draw(&PathElement::new(
                     link.to_vec(),
                     RGBColor(235, 235, 240).stroke_width(6),
-                ))
-                .map_err(err)?;
+                ))?;
             }
             for p in &px {
-                area.draw(&Circle::new(*p, 5, RGBColor(90, 160, 255).filled()))
-                    .map_err(err)?;
+                area.draw(&Circle::new(*p, 5, RGBColor(90, 160, 255).filled()))?;
             }
             Ok(())
         }
     }
-}
-
-fn err<E: std::fmt::Debug>(e: E) -> String {
-    format!("drawing: {e:?}")
 }
 
 /// Draws the scene from above (left) and from the side (right) into a PNG
@@ -214,10 +233,10 @@ pub fn render_png(
     scene: &SceneUpdate,
     title: &str,
     size: (u32, u32),
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let root = BitMapBackend::new(path, size).into_drawing_area();
     draw(&root, frames, scene, title, size)?;
-    root.present().map_err(err)
+    root.present().map_err(PlotError::from)
 }
 
 /// The same drawing as [`render_png`], as RGB bytes (row by row, three a
@@ -227,12 +246,12 @@ pub fn render_rgb(
     scene: &SceneUpdate,
     title: &str,
     size: (u32, u32),
-) -> Result<Vec<u8>, String> {
+) -> Result<Vec<u8>, PlotError> {
     let mut buffer = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buffer, size).into_drawing_area();
         draw(&root, frames, scene, title, size)?;
-        root.present().map_err(err)?;
+        root.present()?;
     }
     Ok(buffer)
 }
@@ -243,18 +262,16 @@ fn draw(
     scene: &SceneUpdate,
     title: &str,
     size: (u32, u32),
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     register_font()?;
     let poses = resolve(frames);
-    root.fill(&RGBColor(30, 31, 36)).map_err(err)?;
+    root.fill(&RGBColor(30, 31, 36))?;
     let (header, body) = root.split_vertically(40);
-    header
-        .draw(&Text::new(
-            title.to_string(),
-            (12, 10),
-            ("sans-serif", 20).into_font().color(&WHITE),
-        ))
-        .map_err(err)?;
+    header.draw(&Text::new(
+        title.to_string(),
+        (12, 10),
+        ("sans-serif", 20).into_font().color(&WHITE),
+    ))?;
     let (left, right) = body.split_horizontally(size.0 / 2);
     for (area, view, name) in [
         (&left, TOP, "from above (x right, y up)"),
@@ -271,7 +288,7 @@ fn draw_view(
     name: &str,
     poses: &HashMap<String, Isometry3<f64>>,
     scene: &SceneUpdate,
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let top = view.depth.0 == 2;
     // (depth towards the viewer, shape): drawn far to near.
     let mut shapes: Vec<(f64, Shape)> = Vec::new();
@@ -367,8 +384,7 @@ fn draw_view(
         let mut a = Point3::origin();
         a[view.right] = g;
         let x = project(&a).0;
-        area.draw(&PathElement::new(vec![(x, 30), (x, h as i32)], grid))
-            .map_err(err)?;
+        area.draw(&PathElement::new(vec![(x, 30), (x, h as i32)], grid))?;
         g += step;
     }
     let mut g = (y0 / step).floor() * step;
@@ -376,8 +392,7 @@ fn draw_view(
         let mut a = Point3::origin();
         a[view.up] = g;
         let y = project(&a).1;
-        area.draw(&PathElement::new(vec![(0, y), (w as i32, y)], grid))
-            .map_err(err)?;
+        area.draw(&PathElement::new(vec![(0, y), (w as i32, y)], grid))?;
         g += step;
     }
     shapes.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -388,8 +403,7 @@ fn draw_view(
         format!("{name}; grid 0.1 m"),
         (10, 6),
         ("sans-serif", 15).into_font().color(&RGBColor(200, 200, 210)),
-    ))
-    .map_err(err)?;
+    ))?;
     Ok(())
 }
 

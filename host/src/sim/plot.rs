@@ -6,6 +6,7 @@ use plotters::prelude::*;
 use std::path::Path;
 
 use crate::output::render::register_font;
+pub use crate::output::render::PlotError;
 
 type Series<'a> = (&'a str, RGBColor, Box<dyn Fn(&Record) -> f64 + 'a>);
 
@@ -15,7 +16,7 @@ fn panel(
     title: &str,
     unit: &str,
     series: Vec<Series<'_>>,
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let t_end = records.last().map(|r| r.t).unwrap_or(1.0);
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
@@ -36,22 +37,19 @@ fn panel(
         .margin(8)
         .x_label_area_size(28)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
-        .map_err(|e| e.to_string())?;
+        .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))?;
     chart
         .configure_mesh()
         .x_desc("t [s]")
         .y_desc(unit)
         .label_style(("sans-serif", 12))
-        .draw()
-        .map_err(|e| e.to_string())?;
+        .draw()?;
     for (name, color, f) in series {
         chart
             .draw_series(LineSeries::new(
                 records.iter().map(|r| (r.t, f(r))),
                 color.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?
+            ))?
             .label(name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
     }
@@ -60,8 +58,8 @@ fn panel(
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 12))
-        .draw()
-        .map_err(|e| e.to_string())
+        .draw()?;
+    Ok(())
 }
 
 const PALETTE: [RGBColor; 11] = [
@@ -79,11 +77,11 @@ const PALETTE: [RGBColor; 11] = [
 ];
 
 /// Draws the five stacked panels into `path`.
-pub fn plot(path: &Path, title: &str, records: &[Record], with_person: bool) -> Result<(), String> {
+pub fn plot(path: &Path, title: &str, records: &[Record], with_person: bool) -> Result<(), PlotError> {
     register_font()?;
     let root = BitMapBackend::new(path, (1100, 1500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let root = root.titled(title, ("sans-serif", 24)).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 24))?;
     let areas = root.split_evenly((5, 1));
     let [c0, c1, c2, c3, ..] = PALETTE;
     panel(
@@ -146,15 +144,16 @@ pub fn plot(path: &Path, title: &str, records: &[Record], with_person: bool) -> 
         ));
     }
     panel(&areas[4], records, "taxel forces", "N", taxels)?;
-    root.present().map_err(|e| e.to_string())
+    root.present()?;
+    Ok(())
 }
 
 /// A plot like the paper's Fig. 4: raw counts against the reference force
 /// per taxel, the band of repeated trials, and the linear fit.
-pub fn plot_calibration(path: &Path, fits: &[crate::calibrate::TaxelFit]) -> Result<(), String> {
+pub fn plot_calibration(path: &Path, fits: &[crate::calibrate::TaxelFit]) -> Result<(), PlotError> {
     register_font()?;
     let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let max_f = fits.iter().map(|f| f.max_force_n).fold(1.0, f64::max);
     let max_c = fits
         .iter()
@@ -168,34 +167,27 @@ pub fn plot_calibration(path: &Path, fits: &[crate::calibrate::TaxelFit]) -> Res
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..max_f * 1.05, -2.0..max_c * 1.1)
-        .map_err(|e| e.to_string())?;
+        .build_cartesian_2d(0.0..max_f * 1.05, -2.0..max_c * 1.1)?;
     chart
         .configure_mesh()
         .x_desc("force [N]")
         .y_desc("Δs [counts]")
         .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(|e| e.to_string())?;
+        .draw()?;
     for (k, f) in fits.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()];
         // The band: min..max over trials at each force level.
         let mut band: Vec<(f64, f64)> = f.levels.iter().map(|l| (l[0], l[3])).collect();
         band.extend(f.levels.iter().rev().map(|l| (l[0], l[2])));
-        chart
-            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.2))))
-            .map_err(|e| e.to_string())?;
-        chart
-            .draw_series(f.levels.iter().map(|l| Circle::new((l[0], l[1]), 3, color.filled())))
-            .map_err(|e| e.to_string())?;
+        chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2))))?;
+        chart.draw_series(f.levels.iter().map(|l| Circle::new((l[0], l[1]), 3, color.filled())))?;
         let fit = [(0.0, f.offset_n), (max_f, max_f)].map(|(x, _)| x);
         chart
             .draw_series(LineSeries::new(
                 fit.iter()
                     .map(|&force| (force, (force - f.offset_n) / f.gain_n_per_count)),
                 color.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?
+            ))?
             .label(format!(
                 "T{}: {:.3} N/count, RMSE {:.2} counts",
                 f.taxel, f.gain_n_per_count, f.rmse_counts
@@ -208,7 +200,7 @@ pub fn plot_calibration(path: &Path, fits: &[crate::calibrate::TaxelFit]) -> Res
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 12))
-        .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+        .draw()?;
+    root.present()?;
+    Ok(())
 }
