@@ -232,8 +232,41 @@ impl TaxelFit {
     }
 }
 
+/// Why the readings could not be fitted.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FitError {
+    /// A taxel's readings are all at one force.
+    #[error("T{taxel}: needs readings at two or more forces")]
+    OneForce {
+        /// The taxel, 1-based.
+        taxel: usize,
+    },
+    /// The least-squares system of a fit has no solution.
+    #[error("T{taxel}: {fit} fit failed")]
+    Singular {
+        /// The taxel, 1-based.
+        taxel: usize,
+        /// Which fit: `linear` or `polynomial`.
+        fit: &'static str,
+    },
+    /// A taxel's counts fall as the force grows.
+    #[error(
+        "T{taxel}: the counts do not grow with the force (slope {slope:.4} counts/N): a taxel whose delta \
+         falls under load is wired or baselined wrongly; check it before calibrating"
+    )]
+    Falling {
+        /// The taxel, 1-based.
+        taxel: usize,
+        /// The fitted slope, counts/N.
+        slope: f64,
+    },
+    /// No reading names a taxel of the cover.
+    #[error("no taxel has readings")]
+    NoReadings,
+}
+
 /// Fits every taxel that has readings. `degree` is the polynomial's.
-pub fn fit(readings: &[Reading], degree: usize) -> Result<Vec<TaxelFit>, String> {
+pub fn fit(readings: &[Reading], degree: usize) -> Result<Vec<TaxelFit>, FitError> {
     let mut fits = Vec::new();
     for taxel in 1..=TAXELS {
         let rows: Vec<&Reading> = readings.iter().filter(|r| r.taxel == taxel).collect();
@@ -249,21 +282,18 @@ pub fn fit(readings: &[Reading], degree: usize) -> Result<Vec<TaxelFit>, String>
             f
         };
         if distinct.len() < 2 {
-            return Err(format!("T{taxel}: needs readings at two or more forces"));
+            return Err(FitError::OneForce { taxel });
         }
-        let lin_s = polyfit(&force, &counts, 1).ok_or(format!("T{taxel}: linear fit failed"))?;
+        let singular = |fit| FitError::Singular { taxel, fit };
+        let lin_s = polyfit(&force, &counts, 1).ok_or_else(|| singular("linear"))?;
         if lin_s[1] <= 0.0 {
-            return Err(format!(
-                "T{taxel}: the counts do not grow with the force (slope {:.4} counts/N): a taxel whose delta \
-                 falls under load is wired or baselined wrongly; check it before calibrating",
-                lin_s[1]
-            ));
+            return Err(FitError::Falling { taxel, slope: lin_s[1] });
         }
         let rmse_counts = rmse(force.iter().map(|f| lin_s[0] + lin_s[1] * f), &counts);
-        let lin = polyfit(&counts, &force, 1).ok_or(format!("T{taxel}: linear fit failed"))?;
+        let lin = polyfit(&counts, &force, 1).ok_or_else(|| singular("linear"))?;
         let rmse_linear_n = rmse(counts.iter().map(|c| lin[0] + lin[1] * c), &force);
         let deg = degree.min(distinct.len() - 1).max(1);
-        let poly = polyfit(&counts, &force, deg).ok_or(format!("T{taxel}: polynomial fit failed"))?;
+        let poly = polyfit(&counts, &force, deg).ok_or_else(|| singular("polynomial"))?;
         let poly_model = Model::Polynomial {
             coefficients: poly.clone(),
         };
@@ -321,7 +351,7 @@ pub fn fit(readings: &[Reading], degree: usize) -> Result<Vec<TaxelFit>, String>
         });
     }
     if fits.is_empty() {
-        return Err("no taxel has readings".into());
+        return Err(FitError::NoReadings);
     }
     Ok(fits)
 }
@@ -427,4 +457,32 @@ pub fn write_csv(path: &Path, readings: &[Reading]) -> std::io::Result<()> {
         let _ = writeln!(s, "{},{},{},{}", r.trial, r.taxel, r.force_n, r.counts);
     }
     std::fs::write(path, s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reading(taxel: usize, force_n: f64, counts: f64) -> Reading {
+        Reading {
+            trial: 1,
+            taxel,
+            force_n,
+            counts,
+        }
+    }
+
+    #[test]
+    fn fit_errors_name_the_taxel_and_the_problem() {
+        let one = [reading(2, 10.0, 8.0), reading(2, 10.0, 9.0)];
+        assert_eq!(fit(&one, 2).unwrap_err(), FitError::OneForce { taxel: 2 });
+        let falling = [reading(4, 0.0, 10.0), reading(4, 10.0, 5.0)];
+        let e = fit(&falling, 2).unwrap_err();
+        assert!(matches!(e, FitError::Falling { taxel: 4, slope } if (slope + 0.5).abs() < 1e-9));
+        assert!(e
+            .to_string()
+            .starts_with("T4: the counts do not grow with the force (slope -0.5000 counts/N)"));
+        assert_eq!(fit(&[], 2).unwrap_err(), FitError::NoReadings);
+        assert_eq!(fit(&[], 2).unwrap_err().to_string(), "no taxel has readings");
+    }
 }

@@ -108,7 +108,7 @@ fn fit(csv: Option<&Path>, model: ModelKind, degree: usize, out: &Path, plot: &P
         bail!("give the rig CSV (trial,taxel,force_n,counts)");
     };
     let readings = calibrate::read_csv(csv)?;
-    let fits = calibrate::fit(&readings, degree).map_err(anyhow::Error::msg)?;
+    let fits = calibrate::fit(&readings, degree)?;
     // With --json, stdout holds the one JSON document; the table is for
     // people, on stderr.
     let mut table = String::from(
@@ -137,9 +137,7 @@ fn fit(csv: Option<&Path>, model: ModelKind, degree: usize, out: &Path, plot: &P
     // The file must load: check it like `mocas run` will.
     Config::from_toml_str(&toml, out).context("the fitted calibration is not usable")?;
     std::fs::write(out, toml).with_context(|| format!("cannot write {}", out.display()))?;
-    mocas_host::sim::plot::plot_calibration(plot, &fits)
-        .map_err(anyhow::Error::msg)
-        .with_context(|| format!("cannot draw {}", plot.display()))?;
+    mocas_host::sim::plot::plot_calibration(plot, &fits).with_context(|| format!("cannot draw {}", plot.display()))?;
     eprintln!("wrote {} ({}) and {}", out.display(), model.name(), plot.display());
     if json {
         println!("{}", serde_json::to_string(&fits)?);
