@@ -85,7 +85,7 @@ pub fn reaction(
     let config = load_config(config)?;
     let defaults = ReactionOptions::default();
     let control = match control {
-        Some(c) => c.parse().map_err(anyhow::Error::msg)?,
+        Some(c) => c.parse::<reaction::ControlMode>()?,
         None => defaults.control,
     };
     let options = ReactionOptions {
@@ -100,7 +100,7 @@ pub fn reaction(
         ..defaults
     };
     let started = Instant::now();
-    let report = reaction::run(&options).map_err(anyhow::Error::msg)?;
+    let report = reaction::run(&options)?;
     print_reaction(&report, started.elapsed().as_secs_f64());
     if json {
         let mut value = serde_json::to_value(&report)?;

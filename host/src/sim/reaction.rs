@@ -123,14 +123,28 @@ pub enum ControlMode {
     Tick,
 }
 
-impl std::str::FromStr for ControlMode {
-    type Err = String;
+/// Why the reaction experiment could not run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ReactionError {
+    /// A control mode other than `event` and `tick`.
+    #[error("control mode `{0}`: expected `event` or `tick`")]
+    UnknownControlMode(String),
+    /// No trials asked for.
+    #[error("--trials must be at least 1")]
+    NoTrials,
+    /// The simulated chain never gave the host a fresh sample.
+    #[error("the simulated chain gave no fresh sample within 3 s (health: {0:?})")]
+    NoFreshSample(Box<crate::tactile::Health>),
+}
 
-    fn from_str(s: &str) -> Result<ControlMode, String> {
+impl std::str::FromStr for ControlMode {
+    type Err = ReactionError;
+
+    fn from_str(s: &str) -> Result<ControlMode, ReactionError> {
         match s {
             "event" => Ok(ControlMode::Event),
             "tick" => Ok(ControlMode::Tick),
-            other => Err(format!("control mode `{other}`: expected `event` or `tick`")),
+            other => Err(ReactionError::UnknownControlMode(other.to_string())),
         }
     }
 }
@@ -657,7 +671,7 @@ fn idle_trial(chain: &mut Chain, rng: &mut Rng, options: &ReactionOptions) -> bo
 }
 
 /// Starts a chain and runs it until the host acts on fresh samples.
-fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, String> {
+fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, ReactionError> {
     let seed = rng.next_u64();
     let mut chain = Chain::new(options, seed, rng.unit() * 1000.0);
     // Start-up: reset, configuration, auto-configuration, baseline, the
@@ -678,16 +692,13 @@ fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, Stri
             }
         }
     }
-    Err(format!(
-        "the simulated chain gave no fresh sample within 3 s (health: {:?})",
-        chain.decoder.health()
-    ))
+    Err(ReactionError::NoFreshSample(Box::new(chain.decoder.health().clone())))
 }
 
 /// Runs every profile and the idle trials.
-pub fn run(options: &ReactionOptions) -> Result<ReactionReport, String> {
+pub fn run(options: &ReactionOptions) -> Result<ReactionReport, ReactionError> {
     if options.trials == 0 || options.idle_trials == 0 {
-        return Err("--trials must be at least 1".into());
+        return Err(ReactionError::NoTrials);
     }
     let mut rng = Rng(options.seed);
     let profiles = [Profile::Step, Profile::Ramp(50.0), Profile::Ramp(250.0)];
@@ -759,7 +770,7 @@ pub fn run(options: &ReactionOptions) -> Result<ReactionReport, String> {
 /// The counts the cover's model gives for each force on the pushed taxel,
 /// without noise, once the chip has auto-configured its charge: the curve a
 /// calibration of the simulated cover is fitted to.
-pub fn predicted_counts(forces_n: &[f64]) -> Result<Vec<f64>, String> {
+pub fn predicted_counts(forces_n: &[f64]) -> Result<Vec<f64>, ReactionError> {
     let options = ReactionOptions {
         noise_counts: 0.0,
         ..ReactionOptions::default()
@@ -770,4 +781,22 @@ pub fn predicted_counts(forces_n: &[f64]) -> Result<Vec<f64>, String> {
         .iter()
         .map(|&f| sensor.predicted_delta(PUSHED_TAXEL, f))
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_options_are_errors_that_say_what_is_wrong() {
+        let e = "ticks".parse::<ControlMode>().unwrap_err();
+        assert_eq!(e, ReactionError::UnknownControlMode("ticks".into()));
+        assert_eq!(e.to_string(), "control mode `ticks`: expected `event` or `tick`");
+        assert_eq!("tick".parse::<ControlMode>(), Ok(ControlMode::Tick));
+        let none = ReactionOptions {
+            trials: 0,
+            ..ReactionOptions::default()
+        };
+        assert_eq!(run(&none).unwrap_err(), ReactionError::NoTrials);
+    }
 }
