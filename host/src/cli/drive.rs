@@ -57,15 +57,22 @@ pub struct DriveArgs {
     foxglove: Option<std::net::SocketAddr>,
 }
 
+/// How the base's ROS 2 task ended.
+#[cfg(feature = "ros2")]
+type BaseResult = Result<(), mocas_host::robot::ros2::Ros2Error>;
+/// Without ROS 2 there is no base task.
+#[cfg(not(feature = "ros2"))]
+type BaseResult = Result<(), std::convert::Infallible>;
+
 /// A running robot loop and what feeds it.
 pub struct Drive {
     bridge: Bridge,
     /// The loop's reports.
     pub reports: SeqReader<RobotReport>,
     controls: Arc<LoopControls>,
-    robot: Option<std::thread::JoinHandle<Result<(), String>>>,
+    robot: Option<std::thread::JoinHandle<Result<(), driver::DriverError>>>,
     done: Arc<AtomicBool>,
-    base_task: Option<tokio::task::JoinHandle<Result<(), String>>>,
+    base_task: Option<tokio::task::JoinHandle<BaseResult>>,
     _board: Option<Arc<SimulatedBoard>>,
     /// The FCI arm's loop figures (`None`: simulated arm).
     pub fci: Option<FciHandles>,

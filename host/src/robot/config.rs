@@ -338,10 +338,11 @@ impl RobotConfig {
                 ("base.twist_topic", &b.twist_topic),
                 ("base.odometry_topic", &b.odometry_topic),
             ] {
-                super::ros2::name(topic, "/mocas").map_err(|e| k.fail(key, e))?;
+                super::ros2::name(topic, "/mocas").map_err(|e| k.fail(key, e.to_string()))?;
             }
             if !b.enable_service.is_empty() {
-                super::ros2::name(&b.enable_service, "/mocas").map_err(|e| k.fail("base.enable_service", e))?;
+                super::ros2::name(&b.enable_service, "/mocas")
+                    .map_err(|e| k.fail("base.enable_service", e.to_string()))?;
             }
         }
         if let Some([a, b]) = self.simulation.tactile_pause_s {

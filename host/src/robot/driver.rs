@@ -297,11 +297,24 @@ impl ArmCycle for RobotLoop {
     }
 }
 
+/// Why a run of the robot loop did not finish cleanly.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DriverError {
+    /// The loop ended with the arm faulted: its last fault, not recovered.
+    #[error("{arm}: {fault}")]
+    Arm {
+        /// The arm's name.
+        arm: String,
+        /// Its fault.
+        fault: super::ArmFault,
+    },
+}
+
 /// Runs `robot_loop` with `arm` as the clock until the loop is done: on an
 /// arm fault the base is run on `period` by this thread (ramping down)
 /// while the safety machine allows recoveries. Returns the reason the run
 /// ended when it was not a clean finish.
-pub fn run(arm: &mut dyn ClockedArm, robot_loop: &mut RobotLoop, period: Duration) -> Result<(), String> {
+pub fn run(arm: &mut dyn ClockedArm, robot_loop: &mut RobotLoop, period: Duration) -> Result<(), DriverError> {
     loop {
         robot_loop.controls.set_arm(ArmHealth::Ok);
         let fault = match arm.control(robot_loop) {
@@ -328,7 +341,10 @@ pub fn run(arm: &mut dyn ClockedArm, robot_loop: &mut RobotLoop, period: Duratio
             last = now;
             let (_, decision) = robot_loop.cycle_at(None, health, now, dt);
             if decision.finished {
-                return Err(format!("{}: {fault}", arm.name()));
+                return Err(DriverError::Arm {
+                    arm: arm.name().to_string(),
+                    fault,
+                });
             }
             if decision.recover_arm {
                 match arm.recover() {

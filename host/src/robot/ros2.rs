@@ -382,9 +382,58 @@ fn twist_msg(t: &[f64; 3]) -> Twist {
     }
 }
 
+/// What creating one of the base's DDS entities said.
+pub type CreateError = ros2_client::CreateError;
+
+/// Why the base's ROS 2 side could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum Ros2Error {
+    /// A topic or service name ROS 2 does not accept (the message names it).
+    #[error("{0}")]
+    Name(String),
+    /// The node could not be made (the message says why).
+    #[error("{0}")]
+    Node(String),
+    /// The node's spinner could not be started.
+    #[error("ROS 2 spinner: {0}")]
+    Spinner(CreateError),
+    /// A topic could not be created.
+    #[error("ROS 2 topic {topic}: {error}")]
+    Topic {
+        /// The topic as configured.
+        topic: String,
+        /// Why.
+        error: CreateError,
+    },
+    /// A publisher could not be created.
+    #[error("ROS 2 publisher on {topic}: {error}")]
+    Publisher {
+        /// The topic as configured.
+        topic: String,
+        /// Why.
+        error: CreateError,
+    },
+    /// A subscription could not be created.
+    #[error("ROS 2 subscription to {topic}: {error}")]
+    Subscription {
+        /// The topic as configured.
+        topic: String,
+        /// Why.
+        error: CreateError,
+    },
+    /// The enable service could not be created.
+    #[error("ROS 2 service {service}: {error}")]
+    Service {
+        /// The service as configured.
+        service: String,
+        /// Why.
+        error: CreateError,
+    },
+}
+
 /// A topic or service name (relative names go under the namespace).
-pub fn name(name: &str, namespace: &str) -> Result<Name, String> {
-    crate::output::ros2::name(name, namespace)
+pub fn name(name: &str, namespace: &str) -> Result<Name, Ros2Error> {
+    crate::output::ros2::name(name, namespace).map_err(Ros2Error::Name)
 }
 
 /// The QoS of the twist and odometry: ROS 2's default (reliable, keep
@@ -402,9 +451,9 @@ pub async fn run(
     mut link: Ros2BaseLink,
     controls: Arc<LoopControls>,
     done: Arc<std::sync::atomic::AtomicBool>,
-) -> Result<(), String> {
-    let mut node = crate::output::ros2::node_on(&context, &ros2, "_base")?;
-    let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
+) -> Result<(), Ros2Error> {
+    let mut node = crate::output::ros2::node_on(&context, &ros2, "_base").map_err(Ros2Error::Node)?;
+    let spinner = node.spinner().map_err(Ros2Error::Spinner)?;
     tokio::spawn(spinner.spin());
     let ns = ros2.namespace.clone();
     let twist_type = if config.stamped { "TwistStamped" } else { "Twist" };
@@ -414,33 +463,48 @@ pub async fn run(
             MessageTypeName::new("geometry_msgs", twist_type),
             &base_qos(),
         )
-        .map_err(|e| format!("ROS 2 topic {}: {e}", config.twist_topic))?;
+        .map_err(|error| Ros2Error::Topic {
+            topic: config.twist_topic.clone(),
+            error,
+        })?;
     let odom_topic = node
         .create_topic(
             &name(&config.odometry_topic, &ns)?,
             MessageTypeName::new("nav_msgs", "Odometry"),
             &base_qos(),
         )
-        .map_err(|e| format!("ROS 2 topic {}: {e}", config.odometry_topic))?;
+        .map_err(|error| Ros2Error::Topic {
+            topic: config.odometry_topic.clone(),
+            error,
+        })?;
     let plain = if config.stamped {
         None
     } else {
         Some(
             node.create_publisher::<Twist>(&twist_topic, None)
-                .map_err(|e| e.to_string())?,
+                .map_err(|error| Ros2Error::Publisher {
+                    topic: config.twist_topic.clone(),
+                    error,
+                })?,
         )
     };
     let stamped = if config.stamped {
         Some(
             node.create_publisher::<TwistStamped>(&twist_topic, None)
-                .map_err(|e| e.to_string())?,
+                .map_err(|error| Ros2Error::Publisher {
+                    topic: config.twist_topic.clone(),
+                    error,
+                })?,
         )
     } else {
         None
     };
     let odometry = node
         .create_subscription::<Odometry>(&odom_topic, None)
-        .map_err(|e| format!("ROS 2 subscription: {e:?}"))?;
+        .map_err(|error| Ros2Error::Subscription {
+            topic: config.odometry_topic.clone(),
+            error,
+        })?;
     let server = if config.enable_service.is_empty() {
         None
     } else {
@@ -452,7 +516,10 @@ pub async fn run(
                 QosProfile::publisher_default(),
                 QosProfile::publisher_default(),
             )
-            .map_err(|e| format!("ROS 2 service {}: {e}", config.enable_service))?,
+            .map_err(|error| Ros2Error::Service {
+                service: config.enable_service.clone(),
+                error,
+            })?,
         )
     };
     let publish = |t: &TimedTwist| {
