@@ -13,22 +13,14 @@ use std::process::Command;
 
 const MOCAS: &str = env!("CARGO_BIN_EXE_mocas");
 
-/// `$MOCAS_MCAP_PYTHON`, else TARGET/venv/bin/python.
+#[path = "support/python.rs"]
+mod python;
+
+#[path = "support/json.rs"]
+mod json;
+
 fn python() -> PathBuf {
-    if let Some(p) = std::env::var_os("MOCAS_MCAP_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let target = Path::new(MOCAS)
-        .parent()
-        .and_then(Path::parent)
-        .expect("the binary sits in TARGET/PROFILE/");
-    let p = target.join("venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: `cargo xtask setup` makes it (python3 -m venv, pip install mcap jsonschema protobuf)",
-        p.display()
-    );
-    p
+    python::mcap_python(MOCAS, "mcap jsonschema protobuf")
 }
 
 /// The validator's report of `file`.
@@ -105,16 +97,8 @@ fn every_recorded_message_validates_against_its_schema() {
         (cover["cubes_min"].as_u64(), cover["cubes_max"].as_u64()),
         (Some(12), Some(12))
     );
-    let edges: Vec<&str> = topics["/tf"]["edges"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e.as_str().unwrap())
-        .collect();
-    let mut chain = vec!["odom>base_link".to_string(), "base_link>panda_link0".to_string()];
-    chain.extend((1..=7).map(|i| format!("panda_link{}>panda_link{i}", i - 1)));
-    chain.push("panda_link7>panda_hand_tcp".into());
-    assert_eq!(edges, chain, "{report}");
+    let edges = json::strings(&topics["/tf"], "edges");
+    assert_eq!(edges, json::panda_tf_chain(), "{report}");
 
     // And the file replays: the wrench of every sample from /mocas/taxels.
     let config = Config::default();

@@ -10,23 +10,11 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 const MOCAS: &str = env!("CARGO_BIN_EXE_mocas");
 
-/// `$MOCAS_MCAP_PYTHON`, else TARGET/venv/bin/python (the test binary's
-/// target directory).
+#[path = "support/python.rs"]
+mod python;
+
 fn python() -> PathBuf {
-    if let Some(p) = std::env::var_os("MOCAS_MCAP_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let target = Path::new(MOCAS)
-        .parent()
-        .and_then(Path::parent)
-        .expect("the binary sits in TARGET/PROFILE/");
-    let p = target.join("venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: `cargo xtask setup` makes it (python3 -m venv, pip install mcap)",
-        p.display()
-    );
-    p
+    python::mcap_python(MOCAS, "mcap")
 }
 
 /// The independent check: the file's contents as JSON, or the reader's

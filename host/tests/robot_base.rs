@@ -15,6 +15,9 @@ mod netns;
 #[path = "support/base_double.rs"]
 mod base_double;
 
+#[path = "support/json.rs"]
+mod json;
+
 use base_double::{max_decel, speed, write_config, DoubleSpec, Drive, Received};
 use netns::{one_at_a_time, Namespace};
 
@@ -337,56 +340,56 @@ fn a_push_moves_the_base_away_and_release_brings_it_to_rest() {
     assert!(q4.iter().all(|q| (q + 2.356).abs() < 0.01), "{q4:?}");
 }
 
+/// A 5 s drive whose arm a 40 N push on T1 moves (1.5 to 3 s), with
+/// `extras`; it must end cleanly.
+fn driven_arm(tag: &str, extras: Extras) -> Run {
+    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "", false);
+    let r = run_with(tag, &robot, false, 100.0, 5.0, extras);
+    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    r
+}
+
+/// How near the drive's own reports (its `--json` lines) came to the
+/// joint angles `q`: the smallest, over the lines, of the largest joint
+/// difference, rad.
+fn closest_report(drive_lines: &[serde_json::Value], q: &[f64]) -> f64 {
+    drive_lines
+        .iter()
+        .filter_map(|l| l["q"].as_array())
+        .map(|line| {
+            line.iter()
+                .zip(q)
+                .map(|(a, b)| (a.as_f64().unwrap() - b).abs())
+                .fold(0.0, f64::max)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 #[test]
 fn the_driven_arm_reaches_ros2_as_joint_states_and_tf() {
     // `drive --ros2`: the arm of the robot loop (simulated here; the push
     // moves it under the whole-body impedance) on joint_states and /tf,
     // from the loop's reports.
-    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "", false);
-    let extras = Extras {
-        ros2: true,
-        ..Extras::default()
-    };
-    let r = run_with("arm", &robot, false, 100.0, 5.0, extras);
-    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let r = driven_arm(
+        "arm",
+        Extras {
+            ros2: true,
+            ..Extras::default()
+        },
+    );
     let report = r.listened.unwrap();
     println!("{report}");
-    let names: Vec<&str> = report["joint_names"]
-        .as_array()
-        .unwrap_or_else(|| panic!("no joint state: {report}"))
-        .iter()
-        .map(|n| n.as_str().unwrap())
-        .collect();
+    let names = json::strings(&report, "joint_names");
     assert_eq!(names.len(), 7, "{report}");
     assert_eq!((names[0], names[6]), ("panda_joint1", "panda_joint7"));
     let rate = report["joint_state_rate_hz"].as_f64().unwrap();
     assert!((45.0..=55.0).contains(&rate), "joint states at {rate:.1} Hz: {report}");
-    let q: Vec<f64> = report["joint_positions"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let q = json::numbers(&report, "joint_positions");
     // The joints are the loop's: the drive's own report (its --json lines,
     // 50 a second) has the same angles at some moment.
-    let closest = r
-        .drive_lines
-        .iter()
-        .filter_map(|l| l["q"].as_array())
-        .map(|line| {
-            line.iter()
-                .zip(&q)
-                .map(|(a, b)| (a.as_f64().unwrap() - b).abs())
-                .fold(0.0, f64::max)
-        })
-        .fold(f64::INFINITY, f64::min);
+    let closest = closest_report(&r.drive_lines, &q);
     assert!(closest < 0.01, "no drive report within {closest} rad of {q:?}");
-    let edges: Vec<&str> = report["tf_edges"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e.as_str().unwrap())
-        .collect();
+    let edges = json::strings(&report, "tf_edges");
     for e in [
         "odom>base_link",
         "base_link>panda_link0",
@@ -402,33 +405,24 @@ fn the_driven_arm_reaches_ros2_as_joint_states_and_tf() {
 #[cfg(feature = "foxglove")]
 #[test]
 fn the_driven_arm_is_in_the_live_view() {
-    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "", false);
-    let extras = Extras {
-        foxglove: true,
-        ..Extras::default()
-    };
-    let r = run_with("view", &robot, false, 100.0, 5.0, extras);
-    assert!(r.drive_status.success(), "{}", r.drive_stderr);
+    let r = driven_arm(
+        "view",
+        Extras {
+            foxglove: true,
+            ..Extras::default()
+        },
+    );
     let seen = r.viewed.unwrap();
-    let mut chain = vec!["odom>base_link".to_string(), "base_link>panda_link0".to_string()];
-    chain.extend((1..=7).map(|i| format!("panda_link{}>panda_link{i}", i - 1)));
-    chain.push("panda_link7>panda_hand_tcp".into());
-    assert_eq!(seen.edges, chain.into_iter().collect(), "the frames on /tf");
+    assert_eq!(
+        seen.edges,
+        json::panda_tf_chain().into_iter().collect(),
+        "the frames on /tf"
+    );
     // 50 Hz for 2 s.
     assert!(seen.joints.len() > 60, "{} joint messages", seen.joints.len());
     let last = seen.joints.last().unwrap();
     assert_eq!(last.len(), 7);
-    let closest = r
-        .drive_lines
-        .iter()
-        .filter_map(|l| l["q"].as_array())
-        .map(|line| {
-            line.iter()
-                .zip(last)
-                .map(|(a, b)| (a.as_f64().unwrap() - b).abs())
-                .fold(0.0, f64::max)
-        })
-        .fold(f64::INFINITY, f64::min);
+    let closest = closest_report(&r.drive_lines, last);
     assert!(closest < 0.01, "no drive report within {closest} rad of {last:?}");
 }
 
