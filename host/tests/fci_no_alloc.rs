@@ -68,11 +68,7 @@ fn the_callback_work_does_not_allocate() {
             };
             let state = RobotState {
                 arm: Some(arm),
-                base: BaseState {
-                    stamp: Some(now),
-                    valid: true,
-                    ..BaseState::default()
-                },
+                base: BaseState::at_rest(now),
                 stamp: now,
             };
             watched(|| {

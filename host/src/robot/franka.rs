@@ -711,11 +711,7 @@ mod tests {
         let mut controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
         let robot = RobotState {
             arm: Some(arm),
-            base: BaseState {
-                stamp: Some(now),
-                valid: true,
-                ..BaseState::default()
-            },
+            base: BaseState::at_rest(now),
             stamp: now,
         };
         let mut v = [0.0; 3];

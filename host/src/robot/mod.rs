@@ -93,6 +93,15 @@ impl Default for BaseState {
 }
 
 impl BaseState {
+    /// At rest at the origin of `odom`, valid odometry read at `stamp`.
+    pub fn at_rest(stamp: Instant) -> Self {
+        BaseState {
+            stamp: Some(stamp),
+            valid: true,
+            ..BaseState::default()
+        }
+    }
+
     /// Usable at `now` with odometry no older than `timeout`.
     pub fn fresh(&self, now: Instant, timeout: Duration) -> bool {
         self.valid && self.stamp.is_some_and(|s| now.saturating_duration_since(s) <= timeout)
