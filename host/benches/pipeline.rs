@@ -7,34 +7,18 @@ use mocas_host::config::Config;
 use mocas_host::cover::{Cover, CoverSettings};
 use mocas_host::frames::FrameDecoder;
 use mocas_host::geometry::WrenchMap;
-use mocas_protocol::{
-    encode_frame, encode_sample_frame, DeviceInfo, DeviceMessage, FirmwareVersion, Sample, SensorConfig, StatusFlags,
-    MAX_DEVICE_FRAME_LEN, PROTOCOL_VERSION, SCHEMA_HASH,
-};
+use mocas_protocol::{encode_sample_frame, Sample, StatusFlags, MAX_DEVICE_FRAME_LEN};
 use std::hint::black_box;
+
+#[path = "support/hello.rs"]
+mod hello;
 use std::time::{Duration, Instant};
 
 /// A compatible hello (as the device sends at the start of every session:
 /// without one the decoder uses no sample), then `frames` samples from
 /// `first` on, 1 ms apart.
 fn stream(first: u32, frames: u32) -> Vec<u8> {
-    let mut out = Vec::new();
-    let hello = DeviceMessage::Hello(DeviceInfo {
-        protocol_version: PROTOCOL_VERSION,
-        schema_hash: SCHEMA_HASH,
-        firmware_version: FirmwareVersion {
-            major: 0,
-            minor: 1,
-            patch: 0,
-        },
-        electrode_count: 12,
-        sample_period_us: 1000,
-        filter_shift: 0,
-        sensor: SensorConfig::default(),
-    });
-    let mut buf = [0u8; MAX_DEVICE_FRAME_LEN];
-    let n = encode_frame(&hello, &mut buf).expect("a hello fits its frame");
-    out.extend_from_slice(&buf[..n]);
+    let mut out = hello::hello_frame();
     for i in first..first + frames {
         let sample = Sample {
             sequence: i,

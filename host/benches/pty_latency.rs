@@ -6,13 +6,13 @@
 use mocas_host::config::Config;
 use mocas_host::frames::FrameDecoder;
 use mocas_host::geometry::WrenchMap;
-use mocas_protocol::{
-    encode_frame, encode_sample_frame, DeviceInfo, DeviceMessage, FirmwareVersion, Sample, SensorConfig, StatusFlags,
-    MAX_DEVICE_FRAME_LEN, PROTOCOL_VERSION, SCHEMA_HASH,
-};
+use mocas_protocol::{encode_sample_frame, Sample, StatusFlags, MAX_DEVICE_FRAME_LEN};
 use serialport::{SerialPort, TTYPort};
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
+
+#[path = "support/hello.rs"]
+mod hello;
 
 fn main() {
     // `cargo bench` passes --bench; under `cargo test` run a few rounds only,
@@ -29,22 +29,7 @@ fn main() {
     let mut decoder = FrameDecoder::new(config.calibration.clone(), WrenchMap::new(&config.geometry));
     // The device's hello, as at the start of a session: without one the
     // decoder uses no sample.
-    let hello = DeviceMessage::Hello(DeviceInfo {
-        protocol_version: PROTOCOL_VERSION,
-        schema_hash: SCHEMA_HASH,
-        firmware_version: FirmwareVersion {
-            major: 0,
-            minor: 1,
-            patch: 0,
-        },
-        electrode_count: 12,
-        sample_period_us: 1000,
-        filter_shift: 0,
-        sensor: SensorConfig::default(),
-    });
-    let mut frame = [0u8; MAX_DEVICE_FRAME_LEN];
-    let n = encode_frame(&hello, &mut frame).expect("a hello fits its frame");
-    decoder.feed(&frame[..n], Instant::now(), |_| {}, |_| {});
+    decoder.feed(&hello::hello_frame(), Instant::now(), |_| {}, |_| {});
     assert!(!decoder.needs_hello());
     let mut latencies = Vec::with_capacity(rounds);
     let mut buf = [0u8; 256];
