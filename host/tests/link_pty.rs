@@ -4,8 +4,10 @@ use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
 use mocas_host::link::PortSpec;
 use mocas_host::sim::{SimOptions, SimulatedBoard, TouchScript};
-use mocas_host::tactile::TactileState;
 use std::time::{Duration, Instant};
+
+mod support;
+use support::wait_until;
 
 fn board(script: TouchScript, seed: u64) -> SimulatedBoard {
     SimulatedBoard::start(SimOptions {
@@ -14,17 +16,6 @@ fn board(script: TouchScript, seed: u64) -> SimulatedBoard {
         ..SimOptions::default()
     })
     .expect("pseudo-terminal")
-}
-
-async fn wait_until(bridge: &Bridge, limit: Duration, what: &str, mut ok: impl FnMut(&TactileState) -> bool) {
-    let start = Instant::now();
-    while start.elapsed() < limit {
-        if ok(&bridge.tactile.borrow()) {
-            return;
-        }
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    panic!("{what} within {limit:?}; health {:?}", bridge.tactile.borrow().health);
 }
 
 fn t6_push() -> TouchScript {

@@ -89,28 +89,40 @@ fn colours_follow_the_force() {
     assert_eq!(force_colour(30.0), ratatui::style::Color::Rgb(255, 255, 0));
 }
 
-#[test]
-fn runs_in_a_real_terminal_under_tmux() {
-    let tmux = |args: &[&str]| {
-        Command::new("tmux")
-            .args(args)
-            .output()
-            .expect("tmux must be installed (Debian: tmux)")
-    };
-    let session = format!("mocas-monitor-{}", std::process::id());
-    let command = format!("{} monitor --duration 6 2>/dev/null", env!("CARGO_BIN_EXE_mocas"));
-    let out = tmux(&["new-session", "-d", "-s", &session, "-x", "120", "-y", "36", &command]);
+fn tmux(args: &[&str]) -> std::process::Output {
+    Command::new("tmux")
+        .args(args)
+        .output()
+        .expect("tmux must be installed (Debian: tmux)")
+}
+
+/// Runs `command` in a detached tmux `session` of 120 × `rows`, reads its
+/// screen every 500 ms until `done` holds or 5 s pass, ends the session
+/// and returns the last screen.
+fn screen_of(session: &str, command: &str, rows: u16, done: impl Fn(&str) -> bool) -> String {
+    let rows = rows.to_string();
+    let out = tmux(&["new-session", "-d", "-s", session, "-x", "120", "-y", &rows, command]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let deadline = Instant::now() + Duration::from_secs(5);
     let mut screen = String::new();
     while Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(500));
-        screen = String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", &session]).stdout).into_owned();
-        if screen.contains("frames/s    1000") || screen.contains("frames/s    999") {
+        screen = String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", session]).stdout).into_owned();
+        if done(&screen) {
             break;
         }
     }
-    let _ = tmux(&["kill-session", "-t", &session]);
+    let _ = tmux(&["kill-session", "-t", session]);
+    screen
+}
+
+#[test]
+fn runs_in_a_real_terminal_under_tmux() {
+    let session = format!("mocas-monitor-{}", std::process::id());
+    let command = format!("{} monitor --duration 6 2>/dev/null", env!("CARGO_BIN_EXE_mocas"));
+    let screen = screen_of(&session, &command, 36, |screen| {
+        screen.contains("frames/s    1000") || screen.contains("frames/s    999")
+    });
     assert!(screen.contains("MOCA-S cover"), "{screen}");
     assert!(screen.contains("T6 ") && screen.contains("T11"), "{screen}");
     assert!(screen.contains("link        up"), "{screen}");
@@ -131,12 +143,6 @@ fn shows_the_robot_and_the_safety_state_under_tmux() {
     std::fs::write(&config, "[ros2]\ndomain_id = 203\nnetworks = [\"127.0.0.1\"]\n").unwrap();
     let robot = dir.path().join("robot.toml");
     std::fs::write(&robot, "").unwrap();
-    let tmux = |args: &[&str]| {
-        Command::new("tmux")
-            .args(args)
-            .output()
-            .expect("tmux must be installed (Debian: tmux)")
-    };
     let session = format!("mocas-monitor-robot-{}", std::process::id());
     let command = format!(
         "{} monitor --duration 6 --config {} --robot {} 2>/dev/null",
@@ -144,18 +150,9 @@ fn shows_the_robot_and_the_safety_state_under_tmux() {
         config.display(),
         robot.display()
     );
-    let out = tmux(&["new-session", "-d", "-s", &session, "-x", "120", "-y", "44", &command]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let mut screen = String::new();
-    while Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(500));
-        screen = String::from_utf8_lossy(&tmux(&["capture-pane", "-p", "-t", &session]).stdout).into_owned();
-        if screen.contains("hold (not enabled)") && screen.contains("arm q") {
-            break;
-        }
-    }
-    let _ = tmux(&["kill-session", "-t", &session]);
+    let screen = screen_of(&session, &command, 44, |screen| {
+        screen.contains("hold (not enabled)") && screen.contains("arm q")
+    });
     assert!(screen.contains("MOCA-S cover"), "{screen}");
     assert!(screen.contains(" robot "), "{screen}");
     assert!(screen.contains("safety    hold (not enabled)"), "{screen}");

@@ -16,6 +16,21 @@ fn push() -> [i16; 12] {
     d
 }
 
+/// The control outputs a test collects.
+type Outputs = std::sync::Arc<std::sync::Mutex<Vec<mocas_host::control::ControlOutput>>>;
+
+/// A bridge on `board` with its control outputs collected, once its clock
+/// is synced and a sample is in.
+async fn synced_bridge(board: &FakeBoard) -> (Bridge, Outputs, tokio::task::JoinHandle<()>) {
+    let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
+    let (outputs, watcher) = collect_outputs(&bridge);
+    wait_until(&bridge, Duration::from_secs(5), "a synced clock", |s| {
+        s.health.clock_synced && s.sample.is_some()
+    })
+    .await;
+    (bridge, outputs, watcher)
+}
+
 #[test]
 fn the_fake_board_encodes_the_spec_example() {
     // docs/protocol.md, "Worked example".
@@ -70,12 +85,7 @@ async fn a_stalled_transport_backlog_is_not_acted_on() {
         },
         7_000_000,
     );
-    let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
-    let (outputs, watcher) = collect_outputs(&bridge);
-    wait_until(&bridge, Duration::from_secs(5), "a synced clock", |s| {
-        s.health.clock_synced && s.sample.is_some()
-    })
-    .await;
+    let (bridge, outputs, watcher) = synced_bridge(&board).await;
     tokio::time::sleep(Duration::from_millis(200)).await;
     assert!(!bridge.control.borrow().stale, "not fresh before the stall");
     for _ in 0..3 {
@@ -106,12 +116,7 @@ async fn a_stalled_transport_backlog_is_not_acted_on() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn old_stamped_samples_are_never_the_newest_state() {
     let board = FakeBoard::start(Behaviour::default(), 40_000_000);
-    let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
-    let (outputs, watcher) = collect_outputs(&bridge);
-    wait_until(&bridge, Duration::from_secs(5), "a synced clock", |s| {
-        s.health.clock_synced && s.sample.is_some()
-    })
-    .await;
+    let (bridge, outputs, watcher) = synced_bridge(&board).await;
     tokio::time::sleep(Duration::from_millis(100)).await;
     // Bursts of samples from 2 s ago, pushing hard on T6, each arriving
     // at once; the live stream around them is idle.
@@ -160,12 +165,7 @@ async fn old_stamped_samples_are_never_the_newest_state() {
 async fn a_reboot_restarts_the_clock_map_with_or_without_its_boot_event() {
     for announce in [true, false] {
         let board = FakeBoard::start(Behaviour::default(), 900_000_000);
-        let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
-        let (outputs, watcher) = collect_outputs(&bridge);
-        wait_until(&bridge, Duration::from_secs(5), "a synced clock", |s| {
-            s.health.clock_synced && s.sample.is_some()
-        })
-        .await;
+        let (bridge, outputs, watcher) = synced_bridge(&board).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
         let before = bridge.tactile.borrow().health.clone();
         board.reboot(announce);
