@@ -113,9 +113,9 @@ fn admittance_respects_velocity_and_acceleration_limits() {
 #[test]
 fn whole_body_controller_ramps_the_base_down_on_stale_data() {
     use mocas_host::control::whole_body::Gains;
-    use mocas_host::robot::control::BaseLimits;
+    use mocas_host::robot::control::{BaseLimits, LawKind};
     use mocas_host::robot::simulated::RobotController;
-    let mut c = RobotController::new(Gains::default(), false);
+    let mut c = RobotController::new(Gains::default(), LawKind::Impedance);
     let t0 = Instant::now();
     let s = state(t0, -40.0, true, false);
     let mut out = Default::default();

@@ -7,6 +7,7 @@ use mocas_host::config::{self, Config, Layered};
 use mocas_host::control::Controller;
 use mocas_host::frames::Notice;
 use mocas_host::link::PortSpec;
+use mocas_host::robot::control::LawKind;
 use mocas_host::sim::{SimOptions, SimulatedBoard};
 use std::path::Path;
 use std::time::Duration;
@@ -53,8 +54,8 @@ pub fn make_controller(kind: ControllerKind, config: &Config) -> Box<dyn Control
     use mocas_host::robot::simulated::RobotController;
     match kind {
         ControllerKind::Admittance => Box::new(BaseAdmittance::new(config.controller.admittance.clone())),
-        ControllerKind::FollowMe => Box::new(RobotController::new(config.whole_body.clone(), true)),
-        ControllerKind::Impedance => Box::new(RobotController::new(config.whole_body.clone(), false)),
+        ControllerKind::FollowMe => Box::new(RobotController::new(config.whole_body.clone(), LawKind::FollowMe)),
+        ControllerKind::Impedance => Box::new(RobotController::new(config.whole_body.clone(), LawKind::Impedance)),
     }
 }
 

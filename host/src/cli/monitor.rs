@@ -30,8 +30,8 @@ pub async fn monitor(session: Session, robot: Option<PathBuf>, enable: bool, sto
         None => {
             let (spec, board) = open_target(port)?;
             _board = board;
-            let law = make_controller(ControllerKind::Impedance, &config);
-            (None, Some(Bridge::start_recording(&config, spec, law, None)))
+            let controller = make_controller(ControllerKind::Impedance, &config);
+            (None, Some(Bridge::start_recording(&config, spec, controller, None)))
         }
     };
     let bridge = match (&drive, &own) {

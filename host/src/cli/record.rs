@@ -98,8 +98,8 @@ async fn record_to(session: Session, file: &Path, caps: &Caps, mut stop: Stop) -
     let (config, port, duration) = setup(session)?;
     let recorder = caps.create(file, &config)?;
     let (spec, _board) = open_target(port)?;
-    let law = make_controller(ControllerKind::Impedance, &config);
-    let mut bridge = Bridge::start_recording(&config, spec, law, Some(recorder));
+    let controller = make_controller(ControllerKind::Impedance, &config);
+    let mut bridge = Bridge::start_recording(&config, spec, controller, Some(recorder));
     super::common::attach_simulated_moca(&mut bridge);
     eprintln!("recording to {} (Ctrl-C stops)", file.display());
     let deadline = async {

@@ -12,11 +12,11 @@ use std::path::Path;
 /// recorded ones.
 pub fn replay(file: &Path, config: Option<&Path>, controller: ControllerKind, json: bool) -> Result<()> {
     let config = load_config(config)?;
-    let mut law = make_controller(controller, &config);
+    let mut controller = make_controller(controller, &config);
     let mut out = std::io::stdout().lock();
     let mut printing = json;
     // Streamed: each sample is printed as it is replayed.
-    let report = record::replay_file(file, &config, law.as_mut(), |s| {
+    let report = record::replay_file(file, &config, controller.as_mut(), |s| {
         if !printing {
             return;
         }

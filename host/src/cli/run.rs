@@ -72,8 +72,8 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
         None => None,
     };
     let (spec, _board) = open_target(port)?;
-    let law = make_controller(controller, &config);
-    let mut bridge = Bridge::start_recording(&config, spec, law, recorder);
+    let controller = make_controller(controller, &config);
+    let mut bridge = Bridge::start_recording(&config, spec, controller, recorder);
     attach_simulated_moca(&mut bridge);
     super::ros2::start(ros2, &config, &mut bridge)?;
     let view = match foxglove {

@@ -37,8 +37,13 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
     let csv = out.join(format!("{name}.csv"));
     let png = out.join(format!("{name}.png"));
     experiments::write_csv(&csv, &run.records).with_context(|| format!("cannot write {}", csv.display()))?;
-    plot::plot(&png, title, &run.records, experiment == Experiment::Collision)
-        .with_context(|| format!("cannot draw {}", png.display()))?;
+    // Only the collision's person has a modelled contact force.
+    let contact = if experiment == Experiment::Collision {
+        plot::ContactTrace::Drawn
+    } else {
+        plot::ContactTrace::Omitted
+    };
+    plot::plot(&png, title, &run.records, contact).with_context(|| format!("cannot draw {}", png.display()))?;
     eprintln!(
         "{name}: {:.1} s simulated in {:.2} s; wrote {} and {}",
         run.records.last().map(|r| r.t).unwrap_or(0.0),

@@ -24,20 +24,15 @@ pub struct RobotController {
 }
 
 impl RobotController {
-    /// The expanded Cartesian impedance (or, with `follow_me`, the expanded
-    /// follow-me) controller on MOCA in Franka's ready pose, the base under
+    /// The whole-body law `kind` (the expanded Cartesian impedance or the
+    /// expanded follow-me) on MOCA in Franka's ready pose, the base under
     /// the SUMMIT-XL STEEL's limits.
-    pub fn new(gains: Gains, follow_me: bool) -> Self {
-        RobotController::with_limits(gains, follow_me, BaseLimits::default())
+    pub fn new(gains: Gains, kind: LawKind) -> Self {
+        RobotController::with_limits(gains, kind, BaseLimits::default())
     }
 
     /// The same with other base limits.
-    pub fn with_limits(gains: Gains, follow_me: bool, limits: BaseLimits) -> Self {
-        let kind = if follow_me {
-            LawKind::FollowMe
-        } else {
-            LawKind::Impedance
-        };
+    pub fn with_limits(gains: Gains, kind: LawKind, limits: BaseLimits) -> Self {
         RobotController {
             controller: WholeBodyController::new(gains, Mount::default(), kind),
             arm: SimArm::ready(),

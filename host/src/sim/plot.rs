@@ -76,8 +76,18 @@ const PALETTE: [RGBColor; 11] = [
     RGBColor(0, 0, 0),
 ];
 
+/// Whether the taxel panel also draws the modelled contact force (the
+/// experiments with a person, whose force the model knows).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ContactTrace {
+    /// Only the taxels' forces.
+    Omitted,
+    /// The taxels' forces and the modelled contact force.
+    Drawn,
+}
+
 /// Draws the five stacked panels into `path`.
-pub fn plot(path: &Path, title: &str, records: &[Record], with_person: bool) -> Result<(), PlotError> {
+pub fn plot(path: &Path, title: &str, records: &[Record], contact: ContactTrace) -> Result<(), PlotError> {
     register_font()?;
     let root = BitMapBackend::new(path, (1100, 1500)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -136,7 +146,7 @@ pub fn plot(path: &Path, title: &str, records: &[Record], with_person: bool) -> 
             taxels.push((name, PALETTE[i], Box::new(move |r: &Record| r.taxel_forces[i])));
         }
     }
-    if with_person {
+    if contact == ContactTrace::Drawn {
         taxels.push((
             "contact (model)",
             RGBColor(0, 0, 0),
