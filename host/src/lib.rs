@@ -14,7 +14,6 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bridge;
-pub mod calibrate;
 pub mod calibration;
 pub mod clock;
 pub mod config;
@@ -25,6 +24,7 @@ pub mod geometry;
 pub mod link;
 pub mod model;
 pub mod output;
+pub mod rig_fit;
 pub mod robot;
 pub mod sim;
 pub mod tactile;

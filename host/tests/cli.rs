@@ -193,7 +193,7 @@ fn calibrate_example_fit_and_capture() {
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = std::fs::read_to_string(&captured).unwrap();
-    let rows = mocas_host::calibrate::parse_csv(&text, "captured.csv").unwrap();
+    let rows = mocas_host::rig_fit::parse_csv(&text, "captured.csv").unwrap();
     assert_eq!(rows.len(), 6);
     assert!(rows.iter().all(|r| r.taxel == 6));
 }

@@ -6,9 +6,9 @@ use super::ModelKind;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use mocas_host::bridge::Bridge;
-use mocas_host::calibrate;
 use mocas_host::config::Config;
 use mocas_host::frames::Notice;
+use mocas_host::rig_fit;
 use mocas_host::tactile::TAXELS;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
@@ -80,8 +80,8 @@ enum CalibrateCmd {
 pub async fn calibrate(args: CalibrateArgs) -> Result<()> {
     match args.action {
         Some(CalibrateCmd::Example { out, trials }) => {
-            let readings = calibrate::foam_model_readings(trials, 5);
-            calibrate::write_csv(&out, &readings).with_context(|| format!("cannot write {}", out.display()))?;
+            let readings = rig_fit::foam_model_readings(trials, 5);
+            rig_fit::write_csv(&out, &readings).with_context(|| format!("cannot write {}", out.display()))?;
             eprintln!("wrote {} readings to {}", readings.len(), out.display());
             Ok(())
         }
@@ -107,8 +107,8 @@ fn fit(csv: Option<&Path>, model: ModelKind, degree: usize, out: &Path, plot: &P
     let Some(csv) = csv else {
         bail!("give the rig CSV (trial,taxel,force_n,counts)");
     };
-    let readings = calibrate::read_csv(csv)?;
-    let fits = calibrate::fit(&readings, degree)?;
+    let readings = rig_fit::read_csv(csv)?;
+    let fits = rig_fit::fit(&readings, degree)?;
     // With --json, stdout holds the one JSON document; the table is for
     // people, on stderr.
     let mut table = String::from(
@@ -133,7 +133,7 @@ fn fit(csv: Option<&Path>, model: ModelKind, degree: usize, out: &Path, plot: &P
     } else {
         print!("{table}");
     }
-    let toml = calibrate::to_toml(&fits, model.name(), &csv.display().to_string());
+    let toml = rig_fit::to_toml(&fits, model.name(), &csv.display().to_string());
     // The file must load: check it like `mocas run` will.
     Config::from_toml_str(&toml, out).context("the fitted calibration is not usable")?;
     std::fs::write(out, toml).with_context(|| format!("cannot write {}", out.display()))?;
@@ -148,11 +148,11 @@ fn fit(csv: Option<&Path>, model: ModelKind, degree: usize, out: &Path, plot: &P
 async fn capture(port: Option<String>, out: &Path, taxel: usize, forces: &[f64], trials: u32) -> Result<()> {
     if forces
         .iter()
-        .any(|f| !f.is_finite() || *f < 0.0 || *f > calibrate::MAX_RIG_FORCE_N)
+        .any(|f| !f.is_finite() || *f < 0.0 || *f > rig_fit::MAX_RIG_FORCE_N)
     {
         bail!(
             "--forces: every force must be a number from 0 to {} N",
-            calibrate::MAX_RIG_FORCE_N
+            rig_fit::MAX_RIG_FORCE_N
         );
     }
     let config = Config::default();

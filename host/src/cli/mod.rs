@@ -91,7 +91,7 @@ pub enum ModelKind {
 }
 
 impl ModelKind {
-    /// The name `calibrate::TaxelFit::model` takes.
+    /// The name `rig_fit::TaxelFit::model` takes.
     pub fn name(self) -> &'static str {
         match self {
             ModelKind::Linear => "linear",

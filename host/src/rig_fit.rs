@@ -1,6 +1,8 @@
-//! Calibrating a cover from force-rig data, as the paper's Section IV-A
-//! does: per taxel, fit raw counts against a reference force and report the
-//! fit the way Table I does, then write the calibration `mocas run` reads.
+//! The offline rig fit behind `mocas calibrate`: calibrating a cover from
+//! force-rig data, as the paper's Section IV-A does. Per taxel, fit raw
+//! counts against a reference force and report the fit the way Table I
+//! does, then write the calibration `mocas run` reads (applied at run time
+//! by [`crate::calibration`]).
 //!
 //! Input CSV: a header `trial,taxel,force_n,counts` (any column order), one
 //! row per reading, taxels numbered 1–11.
