@@ -1,6 +1,6 @@
-//! Wiring: link thread → decoding task → tactile state → controller feed.
+//! Wiring: link thread → decoding task → tactile state → control loop.
 //!
-//! Every task of the bridge (decoding, the controller feed, the recorder,
+//! Every task of the bridge (decoding, the control loop, the recorder,
 //! and any the caller adds with [`Bridge::spawn`], such as the ROS 2
 //! publisher) is supervised: a panic or an exit of any of them is a failure
 //! of the bridge. The failure is logged, the other tasks are stopped, the
@@ -8,7 +8,7 @@
 //! [`Bridge::failed`] resolves, so the caller can exit non-zero.
 
 use crate::config::Config;
-use crate::control::{self, admittance::BaseAdmittance, ControlOutput, Controller, FeedSettings};
+use crate::control::{self, admittance::BaseAdmittance, ControlOutput, ControlSettings, Controller};
 use crate::frames::{FrameDecoder, Notice};
 use crate::geometry::WrenchMap;
 use crate::link::{Link, LinkEvent, LinkSettings, PortSpec};
@@ -78,7 +78,7 @@ impl Supervisor {
     }
 
     /// After a failure or at shutdown: the last output says stale, zero
-    /// command, whatever the feed published before it stopped.
+    /// command, whatever the control loop published before it stopped.
     fn stop_output(&self) {
         self.control.send_modify(|out| {
             *out = ControlOutput {
@@ -208,7 +208,7 @@ impl Bridge {
             },
             events_tx,
         );
-        let settings = FeedSettings {
+        let settings = ControlSettings {
             period: seconds(1.0 / config.controller.rate_hz),
             staleness: seconds(config.controller.staleness_ms / 1000.0),
             blind: Some(crate::cover::BlindLimit::new(
@@ -348,8 +348,8 @@ impl Bridge {
         });
         let mut monitors = vec![supervisor.spawn("decoding", decode)];
         let feed_tactile = tactile.clone();
-        monitors.push(supervisor.spawn("controller feed", async move {
-            control::run_feed(controller, feed_tactile, &control_tx, settings).await
+        monitors.push(supervisor.spawn("control loop", async move {
+            control::run_control_loop(controller, feed_tactile, &control_tx, settings).await
         }));
         if recorder.lock().map(|g| g.is_some()).unwrap_or(false) {
             let mut rx = control.clone();

@@ -1,4 +1,4 @@
-//! The bridge's controller feed on a real link (the simulated board on a
+//! The bridge's control loop on a real link (the simulated board on a
 //! pseudo-terminal): it steps on each sample as it arrives, not on its
 //! timer, which here runs at only 10 Hz (the stale-data watchdog).
 use mocas_host::bridge::Bridge;

@@ -1,6 +1,6 @@
 //! Issue 16 through the real chain (virtual chip with drift, creep and
 //! faults → firmware pipeline → protocol → host decoder with baseline
-//! tracking and taxel health → controller feed), in fast simulated time.
+//! tracking and taxel health → control loop), in fast simulated time.
 //! Each case runs over a range of drift parameters, not one point; the full
 //! 30-minute day is `mocas sim drift` (release build).
 

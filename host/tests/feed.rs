@@ -1,7 +1,7 @@
-//! The controller feed's fail-safe and the base admittance, with exact times.
+//! The control loop's fail-safe and the base admittance, with exact times.
 use mocas_host::config::AdmittanceConfig;
 use mocas_host::control::admittance::BaseAdmittance;
-use mocas_host::control::{feed_step, Controller, FeedSettings, UNSEEN_LINK_LATENCY};
+use mocas_host::control::{fail_safe_step, ControlSettings, Controller, UNSEEN_LINK_LATENCY};
 use mocas_host::tactile::{Health, TactileSample, TactileState, Wrench};
 use std::time::{Duration, Instant};
 
@@ -26,7 +26,7 @@ fn state(received: Instant, fx: f64, link_up: bool, invalid: bool) -> TactileSta
     }
 }
 
-const SETTINGS: FeedSettings = FeedSettings {
+const SETTINGS: ControlSettings = ControlSettings {
     period: Duration::from_millis(1),
     staleness: Duration::from_millis(20),
     blind: None,
@@ -40,16 +40,16 @@ fn stale_within_the_limit_plus_one_period() {
     // Fresh samples keep the base moving.
     let mut out = Default::default();
     for k in 0..20u64 {
-        out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
+        out = fail_safe_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
     }
     assert!(!out.stale && out.base_velocity[0] < 0.0);
     // At exactly the limit, the link's unseen latency counted, the sample
     // still counts…
     let limit = SETTINGS.staleness - UNSEEN_LINK_LATENCY;
-    let out = feed_step(&mut c, &s, &SETTINGS, t0 + limit, 20);
+    let out = fail_safe_step(&mut c, &s, &SETTINGS, t0 + limit, 20);
     assert!(!out.stale);
     // …one period later it does not: stale, zero command, motion forgotten.
-    let out = feed_step(&mut c, &s, &SETTINGS, t0 + limit + SETTINGS.period, 21);
+    let out = fail_safe_step(&mut c, &s, &SETTINGS, t0 + limit + SETTINGS.period, 21);
     assert!(out.stale);
     assert_eq!(out.base_velocity, [0.0; 3]);
     assert_eq!(c.velocity(), [0.0; 3]);
@@ -59,12 +59,12 @@ fn stale_within_the_limit_plus_one_period() {
 fn link_down_invalid_or_missing_data_stops_the_base() {
     let mut c = BaseAdmittance::new(AdmittanceConfig::default());
     let now = Instant::now();
-    assert!(feed_step(&mut c, &state(now, -30.0, false, false), &SETTINGS, now, 0).stale);
-    assert!(feed_step(&mut c, &state(now, -30.0, true, true), &SETTINGS, now, 0).stale);
-    assert!(feed_step(&mut c, &TactileState::default(), &SETTINGS, now, 0).stale);
+    assert!(fail_safe_step(&mut c, &state(now, -30.0, false, false), &SETTINGS, now, 0).stale);
+    assert!(fail_safe_step(&mut c, &state(now, -30.0, true, true), &SETTINGS, now, 0).stale);
+    assert!(fail_safe_step(&mut c, &TactileState::default(), &SETTINGS, now, 0).stale);
     let mut incompatible = state(now, -30.0, true, false);
     incompatible.health.incompatible = true;
-    assert!(feed_step(&mut c, &incompatible, &SETTINGS, now, 0).stale);
+    assert!(fail_safe_step(&mut c, &incompatible, &SETTINGS, now, 0).stale);
 }
 
 #[test]
@@ -120,7 +120,7 @@ fn whole_body_controller_ramps_the_base_down_on_stale_data() {
     let s = state(t0, -40.0, true, false);
     let mut out = Default::default();
     for k in 0..20u64 {
-        out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
+        out = fail_safe_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
     }
     assert!(!out.stale && out.base_velocity[0] < 0.0, "{out:?}");
     assert!(out.arm_torque.is_some());
@@ -130,7 +130,7 @@ fn whole_body_controller_ramps_the_base_down_on_stale_data() {
     let mut v = out.base_velocity[0];
     let mut k = 21u64;
     loop {
-        let out = feed_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
+        let out = fail_safe_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
         assert!(out.stale && out.arm_torque.is_some(), "{out:?}");
         let dv = out.base_velocity[0] - v;
         assert!(dv >= 0.0 && dv <= decel * 0.001 + 1e-12, "{v} → {out:?}");
@@ -143,7 +143,7 @@ fn whole_body_controller_ramps_the_base_down_on_stale_data() {
     }
     // Fresh data again starts the base from rest, not from the old speed.
     let fresh = state(t0 + Duration::from_millis(k), -40.0, true, false);
-    let out = feed_step(&mut c, &fresh, &SETTINGS, t0 + Duration::from_millis(k), k);
+    let out = fail_safe_step(&mut c, &fresh, &SETTINGS, t0 + Duration::from_millis(k), k);
     assert!(!out.stale && out.base_velocity[0].abs() < 0.01, "{out:?}");
 }
 
@@ -154,13 +154,13 @@ fn age_is_when_the_sample_was_taken_not_when_it_was_read() {
     // Read just now, but taken 30 ms ago by the device's clock: a backlog.
     let mut s = state(now, -30.0, true, false);
     s.sample.as_mut().unwrap().taken = Some(now - Duration::from_millis(30));
-    let out = feed_step(&mut c, &s, &SETTINGS, now, 0);
+    let out = fail_safe_step(&mut c, &s, &SETTINGS, now, 0);
     assert!(out.stale, "{out:?}");
     assert_eq!(out.base_velocity, [0.0; 3]);
     assert_eq!(out.data_age_ms, None);
     // Taken 5 ms ago: fresh, and the output says which sample and how old.
     s.sample.as_mut().unwrap().taken = Some(now - Duration::from_millis(5));
-    let out = feed_step(&mut c, &s, &SETTINGS, now, 1);
+    let out = fail_safe_step(&mut c, &s, &SETTINGS, now, 1);
     assert!(!out.stale, "{out:?}");
     assert_eq!(out.sequence, Some(1));
     // The age reported counts the link's unseen latency too.
@@ -168,7 +168,7 @@ fn age_is_when_the_sample_was_taken_not_when_it_was_read() {
     assert!((out.data_age_ms.unwrap() - (5.0 + unseen_ms)).abs() < 1e-9, "{out:?}");
     // No known age (the clock map has not settled): stale.
     s.sample.as_mut().unwrap().taken = None;
-    assert!(feed_step(&mut c, &s, &SETTINGS, now, 2).stale);
+    assert!(fail_safe_step(&mut c, &s, &SETTINGS, now, 2).stale);
 }
 
 #[test]
@@ -177,22 +177,22 @@ fn a_device_without_a_hello_is_not_used() {
     let now = Instant::now();
     let mut s = state(now, -30.0, true, false);
     s.health.awaiting_hello = true;
-    assert!(feed_step(&mut c, &s, &SETTINGS, now, 0).stale);
+    assert!(fail_safe_step(&mut c, &s, &SETTINGS, now, 0).stale);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_feed_runs_on_any_period_without_panicking() {
-    use mocas_host::control::{run_feed, ControlOutput};
+    use mocas_host::control::{run_control_loop, ControlOutput};
     for period in [Duration::ZERO, Duration::from_nanos(1), Duration::MAX] {
         let (_tx, rx) = tokio::sync::watch::channel(TactileState::default());
         let (out_tx, out_rx) = tokio::sync::watch::channel(ControlOutput::default());
-        let settings = FeedSettings {
+        let settings = ControlSettings {
             period,
             staleness: Duration::MAX,
             blind: None,
         };
         let c = Box::new(BaseAdmittance::new(AdmittanceConfig::default()));
-        let feed = tokio::spawn(async move { run_feed(c, rx, &out_tx, settings).await });
+        let feed = tokio::spawn(async move { run_control_loop(c, rx, &out_tx, settings).await });
         tokio::time::sleep(Duration::from_millis(50)).await;
         assert!(!feed.is_finished(), "the feed stopped with period {period:?}");
         // It ran (the first tick is immediate) and said stale: no sample.
@@ -214,11 +214,11 @@ fn sample_state(sequence: u32, device_time_us: u32, taken: Instant, fx: f64) -> 
 /// device timestamps (bounded), and leaves a stale input to the watchdog.
 #[test]
 fn each_new_sample_is_one_step_timed_by_its_stamps() {
-    use mocas_host::control::{Feed, MAX_DT_PERIODS};
+    use mocas_host::control::{ControlLoop, MAX_DT_PERIODS};
     let config = AdmittanceConfig::default();
     let mut c = BaseAdmittance::new(config.clone());
     let mut reference = BaseAdmittance::new(config);
-    let mut feed = Feed::new(SETTINGS);
+    let mut feed = ControlLoop::new(SETTINGS);
     let now = Instant::now();
     let tau = [-30.0, 0.0, 0.0];
     let period = SETTINGS.period.as_secs_f64();
@@ -255,7 +255,7 @@ fn each_new_sample_is_one_step_timed_by_its_stamps() {
     // Across the device clock's wrap: 1.5 ms.
     let mut c = BaseAdmittance::new(AdmittanceConfig::default());
     let mut reference = BaseAdmittance::new(AdmittanceConfig::default());
-    let mut feed = Feed::new(SETTINGS);
+    let mut feed = ControlLoop::new(SETTINGS);
     let out = feed
         .on_sample(&mut c, &sample_state(1, u32::MAX - 499, now, -30.0), now)
         .unwrap();
@@ -268,10 +268,10 @@ fn each_new_sample_is_one_step_timed_by_its_stamps() {
 
 #[test]
 fn a_stale_sample_is_not_stepped_on_and_the_watchdog_stops_the_base() {
-    use mocas_host::control::Feed;
+    use mocas_host::control::ControlLoop;
     let config = AdmittanceConfig::default();
     let mut c = BaseAdmittance::new(config.clone());
-    let mut feed = Feed::new(SETTINGS);
+    let mut feed = ControlLoop::new(SETTINGS);
     let t0 = Instant::now();
     for k in 0..20u32 {
         let at = t0 + Duration::from_millis(u64::from(k));
@@ -306,8 +306,8 @@ fn a_stale_sample_is_not_stepped_on_and_the_watchdog_stops_the_base() {
 /// wait 100 ms on average).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_new_sample_is_acted_on_at_once() {
-    use mocas_host::control::{run_feed, ControlOutput};
-    let settings = FeedSettings {
+    use mocas_host::control::{run_control_loop, ControlOutput};
+    let settings = ControlSettings {
         period: Duration::from_millis(200),
         staleness: Duration::from_secs(1),
         blind: None,
@@ -315,7 +315,7 @@ async fn a_new_sample_is_acted_on_at_once() {
     let (tx, rx) = tokio::sync::watch::channel(TactileState::default());
     let (out_tx, mut out_rx) = tokio::sync::watch::channel(ControlOutput::default());
     let c = Box::new(BaseAdmittance::new(AdmittanceConfig::default()));
-    let feed = tokio::spawn(async move { run_feed(c, rx, &out_tx, settings).await });
+    let feed = tokio::spawn(async move { run_control_loop(c, rx, &out_tx, settings).await });
     // The watchdog's first tick (no sample yet): stale.
     tokio::time::timeout(Duration::from_secs(5), out_rx.wait_for(|o| o.stale))
         .await
@@ -350,8 +350,8 @@ async fn a_new_sample_is_acted_on_at_once() {
 /// once the newest is older than the staleness limit.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_watchdog_gives_stale_steps_when_samples_stop() {
-    use mocas_host::control::{run_feed, ControlOutput};
-    let settings = FeedSettings {
+    use mocas_host::control::{run_control_loop, ControlOutput};
+    let settings = ControlSettings {
         period: Duration::from_millis(5),
         staleness: Duration::from_millis(20),
         blind: None,
@@ -359,7 +359,7 @@ async fn the_watchdog_gives_stale_steps_when_samples_stop() {
     let (tx, rx) = tokio::sync::watch::channel(TactileState::default());
     let (out_tx, mut out_rx) = tokio::sync::watch::channel(ControlOutput::default());
     let c = Box::new(BaseAdmittance::new(AdmittanceConfig::default()));
-    let feed = tokio::spawn(async move { run_feed(c, rx, &out_tx, settings).await });
+    let feed = tokio::spawn(async move { run_control_loop(c, rx, &out_tx, settings).await });
     let mut last = Instant::now();
     for k in 1..=30u32 {
         last = Instant::now();

@@ -5,8 +5,8 @@
 
 use mocas_host::calibration::{Calibration, Model, TABLE_I_FIT_COUNTS_PER_N, TABLE_I_FIT_INTERCEPT_COUNTS};
 use mocas_host::sim::reaction::{
-    predicted_counts, run, ControlMode, ReactionOptions, BURST_READ_US, FEED_US, FIRMWARE_US, HIL_READ_TO_HOST_US,
-    HIL_SAMPLE_AGE_US,
+    predicted_counts, run, ControlMode, ReactionOptions, BURST_READ_US, CONTROL_STEP_US, FIRMWARE_US,
+    HIL_READ_TO_HOST_US, HIL_SAMPLE_AGE_US,
 };
 use mocas_host::tactile::TAXELS;
 
@@ -66,7 +66,7 @@ fn reaction_through_the_chain() {
     .unwrap();
     assert_eq!(r.control, ControlMode::Event);
     let chain_ms = (HIL_SAMPLE_AGE_US + HIL_READ_TO_HOST_US) / 1000.0;
-    let feed_ms = FEED_US / 1000.0;
+    let feed_ms = CONTROL_STEP_US / 1000.0;
     for p in &r.profiles {
         assert_eq!(p.missed, 0, "{}: every trial changes the command", p.profile);
         // The chip's phase (up to 1 ms), the fixed chain and the feed.

@@ -46,7 +46,7 @@ async fn a_controller_panic_stops_the_base_and_fails_the_bridge() {
     let failure = tokio::time::timeout(Duration::from_secs(5), bridge.failed())
         .await
         .expect("the panic is a failure of the bridge");
-    assert_eq!(failure.task, "controller feed");
+    assert_eq!(failure.task, "control loop");
     assert!(failure.reason.contains("arithmetic failed"), "{failure}");
     tokio::time::sleep(Duration::from_millis(50)).await;
     let out = bridge.control.borrow().clone();

@@ -1,4 +1,4 @@
-//! The controller feed: a task that runs a controller on each new tactile
+//! The control loop: a task that runs a controller on each new tactile
 //! sample as it arrives (event-driven), with the fail-safe around it and a
 //! watchdog at the control period for the case that samples stop.
 //!
@@ -69,7 +69,7 @@ pub struct ControlOutput {
     pub at: Option<Instant>,
 }
 
-/// A controller the feed can run.
+/// A controller the control loop can run.
 pub trait Controller: Send {
     /// A short name for logs.
     fn name(&self) -> &'static str;
@@ -89,9 +89,9 @@ pub trait Controller: Send {
     }
 }
 
-/// Feed settings.
+/// The control loop's settings.
 #[derive(Clone, Copy, Debug)]
-pub struct FeedSettings {
+pub struct ControlSettings {
     /// Control period.
     pub period: Duration,
     /// Samples older than this are stale.
@@ -115,7 +115,7 @@ pub const UNSEEN_LINK_LATENCY: Duration = Duration::from_millis(1);
 /// at `now`.
 fn fresh_sample<'a>(
     state: &'a TactileState,
-    settings: &FeedSettings,
+    settings: &ControlSettings,
     now: Instant,
 ) -> Option<(&'a crate::tactile::TactileSample, Duration)> {
     let usable = state.health.link_up && !state.health.incompatible && !state.health.awaiting_hello;
@@ -127,21 +127,21 @@ fn fresh_sample<'a>(
 
 /// One step of the fail-safe logic with one control period as `dt`,
 /// separate from the timer so that it can be tested directly.
-pub fn feed_step(
+pub fn fail_safe_step(
     controller: &mut dyn Controller,
     state: &TactileState,
-    settings: &FeedSettings,
+    settings: &ControlSettings,
     now: Instant,
     step: u64,
 ) -> ControlOutput {
-    feed_step_dt(controller, state, settings, now, step, settings.period.as_secs_f64())
+    fail_safe_step_dt(controller, state, settings, now, step, settings.period.as_secs_f64())
 }
 
 /// One step of the fail-safe logic over `dt` seconds.
-pub fn feed_step_dt(
+pub fn fail_safe_step_dt(
     controller: &mut dyn Controller,
     state: &TactileState,
-    settings: &FeedSettings,
+    settings: &ControlSettings,
     now: Instant,
     step: u64,
     dt: f64,
@@ -181,10 +181,10 @@ pub fn feed_step_dt(
     out
 }
 
-/// The shortest control period the feed runs at; a shorter one (down to
+/// The shortest control period the control loop runs at; a shorter one (down to
 /// zero, which would panic the timer) is raised to it.
 pub const MIN_PERIOD: Duration = Duration::from_micros(100);
-/// The longest control period the feed runs at (a longer one, up to
+/// The longest control period the control loop runs at (a longer one, up to
 /// `Duration::MAX`, would overflow the timer's arithmetic).
 pub const MAX_PERIOD: Duration = Duration::from_secs(3600);
 
@@ -194,23 +194,23 @@ pub const MAX_PERIOD: Duration = Duration::from_secs(3600);
 /// between, after which the next sample counts one period.
 pub const MAX_DT_PERIODS: f64 = 4.0;
 
-/// The event-driven feed's logic, without the timer or the channels (so
-/// that a simulation or a test can drive it in its own time): [`Feed::on_sample`]
-/// when the tactile state changed, [`Feed::on_watchdog`] on each tick of
+/// The event-driven control loop's logic, without the timer or the channels (so
+/// that a simulation or a test can drive it in its own time): [`ControlLoop::on_sample`]
+/// when the tactile state changed, [`ControlLoop::on_watchdog`] on each tick of
 /// the control period's timer.
 #[derive(Clone, Debug)]
-pub struct Feed {
-    settings: FeedSettings,
+pub struct ControlLoop {
+    settings: ControlSettings,
     step: u64,
     /// Sequence number and device time of the sample stepped on last, while
     /// the steps are fresh (`None` after a stale step).
     last: Option<(u32, u32)>,
 }
 
-impl Feed {
-    /// A feed with these settings (the period as given; `run_feed` bounds it).
-    pub fn new(settings: FeedSettings) -> Feed {
-        Feed {
+impl ControlLoop {
+    /// A control loop with these settings (the period as given; `run_control_loop` bounds it).
+    pub fn new(settings: ControlSettings) -> ControlLoop {
+        ControlLoop {
             settings,
             step: 0,
             last: None,
@@ -218,7 +218,7 @@ impl Feed {
     }
 
     /// Its settings.
-    pub fn settings(&self) -> &FeedSettings {
+    pub fn settings(&self) -> &ControlSettings {
         &self.settings
     }
 
@@ -255,7 +255,7 @@ impl Feed {
             }
             None => period,
         };
-        let out = feed_step_dt(controller, state, &self.settings, now, self.step, dt);
+        let out = fail_safe_step_dt(controller, state, &self.settings, now, self.step, dt);
         self.step += 1;
         self.last = (!out.stale).then_some(id);
         Some(out)
@@ -273,7 +273,7 @@ impl Feed {
         if fresh_sample(state, &self.settings, now).is_some() {
             return None;
         }
-        let out = feed_step(controller, state, &self.settings, now, self.step);
+        let out = fail_safe_step(controller, state, &self.settings, now, self.step);
         self.step += 1;
         self.last = None;
         Some(out)
@@ -283,11 +283,11 @@ impl Feed {
 /// Runs `controller` on each new sample of `tactile`, with the watchdog
 /// every `settings.period` (see the module's documentation), until
 /// `tactile` closes; publishes each output on `output`.
-pub async fn run_feed(
+pub async fn run_control_loop(
     mut controller: Box<dyn Controller>,
     mut tactile: watch::Receiver<TactileState>,
     output: &watch::Sender<ControlOutput>,
-    settings: FeedSettings,
+    settings: ControlSettings,
 ) {
     let period = settings.period.clamp(MIN_PERIOD, MAX_PERIOD);
     if period != settings.period {
@@ -296,7 +296,7 @@ pub async fn run_feed(
             settings.period
         );
     }
-    let mut feed = Feed::new(FeedSettings { period, ..settings });
+    let mut control = ControlLoop::new(ControlSettings { period, ..settings });
     let mut watchdog = tokio::time::interval(period);
     watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
@@ -309,11 +309,11 @@ pub async fn run_feed(
                     break;
                 }
                 let state = tactile.borrow_and_update().clone();
-                feed.on_sample(controller.as_mut(), &state, Instant::now())
+                control.on_sample(controller.as_mut(), &state, Instant::now())
             }
             _ = watchdog.tick() => {
                 let state = tactile.borrow().clone();
-                feed.on_watchdog(controller.as_mut(), &state, Instant::now())
+                control.on_watchdog(controller.as_mut(), &state, Instant::now())
             }
         };
         if let Some(out) = out {
@@ -322,5 +322,9 @@ pub async fn run_feed(
             }
         }
     }
-    tracing::debug!("controller {} stopped after {} steps", controller.name(), feed.steps());
+    tracing::debug!(
+        "controller {} stopped after {} steps",
+        controller.name(),
+        control.steps()
+    );
 }

@@ -1,7 +1,7 @@
 //! A working day of the cover in fast simulated time: the virtual MPR121
 //! with drift, creep and electrode faults → the firmware's `App` → protocol
 //! frames → the host's decoder with its baseline tracking and taxel health
-//! → the controller feed (base admittance with the blind-speed limit). The
+//! → the control loop (base admittance with the blind-speed limit). The
 //! chain is the bridge's, run as fast as the machine allows instead of in
 //! real time; commands the host sends (a baseline recapture) go back to the
 //! firmware.
@@ -12,7 +12,7 @@
 use crate::calibration::{Calibration, Model};
 use crate::config::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
-use crate::control::{feed_step, FeedSettings};
+use crate::control::{fail_safe_step, ControlSettings};
 use crate::cover::{BlindLimit, CoverSettings};
 use crate::frames::FrameDecoder;
 use crate::geometry::{Layout, WrenchMap};
@@ -420,7 +420,7 @@ pub fn run(scenario: &Scenario) -> Outcome {
     decoder.set_cover(scenario.cover.clone());
     decoder.health_mut().link_up = true;
     let limit = BlindLimit::new(&layout, scenario.cover.blind_speed_m_s);
-    let settings = FeedSettings {
+    let settings = ControlSettings {
         period: Duration::from_millis(1),
         staleness: Duration::from_millis(20),
         blind: Some(limit),
@@ -506,7 +506,7 @@ pub fn run(scenario: &Scenario) -> Outcome {
             sample: latest.clone(),
             health: decoder.health().clone(),
         };
-        let out = feed_step(&mut controller, &state, &settings, at, k);
+        let out = fail_safe_step(&mut controller, &state, &settings, at, k);
         let cover = &state.health.cover;
 
         if k % 1000 == 0 {

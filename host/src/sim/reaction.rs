@@ -4,14 +4,14 @@
 //! real firmware (`mocas_firmware::App`, its pipeline and frame encoder) →
 //! the frame bytes → a transport delay taken from `cargo xtask hil-report`
 //! → the host's decoder (de-framing, clock map, calibration, wrench) → the
-//! controller feed (`control::Feed`, the logic of the bridge's
-//! `control::run_feed`) and the base admittance → the base command.
+//! control loop (`control::ControlLoop`, the logic of the bridge's
+//! `control::run_control_loop`) and the base admittance → the base command.
 //!
-//! The feed is event-driven: it steps the controller on each new sample as
-//! it arrives, a measured [`FEED_US`] after the decode, with its timer at
+//! The control loop is event-driven: it steps the controller on each new sample as
+//! it arrives, a measured [`CONTROL_STEP_US`] after the decode, with its timer at
 //! the control period only as the stale-data watchdog
 //! ([`ControlMode::Event`], the default). [`ControlMode::Tick`] runs the
-//! controller on a free-running tick instead (the feed before it was made
+//! controller on a free-running tick instead (the control loop before it was made
 //! event-driven), for comparison.
 //!
 //! Time is simulated (µs); every trial draws the chip's conversion phase
@@ -24,7 +24,7 @@
 use crate::calibration::Calibration;
 use crate::config::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
-use crate::control::{feed_step, ControlOutput, Feed, FeedSettings};
+use crate::control::{fail_safe_step, ControlLoop, ControlOutput, ControlSettings};
 use crate::frames::FrameDecoder;
 use crate::geometry::{Layout, WrenchMap};
 use crate::tactile::TactileState;
@@ -54,13 +54,13 @@ pub const FIRMWARE_US: f64 = (723.0 + 887.0 + 1378.0 + 622.0 + 380.0 + 613.0) / 
 /// De-frame + decode + calibrate + wrench on the host, µs (`cargo bench -p
 /// mocas-host`, 147 ns a frame, docs/performance.md).
 pub const HOST_US: f64 = 0.147;
-/// The feed task's wake-up on a new tactile state and its step of the base
+/// The control loop task's wake-up on a new tactile state and its step of the base
 /// admittance, µs: `host/tests/feed.rs`,
-/// `a_new_sample_is_acted_on_at_once`, which times the real `run_feed`
+/// `a_new_sample_is_acted_on_at_once`, which times the real `run_control_loop`
 /// from a state sent to the command received by another task: p99 113 to
 /// 125 µs in three runs of 200 samples on the development machine (2
 /// cores, dev profile; p50 52 to 63 µs), the largest taken.
-pub const FEED_US: f64 = 125.0;
+pub const CONTROL_STEP_US: f64 = 125.0;
 /// The taxel pushed: T6, the middle of the front (a pure X force, the
 /// paper's front-taxel case).
 pub const PUSHED_TAXEL: usize = 5;
@@ -114,12 +114,12 @@ impl Profile {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ControlMode {
-    /// On each new sample as it arrives, [`FEED_US`] after its decode; the
+    /// On each new sample as it arrives, [`CONTROL_STEP_US`] after its decode; the
     /// control period's timer only as the stale-data watchdog (the
-    /// bridge's feed).
+    /// bridge's control loop).
     Event,
     /// On a free-running tick at the control period, at a random phase per
-    /// trial (the feed before it was event-driven).
+    /// trial (the control loop before it was event-driven).
     Tick,
 }
 
@@ -172,7 +172,7 @@ pub struct ReactionOptions {
     pub admittance: AdmittanceConfig,
     /// Control period.
     pub control_period: Duration,
-    /// Staleness limit of the feed.
+    /// Staleness limit of the control loop.
     pub staleness: Duration,
     /// Control ticks in an idle trial.
     pub idle_ticks: usize,
@@ -255,7 +255,7 @@ pub struct Breakdown {
     /// Host decode, calibration, wrench.
     pub host: Spread,
     /// Sample decoded at the host → the control step that used it: the
-    /// feed's wake-up and step ([`ControlMode::Event`]) or the wait for the
+    /// control loop's wake-up and step ([`ControlMode::Event`]) or the wait for the
     /// tick ([`ControlMode::Tick`]).
     pub control: Spread,
 }
@@ -363,10 +363,10 @@ struct Chain {
     delivered: VecDeque<Delivered>,
     epoch: Instant,
     options: ReactionOptions,
-    /// Decode → the feed's step on it, µs ([`FEED_US`] with the
-    /// event-driven feed, else 0). A frame counts as delivered only then:
-    /// the feed wakes on each new state before its watchdog looks
-    /// (`run_feed` polls the tactile channel first), so a watchdog tick
+    /// Decode → the control loop's step on it, µs ([`CONTROL_STEP_US`] with the
+    /// event-driven control loop, else 0). A frame counts as delivered only then:
+    /// the control loop wakes on each new state before its watchdog looks
+    /// (`run_control_loop` polls the tactile channel first), so a watchdog tick
     /// between the decode and the step never sees the sample first.
     step_lag_us: f64,
 }
@@ -390,7 +390,7 @@ impl Chain {
             epoch,
             options: options.clone(),
             step_lag_us: match options.control {
-                ControlMode::Event => FEED_US,
+                ControlMode::Event => CONTROL_STEP_US,
                 ControlMode::Tick => 0.0,
             },
         };
@@ -445,7 +445,7 @@ impl Chain {
     }
 
     /// Hands the host every frame that has arrived by `until_us` (and, with
-    /// the event-driven feed, been stepped on: see `step_lag_us`).
+    /// the event-driven control loop, been stepped on: see `step_lag_us`).
     fn deliver(&mut self, until_us: f64) {
         let lag = self.step_lag_us;
         while self
@@ -518,7 +518,7 @@ fn drive(
     mut each: impl FnMut(&Chain, f64, &ControlOutput) -> bool,
 ) {
     let period_us = options.control_period.as_secs_f64() * 1e6;
-    let settings = FeedSettings {
+    let settings = ControlSettings {
         period: options.control_period,
         staleness: options.staleness,
         blind: None,
@@ -531,17 +531,17 @@ fn drive(
                 break;
             }
             chain.run_until(t, force);
-            let out = feed_step(controller, &chain.state, &settings, chain.at(t), k);
+            let out = fail_safe_step(controller, &chain.state, &settings, chain.at(t), k);
             k += 1;
             if !each(chain, t, &out) {
                 break;
             }
         },
         ControlMode::Event => {
-            let mut feed = Feed::new(settings);
+            let mut control = ControlLoop::new(settings);
             loop {
                 let tick = first_tick_us + k as f64 * period_us;
-                let step = chain.next_arrival_us(force) + HOST_US + FEED_US;
+                let step = chain.next_arrival_us(force) + HOST_US + CONTROL_STEP_US;
                 let t = tick.min(step);
                 if t > until_us {
                     break;
@@ -549,9 +549,9 @@ fn drive(
                 chain.run_until(t, force);
                 let out = if tick <= step {
                     k += 1;
-                    feed.on_watchdog(controller, &chain.state, chain.at(t))
+                    control.on_watchdog(controller, &chain.state, chain.at(t))
                 } else {
-                    feed.on_sample(controller, &chain.state, chain.at(t))
+                    control.on_sample(controller, &chain.state, chain.at(t))
                 };
                 if let Some(out) = out {
                     if !each(chain, t, &out) {
@@ -676,7 +676,7 @@ fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, Reac
     let mut chain = Chain::new(options, seed, rng.unit() * 1000.0);
     // Start-up: reset, configuration, auto-configuration, baseline, the
     // clock map settling.
-    let settings = FeedSettings {
+    let settings = ControlSettings {
         period: options.control_period,
         staleness: options.staleness,
         blind: None,
@@ -686,7 +686,7 @@ fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, Reac
         let t = f64::from(ms) * 1000.0;
         chain.run_until(t, &|_| 0.0);
         if ms > 500 {
-            let out = feed_step(&mut probe, &chain.state, &settings, chain.at(t), 0);
+            let out = fail_safe_step(&mut probe, &chain.state, &settings, chain.at(t), 0);
             if !out.stale && chain.decoder.health().clock_synced {
                 return Ok(chain);
             }
