@@ -55,7 +55,7 @@ impl Transport for Outbox {
 }
 
 /// Shared with the board thread.
-struct Control {
+struct BoardShared {
     script: TouchScript,
     /// Bytes to put on the wire as they are (garbage injection in tests).
     inject: Vec<u8>,
@@ -66,7 +66,7 @@ struct Control {
 /// A running simulated board.
 pub struct SimulatedBoard {
     path: String,
-    control: Arc<Mutex<Control>>,
+    control: Arc<Mutex<BoardShared>>,
     stop: Arc<AtomicBool>,
     threads: Vec<std::thread::JoinHandle<()>>,
     /// Keeps the slave end open so the terminal exists while nobody reads.
@@ -86,7 +86,7 @@ impl SimulatedBoard {
             .set_timeout(Duration::from_millis(20))
             .map_err(io::Error::other)?;
 
-        let control = Arc::new(Mutex::new(Control {
+        let control = Arc::new(Mutex::new(BoardShared {
             script: options.script.clone(),
             inject: Vec::new(),
             paused: false,
@@ -173,7 +173,7 @@ fn run_board(
     options: SimOptions,
     mut master: TTYPort,
     commands: std::sync::mpsc::Receiver<Vec<u8>>,
-    control: Arc<Mutex<Control>>,
+    control: Arc<Mutex<BoardShared>>,
     stop: Arc<AtomicBool>,
 ) {
     let sensor = SimSensor::new(options.noise_counts, options.seed);
