@@ -76,7 +76,7 @@ fn pipeline(c: &mut Criterion) {
     let map = WrenchMap::new(&config.geometry);
     c.bench_function("calibrate_and_wrench_one_sample", |b| {
         let now = Instant::now();
-        b.iter(|| FrameDecoder::calibrate(&calibration, &map, black_box(&sample), now).wrench)
+        b.iter(|| FrameDecoder::to_tactile(&calibration, &map, black_box(&sample), now).wrench)
     });
 }
 

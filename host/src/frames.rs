@@ -167,7 +167,7 @@ impl FrameDecoder {
                         at.checked_sub(back).unwrap_or(self.epoch)
                     });
                     let behind = self.sequence.track(&mut self.health, &sample) || mapping.kind == Arrival::Behind;
-                    let mut s = Self::calibrate(&self.calibration, &self.wrench, &sample, at);
+                    let mut s = Self::to_tactile(&self.calibration, &self.wrench, &sample, at);
                     let counts = self.cover.process(&sample, behind);
                     s.forces_n = self.calibration.forces_counts(&counts);
                     s.wrench = self.wrench.wrench(&s.forces_n);
@@ -232,9 +232,10 @@ impl FrameDecoder {
         }
     }
 
-    /// Calibrates one sample: forces, wrench, validity.
+    /// One sample as the tactile state holds it, calibrated: forces, wrench,
+    /// validity.
     #[inline]
-    pub fn calibrate(calibration: &Calibration, wrench: &WrenchMap, sample: &Sample, at: Instant) -> TactileSample {
+    pub fn to_tactile(calibration: &Calibration, wrench: &WrenchMap, sample: &Sample, at: Instant) -> TactileSample {
         let mut deltas = [0i16; TAXELS];
         deltas.copy_from_slice(&sample.deltas[..TAXELS]);
         let forces_n = calibration.forces(&deltas);
