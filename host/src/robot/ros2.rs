@@ -477,24 +477,22 @@ pub async fn run(
             topic: config.odometry_topic.clone(),
             error,
         })?;
+    let publisher_error = |error| Ros2Error::Publisher {
+        topic: config.twist_topic.clone(),
+        error,
+    };
     let plain = if config.stamped {
         None
     } else {
         Some(
             node.create_publisher::<Twist>(&twist_topic, None)
-                .map_err(|error| Ros2Error::Publisher {
-                    topic: config.twist_topic.clone(),
-                    error,
-                })?,
+                .map_err(publisher_error)?,
         )
     };
     let stamped = if config.stamped {
         Some(
             node.create_publisher::<TwistStamped>(&twist_topic, None)
-                .map_err(|error| Ros2Error::Publisher {
-                    topic: config.twist_topic.clone(),
-                    error,
-                })?,
+                .map_err(publisher_error)?,
         )
     } else {
         None
