@@ -67,12 +67,14 @@ pub enum FlashError {
     #[error("{0}: no such serial port")]
     NoSuchPort(String),
     /// The port could not be opened for the bootloader touch.
-    #[error("{port}: {source}")]
+    // The port's error is in the message, so it is kept as a field rather
+    // than as the `source()`: a chain printed with `{:#}` says it once.
+    #[error("{port}: {error}")]
     Port {
         /// The port.
         port: String,
         /// What opening it said.
-        source: serialport::Error,
+        error: serialport::Error,
     },
     /// The bootloader's port never appeared.
     #[error(
@@ -117,9 +119,9 @@ pub fn request_bootloader(port: &str) -> Result<(), FlashError> {
         // The board may already be resetting after the command: its port
         // is gone, or going.
         Err(e) if e.kind() == serialport::ErrorKind::NoDevice || !Path::new(port).exists() => Ok(()),
-        Err(source) => Err(FlashError::Port {
+        Err(error) => Err(FlashError::Port {
             port: port.to_string(),
-            source,
+            error,
         }),
     }
 }
@@ -225,6 +227,16 @@ pub fn find_firmware(file: Option<PathBuf>) -> Result<PathBuf, FlashError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_port_error_is_said_once_in_the_chain() {
+        let e = FlashError::Port {
+            port: "/dev/ttyACM0".into(),
+            error: serialport::Error::new(serialport::ErrorKind::NoDevice, "gone"),
+        };
+        let chain = format!("{:#}", anyhow::Error::new(e).context("cannot flash"));
+        assert_eq!(chain, "cannot flash: /dev/ttyACM0: gone");
+    }
 
     #[test]
     fn firmware_is_looked_for_in_the_environment_then_beside_the_executable() {

@@ -60,9 +60,10 @@ pub enum DisconnectReason {
     /// No byte arrived for the heartbeat timeout.
     #[error("no data for {} ms", .0.as_millis())]
     Silent(Duration),
-    /// Reading the port failed.
+    /// Reading the port failed (its error is in the message, so not the
+    /// `source()`: a chain printed with `{:#}` says it once).
     #[error("read: {0}")]
-    Read(#[source] std::io::Error),
+    Read(std::io::Error),
 }
 
 /// What the link thread reports.
@@ -292,6 +293,6 @@ mod tests {
         );
         let read = DisconnectReason::Read(std::io::Error::other("broken"));
         assert_eq!(read.to_string(), "read: broken");
-        assert!(std::error::Error::source(&read).is_some());
+        assert_eq!(format!("{:#}", anyhow::Error::new(read)), "read: broken");
     }
 }

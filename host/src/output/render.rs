@@ -414,6 +414,13 @@ mod tests {
     use crate::output::scene::{cover_scene, frame_transforms, RobotSnapshot};
     use crate::tactile::{Health, TactileSample, TactileState, Wrench, TAXELS};
 
+    #[test]
+    fn a_drawing_error_is_said_once_in_the_chain() {
+        let e = PlotError::from(DrawError::LayoutError);
+        let chain = format!("{:#}", anyhow::Error::new(e).context("cannot draw x.png"));
+        assert_eq!(chain, "cannot draw x.png: drawing: Bad layout");
+    }
+
     const SIZE: (u32, u32) = (700, 320);
 
     /// `force` on taxel `index` (0: T1), the wrench straight across.
