@@ -14,7 +14,6 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bridge;
-pub mod calibrate;
 pub mod calibration;
 pub mod clock;
 pub mod config;
@@ -26,6 +25,7 @@ pub mod link;
 pub mod model;
 pub mod output;
 pub mod realtime;
+pub mod rig_fit;
 pub mod robot;
 pub mod sim;
 pub mod tactile;

@@ -37,9 +37,13 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
     let csv = out.join(format!("{name}.csv"));
     let png = out.join(format!("{name}.png"));
     experiments::write_csv(&csv, &run.records).with_context(|| format!("cannot write {}", csv.display()))?;
-    plot::plot(&png, title, &run.records, experiment == Experiment::Collision)
-        .map_err(anyhow::Error::msg)
-        .with_context(|| format!("cannot draw {}", png.display()))?;
+    // Only the collision's person has a modelled contact force.
+    let contact = if experiment == Experiment::Collision {
+        plot::ContactTrace::Drawn
+    } else {
+        plot::ContactTrace::Omitted
+    };
+    plot::plot(&png, title, &run.records, contact).with_context(|| format!("cannot draw {}", png.display()))?;
     eprintln!(
         "{name}: {:.1} s simulated in {:.2} s; wrote {} and {}",
         run.records.last().map(|r| r.t).unwrap_or(0.0),
@@ -86,7 +90,7 @@ pub fn reaction(
     let config = load_config(config)?;
     let defaults = ReactionOptions::default();
     let control = match control {
-        Some(c) => c.parse().map_err(anyhow::Error::msg)?,
+        Some(c) => c.parse::<reaction::ControlMode>()?,
         None => defaults.control,
     };
     let options = ReactionOptions {
@@ -101,7 +105,7 @@ pub fn reaction(
         ..defaults
     };
     let started = Instant::now();
-    let report = reaction::run(&options).map_err(anyhow::Error::msg)?;
+    let report = reaction::run(&options)?;
     print_reaction(&report, started.elapsed().as_secs_f64());
     if json {
         let mut value = serde_json::to_value(&report)?;

@@ -4,14 +4,14 @@
 //! real firmware (`mocas_firmware::App`, its pipeline and frame encoder) →
 //! the frame bytes → a transport delay taken from `cargo xtask hil-report`
 //! → the host's decoder (de-framing, clock map, calibration, wrench) → the
-//! controller feed (`control::Feed`, the logic of the bridge's
-//! `control::run_feed`) and the base admittance → the base command.
+//! control loop (`control::ControlLoop`, the logic of the bridge's
+//! `control::run_control_loop`) and the base admittance → the base command.
 //!
-//! The feed is event-driven: it steps the controller on each new sample as
-//! it arrives, a measured [`FEED_US`] after the decode, with its timer at
+//! The control loop is event-driven: it steps the controller on each new sample as
+//! it arrives, a measured [`CONTROL_STEP_US`] after the decode, with its timer at
 //! the control period only as the stale-data watchdog
 //! ([`ControlMode::Event`], the default). [`ControlMode::Tick`] runs the
-//! controller on a free-running tick instead (the feed before it was made
+//! controller on a free-running tick instead (the control loop before it was made
 //! event-driven), for comparison.
 //!
 //! Time is simulated (µs); every trial draws the chip's conversion phase
@@ -24,7 +24,7 @@
 use crate::calibration::Calibration;
 use crate::config::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
-use crate::control::{feed_step, ControlOutput, Feed, FeedSettings};
+use crate::control::{fail_safe_step, ControlLoop, ControlOutput, ControlSettings};
 use crate::frames::FrameDecoder;
 use crate::geometry::{Layout, WrenchMap};
 use crate::tactile::TactileState;
@@ -54,13 +54,13 @@ pub const FIRMWARE_US: f64 = (723.0 + 887.0 + 1378.0 + 622.0 + 380.0 + 613.0) / 
 /// De-frame + decode + calibrate + wrench on the host, µs (`cargo bench -p
 /// mocas-host`, 147 ns a frame, docs/performance.md).
 pub const HOST_US: f64 = 0.147;
-/// The feed task's wake-up on a new tactile state and its step of the base
+/// The control loop task's wake-up on a new tactile state and its step of the base
 /// admittance, µs: `host/tests/feed.rs`,
-/// `a_new_sample_is_acted_on_at_once`, which times the real `run_feed`
+/// `a_new_sample_is_acted_on_at_once`, which times the real `run_control_loop`
 /// from a state sent to the command received by another task: p99 113 to
 /// 125 µs in three runs of 200 samples on the development machine (2
 /// cores, dev profile; p50 52 to 63 µs), the largest taken.
-pub const FEED_US: f64 = 125.0;
+pub const CONTROL_STEP_US: f64 = 125.0;
 /// The taxel pushed: T6, the middle of the front (a pure X force, the
 /// paper's front-taxel case).
 pub const PUSHED_TAXEL: usize = 5;
@@ -114,23 +114,37 @@ impl Profile {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ControlMode {
-    /// On each new sample as it arrives, [`FEED_US`] after its decode; the
+    /// On each new sample as it arrives, [`CONTROL_STEP_US`] after its decode; the
     /// control period's timer only as the stale-data watchdog (the
-    /// bridge's feed).
+    /// bridge's control loop).
     Event,
     /// On a free-running tick at the control period, at a random phase per
-    /// trial (the feed before it was event-driven).
+    /// trial (the control loop before it was event-driven).
     Tick,
 }
 
-impl std::str::FromStr for ControlMode {
-    type Err = String;
+/// Why the reaction experiment could not run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ReactionError {
+    /// A control mode other than `event` and `tick`.
+    #[error("control mode `{0}`: expected `event` or `tick`")]
+    UnknownControlMode(String),
+    /// No trials asked for.
+    #[error("--trials must be at least 1")]
+    NoTrials,
+    /// The simulated chain never gave the host a fresh sample.
+    #[error("the simulated chain gave no fresh sample within 3 s (health: {0:?})")]
+    NoFreshSample(Box<crate::tactile::Health>),
+}
 
-    fn from_str(s: &str) -> Result<ControlMode, String> {
+impl std::str::FromStr for ControlMode {
+    type Err = ReactionError;
+
+    fn from_str(s: &str) -> Result<ControlMode, ReactionError> {
         match s {
             "event" => Ok(ControlMode::Event),
             "tick" => Ok(ControlMode::Tick),
-            other => Err(format!("control mode `{other}`: expected `event` or `tick`")),
+            other => Err(ReactionError::UnknownControlMode(other.to_string())),
         }
     }
 }
@@ -158,7 +172,7 @@ pub struct ReactionOptions {
     pub admittance: AdmittanceConfig,
     /// Control period.
     pub control_period: Duration,
-    /// Staleness limit of the feed.
+    /// Staleness limit of the control loop.
     pub staleness: Duration,
     /// Control ticks in an idle trial.
     pub idle_ticks: usize,
@@ -241,7 +255,7 @@ pub struct Breakdown {
     /// Host decode, calibration, wrench.
     pub host: Spread,
     /// Sample decoded at the host → the control step that used it: the
-    /// feed's wake-up and step ([`ControlMode::Event`]) or the wait for the
+    /// control loop's wake-up and step ([`ControlMode::Event`]) or the wait for the
     /// tick ([`ControlMode::Tick`]).
     pub control: Spread,
 }
@@ -349,10 +363,10 @@ struct Chain {
     delivered: VecDeque<Delivered>,
     epoch: Instant,
     options: ReactionOptions,
-    /// Decode → the feed's step on it, µs ([`FEED_US`] with the
-    /// event-driven feed, else 0). A frame counts as delivered only then:
-    /// the feed wakes on each new state before its watchdog looks
-    /// (`run_feed` polls the tactile channel first), so a watchdog tick
+    /// Decode → the control loop's step on it, µs ([`CONTROL_STEP_US`] with the
+    /// event-driven control loop, else 0). A frame counts as delivered only then:
+    /// the control loop wakes on each new state before its watchdog looks
+    /// (`run_control_loop` polls the tactile channel first), so a watchdog tick
     /// between the decode and the step never sees the sample first.
     step_lag_us: f64,
 }
@@ -376,7 +390,7 @@ impl Chain {
             epoch,
             options: options.clone(),
             step_lag_us: match options.control {
-                ControlMode::Event => FEED_US,
+                ControlMode::Event => CONTROL_STEP_US,
                 ControlMode::Tick => 0.0,
             },
         };
@@ -431,7 +445,7 @@ impl Chain {
     }
 
     /// Hands the host every frame that has arrived by `until_us` (and, with
-    /// the event-driven feed, been stepped on: see `step_lag_us`).
+    /// the event-driven control loop, been stepped on: see `step_lag_us`).
     fn deliver(&mut self, until_us: f64) {
         let lag = self.step_lag_us;
         while self
@@ -504,7 +518,7 @@ fn drive(
     mut each: impl FnMut(&Chain, f64, &ControlOutput) -> bool,
 ) {
     let period_us = options.control_period.as_secs_f64() * 1e6;
-    let settings = FeedSettings {
+    let settings = ControlSettings {
         period: options.control_period,
         staleness: options.staleness,
         blind: None,
@@ -517,17 +531,17 @@ fn drive(
                 break;
             }
             chain.run_until(t, force);
-            let out = feed_step(controller, &chain.state, &settings, chain.at(t), k);
+            let out = fail_safe_step(controller, &chain.state, &settings, chain.at(t), k);
             k += 1;
             if !each(chain, t, &out) {
                 break;
             }
         },
         ControlMode::Event => {
-            let mut feed = Feed::new(settings);
+            let mut control = ControlLoop::new(settings);
             loop {
                 let tick = first_tick_us + k as f64 * period_us;
-                let step = chain.next_arrival_us(force) + HOST_US + FEED_US;
+                let step = chain.next_arrival_us(force) + HOST_US + CONTROL_STEP_US;
                 let t = tick.min(step);
                 if t > until_us {
                     break;
@@ -535,9 +549,9 @@ fn drive(
                 chain.run_until(t, force);
                 let out = if tick <= step {
                     k += 1;
-                    feed.on_watchdog(controller, &chain.state, chain.at(t))
+                    control.on_watchdog(controller, &chain.state, chain.at(t))
                 } else {
-                    feed.on_sample(controller, &chain.state, chain.at(t))
+                    control.on_sample(controller, &chain.state, chain.at(t))
                 };
                 if let Some(out) = out {
                     if !each(chain, t, &out) {
@@ -657,12 +671,12 @@ fn idle_trial(chain: &mut Chain, rng: &mut Rng, options: &ReactionOptions) -> bo
 }
 
 /// Starts a chain and runs it until the host acts on fresh samples.
-fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, String> {
+fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, ReactionError> {
     let seed = rng.next_u64();
     let mut chain = Chain::new(options, seed, rng.unit() * 1000.0);
     // Start-up: reset, configuration, auto-configuration, baseline, the
     // clock map settling.
-    let settings = FeedSettings {
+    let settings = ControlSettings {
         period: options.control_period,
         staleness: options.staleness,
         blind: None,
@@ -672,22 +686,19 @@ fn started_chain(options: &ReactionOptions, rng: &mut Rng) -> Result<Chain, Stri
         let t = f64::from(ms) * 1000.0;
         chain.run_until(t, &|_| 0.0);
         if ms > 500 {
-            let out = feed_step(&mut probe, &chain.state, &settings, chain.at(t), 0);
+            let out = fail_safe_step(&mut probe, &chain.state, &settings, chain.at(t), 0);
             if !out.stale && chain.decoder.health().clock_synced {
                 return Ok(chain);
             }
         }
     }
-    Err(format!(
-        "the simulated chain gave no fresh sample within 3 s (health: {:?})",
-        chain.decoder.health()
-    ))
+    Err(ReactionError::NoFreshSample(Box::new(chain.decoder.health().clone())))
 }
 
 /// Runs every profile and the idle trials.
-pub fn run(options: &ReactionOptions) -> Result<ReactionReport, String> {
+pub fn run(options: &ReactionOptions) -> Result<ReactionReport, ReactionError> {
     if options.trials == 0 || options.idle_trials == 0 {
-        return Err("--trials must be at least 1".into());
+        return Err(ReactionError::NoTrials);
     }
     let mut rng = Rng(options.seed);
     let profiles = [Profile::Step, Profile::Ramp(50.0), Profile::Ramp(250.0)];
@@ -759,7 +770,7 @@ pub fn run(options: &ReactionOptions) -> Result<ReactionReport, String> {
 /// The counts the cover's model gives for each force on the pushed taxel,
 /// without noise, once the chip has auto-configured its charge: the curve a
 /// calibration of the simulated cover is fitted to.
-pub fn predicted_counts(forces_n: &[f64]) -> Result<Vec<f64>, String> {
+pub fn predicted_counts(forces_n: &[f64]) -> Result<Vec<f64>, ReactionError> {
     let options = ReactionOptions {
         noise_counts: 0.0,
         ..ReactionOptions::default()
@@ -770,4 +781,22 @@ pub fn predicted_counts(forces_n: &[f64]) -> Result<Vec<f64>, String> {
         .iter()
         .map(|&f| sensor.predicted_delta(PUSHED_TAXEL, f))
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_options_are_errors_that_say_what_is_wrong() {
+        let e = "ticks".parse::<ControlMode>().unwrap_err();
+        assert_eq!(e, ReactionError::UnknownControlMode("ticks".into()));
+        assert_eq!(e.to_string(), "control mode `ticks`: expected `event` or `tick`");
+        assert_eq!("tick".parse::<ControlMode>(), Ok(ControlMode::Tick));
+        let none = ReactionOptions {
+            trials: 0,
+            ..ReactionOptions::default()
+        };
+        assert_eq!(run(&none).unwrap_err(), ReactionError::NoTrials);
+    }
 }
