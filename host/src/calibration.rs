@@ -23,7 +23,7 @@ pub const PAPER_GAIN_N_PER_COUNT: f64 = 100.0 / 84.0;
 /// 0–100 N, the fit the paper makes (Section IV-A, Fig. 4 right, Table I's
 /// RMSE_Δs is its residual). Table I prints Δs (84 counts at 100 N) and the
 /// RMSE, not the coefficients, so the line is fitted, the paper's way, to
-/// the cover model built from Table I's figures (firmware/src/sim/foam.rs:
+/// the cover model built from Table I's figures (firmware/logic/src/sim/foam.rs:
 /// 11.4 mm and 84 counts at 100 N): 83.8 counts at 100 N, RMSE 0.78
 /// counts. `host/tests/reaction.rs` fits it again and checks these values.
 /// The model is concave (0.94 counts/N at rest, 0.77 at 100 N), so the fit

@@ -3,7 +3,8 @@
 use mocas_host::control::whole_body::Gains;
 use mocas_host::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
 use mocas_host::sim::collision::{
-    is_runaway, is_worse, overlap, paper_run, run_case, sweep, sweep_cases, taxel_shares, CollisionCase, Person, Side,
+    is_runaway, is_worse, overlap, paper_run, run_case, sweep, sweep_cases, taxel_shares, CollisionCase, ContactLaw,
+    Person, Side, HUNT_CROSSLEY_REFERENCE_DEPTH_M,
 };
 use mocas_host::sim::world::{World, DT};
 use nalgebra::Vector3;
@@ -106,6 +107,18 @@ fn bad_settings_are_refused() {
             person_mass_kg: -1.0,
             ..CollisionCase::default()
         },
+        CollisionCase {
+            stance_stiffness_n_per_m: f64::NAN,
+            ..CollisionCase::default()
+        },
+        CollisionCase {
+            stance_damping_n_s_per_m: -5.0,
+            ..CollisionCase::default()
+        },
+        CollisionCase {
+            step_threshold_m: 2.0,
+            ..CollisionCase::default()
+        },
     ] {
         assert!(run_case(&g, &case).is_err(), "{case:?}");
     }
@@ -151,6 +164,76 @@ fn a_free_person_pushed_steps_back_and_returns_against_the_spring() {
     let series: f64 = 1.0 / (1.0 / 25_000.0 + 0.0114 / 100.0);
     assert!((Person::chest([0.0; 2]).contact_stiffness - series).abs() < 1e-6);
     assert!((series - 6_493.5).abs() < 0.1, "{series}");
+}
+
+#[test]
+fn a_firm_person_pushed_past_the_threshold_takes_one_step_the_way_they_were_pushed() {
+    // 500 N/m to the ground, stepping when the chest is 3 cm off the feet:
+    // 10 N holds them 2 cm off (no step); 20 N would hold them 4 cm off, so
+    // they step once the chest passes 3 cm, and the feet move 0.15 m along
+    // the push over 0.4 s, smoothly.
+    let firm = |p: &mut Person| {
+        p.stance_stiffness = 500.0;
+        p.stance_damping = 250.0;
+        p.step_threshold_m = 0.03;
+    };
+    let dt = 0.001;
+    let mut light = Person::chest([1.0, 2.0]);
+    firm(&mut light);
+    for _ in 0..5000 {
+        light.step([0.0, 10.0], dt);
+    }
+    assert_eq!(light.steps, 0);
+    assert!((light.position[1] - 2.02).abs() < 1e-3, "{:?}", light.position);
+    assert_eq!(light.stance, [1.0, 2.0]);
+
+    let mut pushed = Person::chest([1.0, 2.0]);
+    firm(&mut pushed);
+    let mut t = 0.0;
+    while pushed.steps == 0 && t < 5.0 {
+        pushed.step([0.0, 20.0], dt);
+        t += dt;
+    }
+    assert_eq!(pushed.steps, 1, "no step in 5 s");
+    assert!(pushed.position[1] - 2.0 > 0.03, "{:?}", pushed.position);
+    // Half-way through the step the feet are half-way (smooth-step), and
+    // at its end 0.15 m along +y.
+    for _ in 0..200 {
+        pushed.step([0.0, 0.0], dt);
+    }
+    assert!((pushed.stance[1] - 2.075).abs() < 0.002, "{:?}", pushed.stance);
+    for _ in 0..250 {
+        pushed.step([0.0, 0.0], dt);
+    }
+    assert!((pushed.stance[1] - 2.15).abs() < 1e-9, "{:?}", pushed.stance);
+    assert!((pushed.stance[0] - 1.0).abs() < 1e-9, "{:?}", pushed.stance);
+    // Released, they come to rest over their new stance, not the old one.
+    for _ in 0..10_000 {
+        pushed.step([0.0, 0.0], dt);
+    }
+    assert!((pushed.position[1] - 2.15).abs() < 1e-3, "{:?}", pushed.position);
+    assert_eq!(pushed.steps, 1);
+    assert!((pushed.displacement() - 0.15).abs() < 1e-3);
+}
+
+#[test]
+fn the_hunt_crossley_contact_starts_from_zero_and_the_kelvin_voigt_one_jumps() {
+    let kv = Person::chest([0.0; 2]);
+    let mut hc = Person::chest([0.0; 2]);
+    hc.contact_law = ContactLaw::HuntCrossley;
+    let k = kv.contact_stiffness;
+    // At the touch, closing at 0.15 m/s: the linear damper's 150 N·s/m
+    // gives 22.5 N at once; Hunt–Crossley gives nothing.
+    assert!((kv.contact_force(0.0, 0.15) - 22.5).abs() < 1e-9);
+    assert_eq!(hc.contact_force(0.0, 0.15), 0.0);
+    // At the reference depth both damp alike.
+    let d = HUNT_CROSSLEY_REFERENCE_DEPTH_M;
+    assert!((hc.contact_force(d, 0.15) - kv.contact_force(d, 0.15)).abs() < 1e-9);
+    // Half-way, half the damping.
+    assert!((hc.contact_force(d / 2.0, 0.15) - (k * d / 2.0 + 75.0 * 0.15)).abs() < 1e-9);
+    // Opening fast, neither pulls.
+    assert_eq!(kv.contact_force(0.001, -1.0), 0.0);
+    assert!(hc.contact_force(0.001, -1.0) >= 0.0);
 }
 
 #[test]

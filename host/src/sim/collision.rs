@@ -172,7 +172,7 @@ impl Person {
     /// chest has been pushed `step_threshold_m` from the feet, the person
     /// steps: the feet move `step_length_m` the way the chest went, over
     /// `step_duration_s` (a smooth start and stop), and the spring follows
-    /// them. One step at a time.
+    /// them. One step at a time, and only while pushed that way.
     pub fn step(&mut self, force: [f64; 2], dt: f64) {
         for i in 0..2 {
             let spring = self.stance_stiffness * (self.position[i] - self.stance[i]);
@@ -194,7 +194,11 @@ impl Person {
         }
         let off = [self.position[0] - self.stance[0], self.position[1] - self.stance[1]];
         let distance = off[0].hypot(off[1]);
-        if self.step_threshold_m > 0.0 && distance > self.step_threshold_m {
+        // Only a push makes them step, and only the way it pushes: the
+        // chest left behind by a step comes back over the feet on the
+        // spring.
+        let pushed = off[0] * force[0] + off[1] * force[1] > 0.0;
+        if self.step_threshold_m > 0.0 && distance > self.step_threshold_m && pushed {
             let to = [
                 self.stance[0] + off[0] / distance * self.step_length_m,
                 self.stance[1] + off[1] / distance * self.step_length_m,

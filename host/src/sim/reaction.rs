@@ -375,7 +375,7 @@ impl Chain {
     fn new(options: &ReactionOptions, seed: u64, chip_phase_us: f64) -> Chain {
         let behaviour = ChipBehaviour::default().with_phase_us(chip_phase_us);
         let sensor = SimSensor::with_behaviour(options.noise_counts, seed, behaviour);
-        // The board's own settings: filter shift 0 (firmware/board/src/main.rs).
+        // The board's own settings: filter shift 0 (firmware/touchboard/src/main.rs).
         let app = App::new(sensor, ChipConfig::default(), 0);
         let mut decoder = FrameDecoder::new(options.calibration.clone(), WrenchMap::new(&Layout::default()));
         decoder.set_staleness(options.staleness);
