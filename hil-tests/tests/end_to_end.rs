@@ -2,9 +2,9 @@
 //! calibration: the forces come back as applied.
 use mocas_hil::board::{SimTarget, Target};
 use mocas_hil::scenarios;
-use mocas_host::calibration::{Calibration, Model};
-use mocas_host::frames::FrameDecoder;
-use mocas_host::geometry::{Layout, WrenchMap};
+use mocas_host::pipeline::calibration::{Calibration, Model};
+use mocas_host::pipeline::frames::FrameDecoder;
+use mocas_host::pipeline::geometry::{Layout, WrenchMap};
 use std::time::Instant;
 
 #[test]

@@ -1,12 +1,12 @@
 //! Host decode cost per frame: de-frame + decode + calibrate + wrench.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
-use mocas_host::calibration::Calibration;
-use mocas_host::clock::{ClockMap, ClockSettings};
 use mocas_host::config::Config;
-use mocas_host::cover::{Cover, CoverSettings};
-use mocas_host::frames::FrameDecoder;
-use mocas_host::geometry::WrenchMap;
+use mocas_host::pipeline::calibration::Calibration;
+use mocas_host::pipeline::clock::{ClockMap, ClockSettings};
+use mocas_host::pipeline::cover::{Cover, CoverSettings};
+use mocas_host::pipeline::frames::FrameDecoder;
+use mocas_host::pipeline::geometry::WrenchMap;
 use mocas_protocol::{encode_sample_frame, Sample, StatusFlags, MAX_DEVICE_FRAME_LEN};
 use std::hint::black_box;
 
@@ -96,7 +96,7 @@ fn clock_map(c: &mut Criterion) {
 /// The push on T1 at sample `k`, counts.
 type PushOf = fn(u32) -> i16;
 
-/// The cover stage (baseline tracking and health, `mocas_host::cover`)
+/// The cover stage (baseline tracking and health, `mocas_host::pipeline::cover`)
 /// alone, one sample at a time, in its three regimes: at rest with noise
 /// and a slow drift (tracking every taxel), one taxel pushed (in contact:
 /// extrapolating), and just after a release (within the release

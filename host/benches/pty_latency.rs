@@ -4,8 +4,8 @@
 //! timed test).
 
 use mocas_host::config::Config;
-use mocas_host::frames::FrameDecoder;
-use mocas_host::geometry::WrenchMap;
+use mocas_host::pipeline::frames::FrameDecoder;
+use mocas_host::pipeline::geometry::WrenchMap;
 use mocas_protocol::{encode_sample_frame, Sample, StatusFlags, MAX_DEVICE_FRAME_LEN};
 use serialport::{SerialPort, TTYPort};
 use std::io::{Read, Write};

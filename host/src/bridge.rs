@@ -9,12 +9,12 @@
 
 use crate::config::Config;
 use crate::control::{self, admittance::BaseAdmittance, ControlOutput, ControlSettings, Controller};
-use crate::frames::{FrameDecoder, Notice};
-use crate::geometry::WrenchMap;
-use crate::link::{Link, LinkEvent, LinkSettings, PortSpec};
 use crate::output::record::{now_ns, Recorder};
 use crate::output::scene::{self, RobotSnapshot};
-use crate::tactile::{TactileSample, TactileState};
+use crate::pipeline::frames::{FrameDecoder, Notice};
+use crate::pipeline::geometry::WrenchMap;
+use crate::pipeline::link::{Link, LinkEvent, LinkSettings, PortSpec};
+use crate::pipeline::tactile::{TactileSample, TactileState};
 use mocas_protocol::Command;
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -173,7 +173,7 @@ pub struct Bridge {
     recorder: Arc<Mutex<Option<Recorder>>>,
 }
 
-pub use crate::link::command_frame;
+pub use crate::pipeline::link::command_frame;
 
 impl Bridge {
     /// Starts the link on `port` and the tasks behind it, with the base
@@ -211,7 +211,7 @@ impl Bridge {
         let settings = ControlSettings {
             period: seconds(1.0 / config.controller.rate_hz),
             staleness: seconds(config.controller.staleness_ms / 1000.0),
-            blind: Some(crate::cover::BlindLimit::new(
+            blind: Some(crate::pipeline::cover::BlindLimit::new(
                 &config.geometry,
                 config.cover.blind_speed_m_s,
             )),
@@ -248,7 +248,7 @@ impl Bridge {
                         told = false;
                     }
                     LinkEvent::Disconnected { reason } => {
-                        if matches!(reason, crate::link::DisconnectReason::Stopped) {
+                        if matches!(reason, crate::pipeline::link::DisconnectReason::Stopped) {
                             tracing::debug!("link closed");
                         } else {
                             tracing::warn!("link down: {reason}");

@@ -2,9 +2,9 @@
 //! wrong taxel count stop the bridge at start with a message that names the
 //! file, the key and the problem.
 
-use crate::calibration::{Calibration, Model};
-use crate::geometry::Layout;
-use crate::tactile::TAXELS;
+use crate::pipeline::calibration::{Calibration, Model};
+use crate::pipeline::geometry::Layout;
+use crate::pipeline::tactile::TAXELS;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::ffi::OsString;
@@ -111,7 +111,7 @@ struct CalibrationFile {
 impl Default for CalibrationFile {
     fn default() -> Self {
         CalibrationFile {
-            deadband_counts: crate::calibration::DEFAULT_DEADBAND_COUNTS,
+            deadband_counts: crate::pipeline::calibration::DEFAULT_DEADBAND_COUNTS,
             max_force_n: 150.0,
             default: Model::default(),
             taxel: Vec::new(),
@@ -131,7 +131,7 @@ struct ConfigFile {
     #[cfg(feature = "ros2")]
     ros2: crate::output::ros2::Ros2Config,
     record: crate::output::record::RecordConfig,
-    cover: crate::cover::CoverSettings,
+    cover: crate::pipeline::cover::CoverSettings,
 }
 
 /// The validated configuration.
@@ -153,7 +153,7 @@ pub struct Config {
     /// `[record]`: compression, chunk interval, caps of recordings.
     pub record: crate::output::record::RecordOptions,
     /// `[cover]`: baseline tracking, taxel health, blind speed.
-    pub cover: crate::cover::CoverSettings,
+    pub cover: crate::pipeline::cover::CoverSettings,
 }
 
 impl Default for Config {
@@ -751,7 +751,7 @@ impl<E: Fn(String, String) -> ConfigError> Ranges<'_, E> {
         ))
     }
 
-    fn cover(&self, c: &crate::cover::CoverSettings) -> Result<(), ConfigError> {
+    fn cover(&self, c: &crate::pipeline::cover::CoverSettings) -> Result<(), ConfigError> {
         let counts = |max: f64| Range {
             min: 0.0,
             max,

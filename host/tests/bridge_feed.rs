@@ -3,7 +3,7 @@
 //! timer, which here runs at only 10 Hz (the stale-data watchdog).
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
-use mocas_host::link::PortSpec;
+use mocas_host::pipeline::link::PortSpec;
 use mocas_host::sim::{SimOptions, SimulatedBoard, TouchScript};
 use std::time::{Duration, Instant};
 

@@ -1,7 +1,7 @@
 //! The calibration tool: fits recover known parameters, bad files are
 //! named by line, the written TOML loads and reproduces the forces.
 use mocas_host::config::Config;
-use mocas_host::rig_fit::{fit, foam_model_readings, parse_csv, to_toml, Reading};
+use mocas_host::tools::rig_fit::{fit, foam_model_readings, parse_csv, to_toml, Reading};
 use std::path::Path;
 
 #[test]

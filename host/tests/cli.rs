@@ -193,7 +193,7 @@ fn calibrate_example_fit_and_capture() {
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = std::fs::read_to_string(&captured).unwrap();
-    let rows = mocas_host::rig_fit::parse_csv(&text, "captured.csv").unwrap();
+    let rows = mocas_host::tools::rig_fit::parse_csv(&text, "captured.csv").unwrap();
     assert_eq!(rows.len(), 6);
     assert!(rows.iter().all(|r| r.taxel == 6));
 }
@@ -219,7 +219,7 @@ fn flash_without_a_board_fails_fast_and_says_why() {
     );
     // No port given and no Touch Board on this machine's USB (with one
     // plugged in this would flash it, so then the case is left out).
-    if mocas_host::link::flash::touch_boards().is_empty() {
+    if mocas_host::pipeline::link::flash::touch_boards().is_empty() {
         let out = mocas().arg("flash").arg(&hex).output().unwrap();
         assert!(!out.status.success());
         let err = String::from_utf8_lossy(&out.stderr);

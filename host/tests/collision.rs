@@ -1,7 +1,7 @@
 //! The paper's collision as the paper ran it (Section IV-C, Fig. 7), the
 //! person model, the sweep's verdicts and the stop on stale data.
 use mocas_host::control::whole_body::Gains;
-use mocas_host::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
+use mocas_host::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
 use mocas_host::sim::collision::{
     is_runaway, is_worse, overlap, paper_run, run_case, sweep, sweep_cases, taxel_shares, CollisionCase, ContactLaw,
     Person, Side, HUNT_CROSSLEY_REFERENCE_DEPTH_M,

@@ -40,7 +40,7 @@ fn full_file_loads() {
     assert_eq!(c.controller.admittance.mass, [60.0, 60.0, 12.0]);
     assert!(matches!(
         c.calibration.model(5),
-        Some(mocas_host::calibration::Model::Polynomial { .. })
+        Some(mocas_host::pipeline::calibration::Model::Polynomial { .. })
     ));
 }
 

@@ -3,7 +3,7 @@ mod support;
 
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
-use mocas_host::link::PortSpec;
+use mocas_host::pipeline::link::PortSpec;
 use std::time::Duration;
 use support::*;
 

@@ -1,7 +1,7 @@
 //! The cover's health reaches the recording and `--json` (the monitor and
 //! `/diagnostics` are checked in tests/monitor.rs and output::ros2).
 use mocas_host::output::record::{self, Recorder, HEALTH_TOPIC};
-use mocas_host::tactile::{Health, TaxelCondition};
+use mocas_host::pipeline::tactile::{Health, TaxelCondition};
 
 fn faulted() -> Health {
     let mut h = Health {

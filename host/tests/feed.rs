@@ -2,7 +2,7 @@
 use mocas_host::config::AdmittanceConfig;
 use mocas_host::control::admittance::BaseAdmittance;
 use mocas_host::control::{fail_safe_step, ControlSettings, Controller, UNSEEN_LINK_LATENCY};
-use mocas_host::tactile::{Health, TactileSample, TactileState, Wrench};
+use mocas_host::pipeline::tactile::{Health, TactileSample, TactileState, Wrench};
 use std::time::{Duration, Instant};
 
 fn state(received: Instant, fx: f64, link_up: bool, invalid: bool) -> TactileState {

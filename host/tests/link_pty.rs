@@ -2,7 +2,7 @@
 //! bridge on the other.
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
-use mocas_host::link::PortSpec;
+use mocas_host::pipeline::link::PortSpec;
 use mocas_host::sim::{SimOptions, SimulatedBoard, TouchScript};
 use std::time::{Duration, Instant};
 

@@ -1,9 +1,9 @@
 //! The live view: rendered through ratatui's test backend, and once in a
 //! real terminal under tmux.
 use mocas_host::control::ControlOutput;
-use mocas_host::geometry::Layout;
 use mocas_host::output::monitor::{draw, force_colour};
-use mocas_host::tactile::{Health, TactileSample, TactileState, Wrench};
+use mocas_host::pipeline::geometry::Layout;
+use mocas_host::pipeline::tactile::{Health, TactileSample, TactileState, Wrench};
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
 use std::process::Command;
@@ -164,7 +164,7 @@ fn shows_the_robot_and_the_safety_state_under_tmux() {
 fn shows_a_blind_taxel_and_the_slowed_base() {
     let mut state = pushed_t6();
     state.health.cover.tracking = true;
-    state.health.cover.taxels[1].condition = mocas_host::tactile::TaxelCondition::Open;
+    state.health.cover.taxels[1].condition = mocas_host::pipeline::tactile::TaxelCondition::Open;
     state.health.cover.taxels[1].offset_counts = -4.5;
     state.health.cover.blind = 1 << 1;
     let control = ControlOutput {

@@ -3,12 +3,12 @@
 //! on. Each runs fewer trials than the command's default (10⁴), except the
 //! idle trials of the default deadband.
 
-use mocas_host::calibration::{Calibration, Model, TABLE_I_FIT_COUNTS_PER_N, TABLE_I_FIT_INTERCEPT_COUNTS};
+use mocas_host::pipeline::calibration::{Calibration, Model, TABLE_I_FIT_COUNTS_PER_N, TABLE_I_FIT_INTERCEPT_COUNTS};
+use mocas_host::pipeline::tactile::TAXELS;
 use mocas_host::sim::reaction::{
     predicted_counts, run, ControlMode, ReactionOptions, BURST_READ_US, CONTROL_STEP_US, FIRMWARE_US,
     HIL_READ_TO_HOST_US, HIL_SAMPLE_AGE_US,
 };
-use mocas_host::tactile::TAXELS;
 
 fn with_deadband(deadband: f64) -> Calibration {
     Calibration::new(vec![Model::default(); TAXELS], deadband, 150.0)

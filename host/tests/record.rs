@@ -4,8 +4,8 @@
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
 use mocas_host::control::admittance::BaseAdmittance;
-use mocas_host::link::PortSpec;
 use mocas_host::output::record::{self, Recorder};
+use mocas_host::pipeline::link::PortSpec;
 use mocas_host::sim::{SimOptions, SimulatedBoard, TouchScript};
 use std::time::Duration;
 

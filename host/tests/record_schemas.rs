@@ -139,7 +139,7 @@ fn the_validator_catches_messages_that_do_not_match_their_schemas() {
         };
         w.write_to_known_channel(&header, data).unwrap();
     };
-    let good = serde_json::to_value(mocas_host::tactile::Health::default()).unwrap();
+    let good = serde_json::to_value(mocas_host::pipeline::tactile::Health::default()).unwrap();
     put(health, 1, good.to_string().as_bytes());
     let mut missing = good.clone();
     missing.as_object_mut().unwrap().remove("bus_faults");

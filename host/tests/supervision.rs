@@ -4,7 +4,7 @@ mod support;
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
 use mocas_host::control::{ControlInput, ControlOutput, Controller};
-use mocas_host::link::PortSpec;
+use mocas_host::pipeline::link::PortSpec;
 use std::time::Duration;
 use support::*;
 

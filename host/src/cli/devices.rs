@@ -1,7 +1,7 @@
 //! `mocas devices`: the serial ports, Touch Boards marked.
 
 use anyhow::Result;
-use mocas_host::link::ports;
+use mocas_host::pipeline::link::ports;
 
 /// Lists the ports as a table, or as one JSON document.
 pub fn devices(json: bool) -> Result<()> {

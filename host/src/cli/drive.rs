@@ -132,7 +132,10 @@ impl Drive {
                         ..Default::default()
                     };
                     let board = SimulatedBoard::start(options).context("cannot start the simulated Touch Board")?;
-                    (mocas_host::link::PortSpec::Path(board.path().to_string()), Some(board))
+                    (
+                        mocas_host::pipeline::link::PortSpec::Path(board.path().to_string()),
+                        Some(board),
+                    )
                 }
                 _ => open_target(port)?,
             };
@@ -194,7 +197,7 @@ impl Drive {
                 staleness: Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
                 safety: robot.safety.clone(),
                 limits: robot.limits.clone(),
-                blind: Some(mocas_host::cover::BlindLimit::new(
+                blind: Some(mocas_host::pipeline::cover::BlindLimit::new(
                     &config.geometry,
                     config.cover.blind_speed_m_s,
                 )),
@@ -302,7 +305,7 @@ impl Drive {
 /// `[simulation.push]` as the simulated board's touch script.
 fn push_script(push: &mocas_host::robot::config::PushConfig) -> mocas_host::sim::TouchScript {
     let mut forces = [0.0; 12];
-    forces[(push.taxel as usize).clamp(1, mocas_host::tactile::TAXELS) - 1] = push.force_n;
+    forces[(push.taxel as usize).clamp(1, mocas_host::pipeline::tactile::TAXELS) - 1] = push.force_n;
     mocas_host::sim::TouchScript::Pulse {
         from_s: push.during_s[0],
         to_s: push.during_s[1],

@@ -4,7 +4,7 @@ use super::common::{no_answer, open_target, wait_for};
 use anyhow::Result;
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
-use mocas_host::frames::Notice;
+use mocas_host::pipeline::frames::Notice;
 use mocas_protocol::Command;
 use std::time::Duration;
 

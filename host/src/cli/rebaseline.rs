@@ -4,8 +4,8 @@ use super::common::{no_answer, open_target, wait_for};
 use anyhow::{anyhow, Result};
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
-use mocas_host::frames::Notice;
-use mocas_host::tactile::TAXELS;
+use mocas_host::pipeline::frames::Notice;
+use mocas_host::pipeline::tactile::TAXELS;
 use mocas_protocol::{Command, CommandKind, Event};
 use std::time::Duration;
 

@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::Args;
 use mocas_host::bridge::Bridge;
 use mocas_host::control::ControlOutput;
-use mocas_host::tactile::{Health, TactileState, TAXELS};
+use mocas_host::pipeline::tactile::{Health, TactileState, TAXELS};
 use serde::Serialize;
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;

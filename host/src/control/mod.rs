@@ -24,7 +24,7 @@
 pub mod admittance;
 pub mod whole_body;
 
-use crate::tactile::{TactileState, Wrench, TAXELS};
+use crate::pipeline::tactile::{TactileState, Wrench, TAXELS};
 use serde::Serialize;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
@@ -98,7 +98,7 @@ pub struct ControlSettings {
     pub staleness: Duration,
     /// The base's speed towards a side with an unhealthy taxel (`None`: no
     /// limit).
-    pub blind: Option<crate::cover::BlindLimit>,
+    pub blind: Option<crate::pipeline::cover::BlindLimit>,
 }
 
 /// Added to every sample's age before it is judged. The clock map places a
@@ -117,7 +117,7 @@ fn fresh_sample<'a>(
     state: &'a TactileState,
     settings: &ControlSettings,
     now: Instant,
-) -> Option<(&'a crate::tactile::TactileSample, Duration)> {
+) -> Option<(&'a crate::pipeline::tactile::TactileSample, Duration)> {
     let usable = state.health.link_up && !state.health.incompatible && !state.health.awaiting_hello;
     state.sample.as_ref().filter(|s| usable && !s.invalid).and_then(|s| {
         let age = s.age(now)? + UNSEEN_LINK_LATENCY;

@@ -388,12 +388,7 @@ impl CartesianImpedance {
         let qd = state.qd();
         let twist = terms.jacobian * qd;
         let error = pose_error(&self.target, &terms.tcp);
-        let k = self.gains.stiffness;
-        let d = self.gains.damping();
-        let mut force = Vector6::zeros();
-        for i in 0..6 {
-            force[i] = k[i] * error[i] + d[i] * (self.target.twist[i] - twist[i]);
-        }
+        let force = task_force(&self.gains, &self.target, &error, &twist);
         let mut tau0 = BodyVector::zeros();
         let mut base0 = base_to_world(taxel_wrench, state.base.z);
         let heading = *self.heading.get_or_insert(state.base.z);
@@ -403,16 +398,7 @@ impl CartesianImpedance {
             self.gains.heading_stiffness,
         );
         tau0.fixed_rows_mut::<BASE_DOF>(0).copy_from(&base0);
-        let k0 = self.gains.nullspace_stiffness;
-        let d0 = self.gains.nullspace_damping();
-        let posture = (self.posture - state.arm) * k0 - state.arm_velocity * d0
-            + joint_limit_torque(
-                &state.arm,
-                &state.arm_velocity,
-                self.gains.arm.joint_limits(),
-                self.gains.joint_limit_margin,
-                self.gains.joint_limit_stiffness,
-            );
+        let posture = posture_torque(&self.gains, &self.posture, state);
         tau0.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&posture);
         let tau_c = weighted_solution(
             &terms.mass_inv,
@@ -451,30 +437,9 @@ impl CartesianImpedance {
         self.admittance.halt_motion();
         let twist = terms.jacobian * state.qd();
         let error = pose_error(&self.target, &terms.tcp);
-        let k = self.gains.stiffness;
-        let d = self.gains.damping();
-        let mut force = Vector6::zeros();
-        for i in 0..6 {
-            force[i] = k[i] * error[i] + d[i] * (self.target.twist[i] - twist[i]);
-        }
+        let force = task_force(&self.gains, &self.target, &error, &twist);
         let ja: SMatrix<f64, 6, ARM_DOF> = terms.jacobian.fixed_columns::<ARM_DOF>(BASE_DOF).into_owned();
-        let m_inv: ArmMatrix = terms
-            .mass_inv
-            .fixed_view::<ARM_DOF, ARM_DOF>(BASE_DOF, BASE_DOF)
-            .into_owned();
-        let lambda = damped_inverse(&(ja * m_inv * ja.transpose()), SINGULAR_THRESHOLD).unwrap_or_else(Matrix6::zeros);
-        let k0 = self.gains.nullspace_stiffness;
-        let d0 = self.gains.nullspace_damping();
-        let tau0 = (self.posture - state.arm) * k0 - state.arm_velocity * d0
-            + joint_limit_torque(
-                &state.arm,
-                &state.arm_velocity,
-                self.gains.arm.joint_limits(),
-                self.gains.joint_limit_margin,
-                self.gains.joint_limit_stiffness,
-            );
-        let n = ArmMatrix::identity() - ja.transpose() * lambda * ja * m_inv;
-        let tau_arm = ja.transpose() * force + n * tau0;
+        let tau_arm = arm_impedance(&self.gains, &self.posture, state, terms, &ja, &force);
         let mut tau_c = BodyVector::zeros();
         tau_c.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&tau_arm);
         Command {
@@ -484,6 +449,48 @@ impl CartesianImpedance {
             task_force: force,
         }
     }
+}
+
+/// The end-effector task wrench `F = K_d(x_d − x) + D_d(ẋ_d − ẋ)` for the
+/// pose error `error` and the TCP twist `twist`.
+fn task_force(gains: &Gains, target: &Target, error: &Vector6<f64>, twist: &Vector6<f64>) -> Vector6<f64> {
+    let k = gains.stiffness;
+    let d = gains.damping();
+    Vector6::from_fn(|i, _| k[i] * error[i] + d[i] * (target.twist[i] - twist[i]))
+}
+
+/// The arm's posture task: a spring and damper to `posture`, plus the
+/// joint-limit avoidance.
+fn posture_torque(gains: &Gains, posture: &ArmVector, state: &BodyState) -> ArmVector {
+    (posture - state.arm) * gains.nullspace_stiffness - state.arm_velocity * gains.nullspace_damping()
+        + joint_limit_torque(
+            &state.arm,
+            &state.arm_velocity,
+            gains.arm.joint_limits(),
+            gains.joint_limit_margin,
+            gains.joint_limit_stiffness,
+        )
+}
+
+/// The arm alone holding the task (follow-me's arm law, eq. 15):
+/// `τ_A = J_Aᵀ F + (I − J_Aᵀ Λ_A J_A M_A⁻¹) τ₀`, `Λ_A` damped near
+/// singularities, the posture task in the arm's own null space; without
+/// the Coriolis term.
+fn arm_impedance(
+    gains: &Gains,
+    posture: &ArmVector,
+    state: &BodyState,
+    terms: &BodyTerms,
+    ja: &SMatrix<f64, 6, ARM_DOF>,
+    force: &Vector6<f64>,
+) -> ArmVector {
+    let m_inv: ArmMatrix = terms
+        .mass_inv
+        .fixed_view::<ARM_DOF, ARM_DOF>(BASE_DOF, BASE_DOF)
+        .into_owned();
+    let lambda = damped_inverse(&(ja * m_inv * ja.transpose()), SINGULAR_THRESHOLD).unwrap_or_else(Matrix6::zeros);
+    let n = ArmMatrix::identity() - ja.transpose() * lambda * ja * m_inv;
+    ja.transpose() * force + n * posture_torque(gains, posture, state)
 }
 
 /// The planar wrench about the base origin of an end-effector wrench
@@ -557,31 +564,8 @@ impl FollowMe {
         let kin_tcp = crate::model::kinematics::Kinematics::new(&state.arm).tcp;
         let twist = ja * state.arm_velocity;
         let error = pose_error(&self.target, &kin_tcp);
-        let k = self.gains.stiffness;
-        let d = self.gains.damping();
-        let mut force = Vector6::zeros();
-        for i in 0..6 {
-            force[i] = k[i] * error[i] + d[i] * (self.target.twist[i] - twist[i]);
-        }
-        let m_inv: ArmMatrix = terms
-            .mass_inv
-            .fixed_view::<ARM_DOF, ARM_DOF>(BASE_DOF, BASE_DOF)
-            .into_owned();
-        // Damped near singularities (threshold SINGULAR_THRESHOLD).
-        let lambda = damped_inverse(&(ja * m_inv * ja.transpose()), SINGULAR_THRESHOLD).unwrap_or_else(Matrix6::zeros);
-        let k0 = self.gains.nullspace_stiffness;
-        let d0 = self.gains.nullspace_damping();
-        let tau0 = (self.posture - state.arm) * k0 - state.arm_velocity * d0
-            + joint_limit_torque(
-                &state.arm,
-                &state.arm_velocity,
-                self.gains.arm.joint_limits(),
-                self.gains.joint_limit_margin,
-                self.gains.joint_limit_stiffness,
-            );
-        // eq. 15: τ = J_Aᵀ F + (I − J_Aᵀ Λ J_A M_A⁻¹) τ₀.
-        let n = ArmMatrix::identity() - ja.transpose() * lambda * ja * m_inv;
-        let tau_arm = ja.transpose() * force + n * tau0 + terms.coriolis;
+        let force = task_force(&self.gains, &self.target, &error, &twist);
+        let tau_arm = arm_impedance(&self.gains, &self.posture, state, terms, ja, &force) + terms.coriolis;
 
         let ee = ee_wrench_from_joint_torques(ja, tau_ext);
         let tau_v_ext = taxel_wrench + ee_wrench_on_base(&ee, &kin_tcp.origin, mount.2, (mount.0, mount.1));

@@ -22,8 +22,8 @@ use super::scene::{
 };
 pub use super::scene::{force_colour, BASE_FRAME, FULL_SCALE_N, ODOM_FRAME};
 use crate::control::ControlOutput;
-use crate::geometry::Layout;
-use crate::tactile::{Health, TactileState};
+use crate::pipeline::geometry::Layout;
+use crate::pipeline::tactile::{Health, TactileState};
 use foxglove::messages::{FrameTransforms, SceneUpdate};
 use foxglove::{Context, RawChannel, Schema};
 use std::net::SocketAddr;

@@ -4,8 +4,8 @@
 //! an arc; frame rate, link state and error counts beside it.
 
 use crate::control::ControlOutput;
-use crate::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
-use crate::tactile::TactileState;
+use crate::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
+use crate::pipeline::tactile::TactileState;
 use ratatui::layout::{Constraint, Direction, Layout as Split, Rect};
 use ratatui::style::{Color, Style};
 use ratatui::text::{Line, Span};

@@ -49,7 +49,7 @@
 
 use super::scene::{self, JointStateJson, TaxelForces};
 use crate::control::ControlOutput;
-use crate::tactile::{Health, TactileSample};
+use crate::pipeline::tactile::{Health, TactileSample};
 use foxglove::messages::{FrameTransforms, SceneUpdate};
 use mcap::records::op;
 use mcap::sans_io::LinearReaderOptions;
@@ -973,16 +973,16 @@ pub struct ReplayReport {
 #[derive(Clone, Debug)]
 pub struct ReplaySettings {
     /// Counts to newtons.
-    pub calibration: crate::calibration::Calibration,
+    pub calibration: crate::pipeline::calibration::Calibration,
     /// Where the taxels are (for the wrench).
-    pub geometry: crate::geometry::Layout,
+    pub geometry: crate::pipeline::geometry::Layout,
     /// The controller's step rate, Hz.
     pub control_rate_hz: f64,
 }
 
 /// A replay in progress: raw bytes in, samples and a comparison out.
 struct Replayer<'a> {
-    decoder: crate::frames::FrameDecoder,
+    decoder: crate::pipeline::frames::FrameDecoder,
     controller: &'a mut dyn crate::control::Controller,
     dt: f64,
     now: Instant,
@@ -995,8 +995,8 @@ struct Replayer<'a> {
 
 impl<'a> Replayer<'a> {
     fn new(settings: ReplaySettings, controller: &'a mut dyn crate::control::Controller) -> Replayer<'a> {
-        use crate::frames::FrameDecoder;
-        use crate::geometry::WrenchMap;
+        use crate::pipeline::frames::FrameDecoder;
+        use crate::pipeline::geometry::WrenchMap;
         Replayer {
             decoder: FrameDecoder::new(settings.calibration, WrenchMap::new(&settings.geometry)),
             controller,

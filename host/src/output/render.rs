@@ -412,7 +412,7 @@ mod tests {
     use super::*;
     use crate::model::whole_body::Mount;
     use crate::output::scene::{cover_scene, frame_transforms, RobotSnapshot};
-    use crate::tactile::{Health, TactileSample, TactileState, Wrench, TAXELS};
+    use crate::pipeline::tactile::{Health, TactileSample, TactileState, Wrench, TAXELS};
 
     #[test]
     fn a_drawing_error_is_said_once_in_the_chain() {
@@ -468,7 +468,7 @@ mod tests {
 
     #[test]
     fn the_drawing_shows_what_the_messages_say() {
-        let layout = crate::geometry::Layout::default();
+        let layout = crate::pipeline::geometry::Layout::default();
         let robot = RobotSnapshot {
             q: crate::model::panda::Q_READY,
             dq: None,

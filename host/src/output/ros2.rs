@@ -43,7 +43,7 @@ mod msgs;
 pub use msgs::*;
 
 use crate::output::scene::{self, RobotSnapshot};
-use crate::tactile::{Health, TactileSample, TactileState, TAXELS};
+use crate::pipeline::tactile::{Health, TactileSample, TactileState, TAXELS};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
 use serde::Deserialize;
@@ -269,7 +269,7 @@ fn diagnostics(h: &Health, counts: PublishCounts) -> DiagnosticArray {
             ],
         })
         .chain(h.cover.taxels.iter().enumerate().map(|(i, t)| {
-            use crate::tactile::TaxelCondition as C;
+            use crate::pipeline::tactile::TaxelCondition as C;
             DiagnosticStatus {
                 level: match t.condition {
                     C::Ok => 0,
@@ -512,7 +512,7 @@ pub async fn publish_on(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tactile::TaxelCondition;
+    use crate::pipeline::tactile::TaxelCondition;
 
     #[test]
     fn diagnostics_carry_each_taxels_health() {

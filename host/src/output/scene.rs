@@ -10,13 +10,13 @@
 //! `panda_joint7` as in franka_description and franka_ros2's
 //! `/joint_states`.
 
-use crate::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
 use crate::model::kinematics::{joint_pose, tcp_in_link7};
 use crate::model::panda::DH;
 use crate::model::spatial::{rot_z, Pose as ModelPose};
 use crate::model::whole_body::Mount;
 use crate::model::ARM_DOF;
-use crate::tactile::{TactileSample, TactileState, TAXELS};
+use crate::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
+use crate::pipeline::tactile::{TactileSample, TactileState, TAXELS};
 use foxglove::messages::{
     ArrowPrimitive, Color, CubePrimitive, FrameTransform, FrameTransforms, Pose, Quaternion, SceneEntity, SceneUpdate,
     TextPrimitive, Timestamp, Vector3,
@@ -403,7 +403,7 @@ pub const JOINTS_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/202
 mod tests {
     use super::*;
     use crate::control::ControlOutput;
-    use crate::tactile::{Health, TaxelCondition};
+    use crate::pipeline::tactile::{Health, TaxelCondition};
 
     /// Every key of `value` is a property of `schema` (recursively), and
     /// every required property is there.
@@ -472,7 +472,7 @@ mod tests {
             behind: false,
             deltas: [3; TAXELS],
             forces_n: [1.5; TAXELS],
-            wrench: crate::tactile::Wrench::default(),
+            wrench: crate::pipeline::tactile::Wrench::default(),
             invalid: false,
             status: 0,
         };

@@ -350,10 +350,14 @@ impl RobotConfig {
             k.range("simulation.tactile_pause_s[1]", b, a, 86_400.0, "s")?;
         }
         if let Some(p) = &self.simulation.push {
-            if !(1..=crate::tactile::TAXELS as u32).contains(&p.taxel) {
+            if !(1..=crate::pipeline::tactile::TAXELS as u32).contains(&p.taxel) {
                 return Err(k.fail(
                     "simulation.push.taxel",
-                    format!("{} is out of range: must be 1 to {}", p.taxel, crate::tactile::TAXELS),
+                    format!(
+                        "{} is out of range: must be 1 to {}",
+                        p.taxel,
+                        crate::pipeline::tactile::TAXELS
+                    ),
                 ));
             }
             // The cover's rated range (paper Table I: 100 N over 11.4 mm).

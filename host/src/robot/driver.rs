@@ -144,8 +144,8 @@ pub struct LoopSettings {
     /// The base's limits.
     pub limits: BaseLimits,
     /// The base's speed towards a side with an unhealthy taxel (`None`: no
-    /// limit); see [`crate::cover::BlindLimit`].
-    pub blind: Option<crate::cover::BlindLimit>,
+    /// limit); see [`crate::pipeline::cover::BlindLimit`].
+    pub blind: Option<crate::pipeline::cover::BlindLimit>,
 }
 
 /// The controller, the safety machine and the base, one period at a time.
@@ -158,7 +158,7 @@ pub struct RobotLoop {
     controls: Arc<LoopControls>,
     report: SeqWriter<RobotReport>,
     staleness: Duration,
-    blind: Option<crate::cover::BlindLimit>,
+    blind: Option<crate::pipeline::cover::BlindLimit>,
     odometry_timeout: Duration,
     cycles: u64,
     last: Decision,
@@ -371,10 +371,10 @@ mod tests {
     use super::*;
     use crate::control::whole_body::Gains;
     use crate::model::whole_body::Mount;
+    use crate::pipeline::tactile::TAXELS;
     use crate::robot::control::LawKind;
     use crate::robot::sim::{SimArm, SimBase};
     use crate::robot::PolledArm;
-    use crate::tactile::TAXELS;
 
     fn push(now: Instant, fy: f64) -> TactileInput {
         TactileInput {
@@ -414,7 +414,10 @@ mod tests {
             staleness: Duration::from_millis(20),
             safety: SafetyConfig::default(),
             limits: BaseLimits::default(),
-            blind: Some(crate::cover::BlindLimit::new(&crate::geometry::Layout::default(), 0.1)),
+            blind: Some(crate::pipeline::cover::BlindLimit::new(
+                &crate::pipeline::geometry::Layout::default(),
+                0.1,
+            )),
         };
         let (mut l, _reports) = follow_me_on_sim_base(reader, &controls, settings);
         let mut arm = SimArm::ready();

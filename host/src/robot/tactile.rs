@@ -4,7 +4,7 @@
 use super::seqlock::{self, get_f64, put_f64, SeqReader, SeqWriter, Words};
 use super::{instant_to_ns, ns_to_instant};
 use crate::control::UNSEEN_LINK_LATENCY;
-use crate::tactile::{TactileState, TAXELS};
+use crate::pipeline::tactile::{TactileState, TAXELS};
 use std::time::{Duration, Instant};
 
 /// The newest sample and whether the link may be used.

@@ -18,8 +18,8 @@
 use super::experiments::Run;
 use super::world::{Record, World, DT};
 use crate::control::whole_body::Gains;
-use crate::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
-use crate::tactile::TAXELS;
+use crate::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
+use crate::pipeline::tactile::TAXELS;
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::VecDeque;

@@ -9,17 +9,18 @@
 //! The drift is generated from a seed and ranges ([`DriftRanges`]), not
 //! from the tracker's parameters: tests run it over a range of them.
 
-use crate::calibration::{Calibration, Model};
+use super::Wire;
 use crate::config::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
 use crate::control::{fail_safe_step, ControlSettings};
-use crate::cover::{BlindLimit, CoverSettings};
-use crate::frames::FrameDecoder;
-use crate::geometry::{Layout, WrenchMap};
-use crate::tactile::{TactileSample, TactileState, TaxelCondition, TAXELS};
+use crate::pipeline::calibration::{Calibration, Model};
+use crate::pipeline::cover::{BlindLimit, CoverSettings};
+use crate::pipeline::frames::FrameDecoder;
+use crate::pipeline::geometry::{Layout, WrenchMap};
+use crate::pipeline::tactile::{TactileSample, TactileState, TaxelCondition, TAXELS};
 use mocas_firmware::mpr121::Config as SensorConfig;
 use mocas_firmware::sim::{Creep, DriftModel, ElectrodeDrift, ElectrodeFault, SimSensor, DEFAULT_NOISE_COUNTS};
-use mocas_firmware::{App, Transport};
+use mocas_firmware::App;
 use mocas_protocol::{Command, ResetCause};
 use serde::Serialize;
 use std::time::{Duration, Instant};
@@ -347,16 +348,6 @@ pub struct Outcome {
     pub samples: u64,
     /// Samples lost or dropped on the way.
     pub lost: u64,
-}
-
-#[derive(Default)]
-struct Wire(Vec<u8>);
-
-impl Transport for Wire {
-    fn send(&mut self, frame: &[u8]) -> bool {
-        self.0.extend_from_slice(frame);
-        true
-    }
 }
 
 fn name(i: usize) -> String {

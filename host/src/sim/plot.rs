@@ -160,7 +160,7 @@ pub fn plot(path: &Path, title: &str, records: &[Record], contact: ContactTrace)
 
 /// A plot like the paper's Fig. 4: raw counts against the reference force
 /// per taxel, the band of repeated trials, and the linear fit.
-pub fn plot_calibration(path: &Path, fits: &[crate::rig_fit::TaxelFit]) -> Result<(), PlotError> {
+pub fn plot_calibration(path: &Path, fits: &[crate::tools::rig_fit::TaxelFit]) -> Result<(), PlotError> {
     register_font()?;
     let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
     root.fill(&WHITE)?;

@@ -21,13 +21,13 @@
 //! (the simulator's measured burst-read → host figure): both are options,
 //! so a test can show how they move the result.
 
-use crate::calibration::Calibration;
 use crate::config::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
 use crate::control::{fail_safe_step, ControlLoop, ControlOutput, ControlSettings};
-use crate::frames::FrameDecoder;
-use crate::geometry::{Layout, WrenchMap};
-use crate::tactile::TactileState;
+use crate::pipeline::calibration::Calibration;
+use crate::pipeline::frames::FrameDecoder;
+use crate::pipeline::geometry::{Layout, WrenchMap};
+use crate::pipeline::tactile::TactileState;
 use mocas_firmware::mpr121::Config as ChipConfig;
 use mocas_firmware::sim::{ChipBehaviour, SimSensor, DEFAULT_NOISE_COUNTS};
 use mocas_firmware::{App, Transport};
@@ -134,7 +134,7 @@ pub enum ReactionError {
     NoTrials,
     /// The simulated chain never gave the host a fresh sample.
     #[error("the simulated chain gave no fresh sample within 3 s (health: {0:?})")]
-    NoFreshSample(Box<crate::tactile::Health>),
+    NoFreshSample(Box<crate::pipeline::tactile::Health>),
 }
 
 impl std::str::FromStr for ControlMode {
@@ -576,7 +576,9 @@ fn contact_trial(chain: &mut Chain, profile: Profile, rng: &mut Rng, options: &R
     // release (its allowance band, which silences small readings for a
     // while) would otherwise carry into this push 50 ms later. (A second
     // push that soon after a release is seen later; docs/experiments.md.)
-    chain.decoder.set_cover(crate::cover::CoverSettings::default());
+    chain
+        .decoder
+        .set_cover(crate::pipeline::cover::CoverSettings::default());
     let crossing_us = start_us + profile.crossing_s() * 1e6;
     let force = move |t: f64| profile.force((t - start_us) / 1e6);
     // The control timer: a random phase, then every period.

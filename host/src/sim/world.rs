@@ -6,35 +6,25 @@
 //! with the virtual MPR121, the wire protocol and the host's decoder — so
 //! the controllers see the cover the way they would on the robot.
 
-use crate::calibration::Calibration;
+use super::Wire;
 use crate::control::whole_body::{CartesianImpedance, Command, FollowMe, Gains, Target};
-use crate::frames::FrameDecoder;
-use crate::geometry::{Layout, WrenchMap};
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
+use crate::pipeline::calibration::Calibration;
+use crate::pipeline::frames::FrameDecoder;
+use crate::pipeline::geometry::{Layout, WrenchMap};
+use crate::pipeline::tactile::{TactileSample, TAXELS};
 use crate::robot::control::{BaseLimits, BaseShaper};
 use crate::robot::sim::{integrate_arm, integrate_base};
-use crate::tactile::{TactileSample, TAXELS};
 use mocas_firmware::mpr121::Config as SensorConfig;
 use mocas_firmware::sim::SimSensor;
-use mocas_firmware::{App, Transport};
+use mocas_firmware::App;
 use mocas_protocol::ResetCause;
 use nalgebra::{Vector3, Vector6};
 use std::time::Instant;
 
 /// Control period, s.
 pub const DT: f64 = 0.001;
-
-/// Bytes the simulated firmware sends, straight to the decoder.
-#[derive(Default)]
-struct Wire(Vec<u8>);
-
-impl Transport for Wire {
-    fn send(&mut self, frame: &[u8]) -> bool {
-        self.0.extend_from_slice(frame);
-        true
-    }
-}
 
 /// Firmware + virtual chip + protocol + host decoding, ticked by the world.
 pub struct TactileChain {

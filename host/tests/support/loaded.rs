@@ -5,7 +5,7 @@
 use super::{collect_outputs, Behaviour, FakeBoard};
 use mocas_host::bridge::Bridge;
 use mocas_host::config::Config;
-use mocas_host::link::PortSpec;
+use mocas_host::pipeline::link::PortSpec;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};

@@ -424,7 +424,7 @@ pub async fn wait_until(
     bridge: &mocas_host::bridge::Bridge,
     limit: Duration,
     what: &str,
-    mut ok: impl FnMut(&mocas_host::tactile::TactileState) -> bool,
+    mut ok: impl FnMut(&mocas_host::pipeline::tactile::TactileState) -> bool,
 ) {
     let start = Instant::now();
     while start.elapsed() < limit {

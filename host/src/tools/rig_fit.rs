@@ -2,13 +2,13 @@
 //! force-rig data, as the paper's Section IV-A does. Per taxel, fit raw
 //! counts against a reference force and report the fit the way Table I
 //! does, then write the calibration `mocas run` reads (applied at run time
-//! by [`crate::calibration`]).
+//! by [`crate::pipeline::calibration`]).
 //!
 //! Input CSV: a header `trial,taxel,force_n,counts` (any column order), one
 //! row per reading, taxels numbered 1–11.
 
-use crate::calibration::Model;
-use crate::tactile::TAXELS;
+use crate::pipeline::calibration::Model;
+use crate::pipeline::tactile::TAXELS;
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -365,7 +365,11 @@ pub fn to_toml(fits: &[TaxelFit], kind: &str, source: &str) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Written by `mocas calibrate` from {source}.");
     let _ = writeln!(s, "[calibration]");
-    let _ = writeln!(s, "deadband_counts = {}", crate::calibration::DEFAULT_DEADBAND_COUNTS);
+    let _ = writeln!(
+        s,
+        "deadband_counts = {}",
+        crate::pipeline::calibration::DEFAULT_DEADBAND_COUNTS
+    );
     let _ = writeln!(s, "max_force_n = 150\n");
     for f in fits {
         let _ = writeln!(s, "[[calibration.taxel]]");
