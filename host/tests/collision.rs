@@ -1,6 +1,6 @@
 //! The paper's collision as the paper ran it (Section IV-C, Fig. 7), the
 //! person model, the sweep's verdicts and the stop on stale data.
-use mocas_host::control::whole_body::Gains;
+use mocas_host::control::whole_body::{Gains, LawKind};
 use mocas_host::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
 use mocas_host::sim::collision::{
     is_runaway, is_worse, overlap, paper_run, run_case, sweep, sweep_cases, taxel_shares, CollisionCase, ContactLaw,
@@ -283,7 +283,7 @@ fn the_contact_follows_the_base_outline_as_it_turns() {
 
 #[test]
 fn stale_tactile_data_ramps_the_base_down_and_the_arm_keeps_its_target() {
-    let mut world = World::new(false, Gains::default(), 3);
+    let mut world = World::new(LawKind::Impedance, Gains::default(), 3);
     // The target moving sideways at 0.4 m/s gets the base moving.
     while world.t < 3.0 {
         world.move_target(&Vector3::new(0.0, 0.4, 0.0));

@@ -2,7 +2,7 @@
 //! show: each case's direction and its magnitude within a factor of
 //! [`FACTOR`] of the paper's (Figs. 5–6, read as docs/experiments.md says).
 //! The collision is host/tests/collision.rs's.
-use mocas_host::control::whole_body::Gains;
+use mocas_host::control::whole_body::{Gains, LawKind};
 use mocas_host::sim::experiments::{demo_gains, follow_me_demo, impedance_demo, run_pushes, CaseFigures, Push};
 
 /// Ours within this factor of the paper's, either way: the figures are read
@@ -21,7 +21,7 @@ fn paper(c: &CaseFigures) -> ([f64; 2], f64) {
 
 #[test]
 fn impedance_demo_cases_match_fig_5() {
-    let run = impedance_demo(&demo_gains(&Gains::default(), false));
+    let run = impedance_demo(&demo_gains(&Gains::default(), LawKind::Impedance));
     let [ee, side, front, yaw_minus, yaw_plus] = &run.cases[..] else {
         panic!("five cases")
     };
@@ -72,8 +72,8 @@ fn impedance_demo_cases_match_fig_5() {
 /// on the end effector.
 fn t10_alone() -> f64 {
     let run = run_pushes(
-        &demo_gains(&Gains::default(), true),
-        true,
+        &demo_gains(&Gains::default(), LawKind::FollowMe),
+        LawKind::FollowMe,
         &[Push {
             name: "T10 alone",
             duration_s: 0.8,
@@ -88,7 +88,7 @@ fn t10_alone() -> f64 {
 
 #[test]
 fn follow_me_demo_cases_match_fig_6() {
-    let run = follow_me_demo(&demo_gains(&Gains::default(), true));
+    let run = follow_me_demo(&demo_gains(&Gains::default(), LawKind::FollowMe));
     let [pull, side, same, opposite] = &run.cases[..] else {
         panic!("four cases")
     };

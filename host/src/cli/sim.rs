@@ -3,6 +3,7 @@
 use super::common::load_config;
 use super::Experiment;
 use anyhow::{Context, Result};
+use mocas_host::control::whole_body::LawKind;
 use mocas_host::sim::reaction::{self, ReactionOptions, ReactionReport, Spread};
 use mocas_host::sim::{experiments, plot};
 use std::path::Path;
@@ -18,11 +19,11 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
     let (run, title) = match experiment {
         // The demos run with their gains fitted to the paper's figures.
         Experiment::ImpedanceDemo => (
-            experiments::impedance_demo(&experiments::demo_gains(gains, false)),
+            experiments::impedance_demo(&experiments::demo_gains(gains, LawKind::Impedance)),
             "Expanded whole-body Cartesian impedance controller",
         ),
         Experiment::FollowMeDemo => (
-            experiments::follow_me_demo(&experiments::demo_gains(gains, true)),
+            experiments::follow_me_demo(&experiments::demo_gains(gains, LawKind::FollowMe)),
             "Expanded follow-me controller",
         ),
         Experiment::Collision => (

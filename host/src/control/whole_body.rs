@@ -99,6 +99,15 @@ impl Default for Gains {
     }
 }
 
+/// Which of the paper's whole-body controllers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LawKind {
+    /// The expanded whole-body Cartesian impedance.
+    Impedance,
+    /// The expanded follow-me.
+    FollowMe,
+}
+
 /// A Franka arm model, for its joint limits.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -233,7 +242,7 @@ impl Target {
 
 /// What the robot is told to do.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Command {
+pub struct BodyCommand {
     /// Base velocity in the base frame (x, y in m/s; yaw in rad/s).
     pub base_velocity: Vector3<f64>,
     /// Arm torques to command (gravity excluded, as libfranka expects:
@@ -384,7 +393,7 @@ impl CartesianImpedance {
     }
 
     /// One step: `taxel_wrench` is the cover's (Fx, Fy, Mz) in the base frame.
-    pub fn step(&mut self, state: &BodyState, terms: &BodyTerms, taxel_wrench: &Vector3<f64>, dt: f64) -> Command {
+    pub fn step(&mut self, state: &BodyState, terms: &BodyTerms, taxel_wrench: &Vector3<f64>, dt: f64) -> BodyCommand {
         let qd = state.qd();
         let twist = terms.jacobian * qd;
         let error = pose_error(&self.target, &terms.tcp);
@@ -413,7 +422,7 @@ impl CartesianImpedance {
         let tau_v = Vector3::new(tau_c[0], tau_c[1], tau_c[2]);
         let v_world = Vector3::from(self.admittance.integrate(tau_v.into(), dt));
         let arm = tau_c.fixed_rows::<ARM_DOF>(BASE_DOF).into_owned() + terms.coriolis;
-        Command {
+        BodyCommand {
             base_velocity: world_to_base(&v_world, state.base.z),
             arm_torque: self.limiter.limit(arm, dt),
             tau_c,
@@ -433,7 +442,7 @@ impl CartesianImpedance {
     /// the world TCP Jacobian and the posture task in the arm's own null
     /// space (follow-me's arm law, eq. 15). The command's base velocity is
     /// zero; the robot's base ramps to it at its deceleration.
-    pub fn hold(&mut self, state: &BodyState, terms: &BodyTerms, dt: f64) -> Command {
+    pub fn hold(&mut self, state: &BodyState, terms: &BodyTerms, dt: f64) -> BodyCommand {
         self.admittance.halt_motion();
         let twist = terms.jacobian * state.qd();
         let error = pose_error(&self.target, &terms.tcp);
@@ -442,7 +451,7 @@ impl CartesianImpedance {
         let tau_arm = arm_impedance(&self.gains, &self.posture, state, terms, &ja, &force);
         let mut tau_c = BodyVector::zeros();
         tau_c.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&tau_arm);
-        Command {
+        BodyCommand {
             base_velocity: Vector3::zeros(),
             arm_torque: self.limiter.limit(tau_arm + terms.coriolis, dt),
             tau_c,
@@ -559,7 +568,7 @@ impl FollowMe {
         tau_ext: &ArmVector,
         mount: (f64, f64, f64),
         dt: f64,
-    ) -> Command {
+    ) -> BodyCommand {
         let ja = &terms.arm_jacobian;
         let kin_tcp = crate::model::kinematics::Kinematics::new(&state.arm).tcp;
         let twist = ja * state.arm_velocity;
@@ -577,7 +586,7 @@ impl FollowMe {
         tau_c
             .fixed_rows_mut::<ARM_DOF>(BASE_DOF)
             .copy_from(&(tau_arm - terms.coriolis));
-        Command {
+        BodyCommand {
             base_velocity: v,
             arm_torque: self.limiter.limit(tau_arm, dt),
             tau_c,

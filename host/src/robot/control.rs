@@ -6,6 +6,7 @@
 //! deceleration limits, so a stop is always a ramp.
 
 use super::{RobotCommand, RobotState};
+pub use crate::control::whole_body::LawKind;
 use crate::control::whole_body::{CartesianImpedance, FollowMe, Gains, Target};
 use crate::model::kinematics::Kinematics;
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
@@ -16,15 +17,6 @@ use serde::{Deserialize, Serialize};
 enum Law {
     Impedance(CartesianImpedance),
     FollowMe(FollowMe),
-}
-
-/// Which of the paper's whole-body controllers.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum LawKind {
-    /// The expanded whole-body Cartesian impedance.
-    Impedance,
-    /// The expanded follow-me.
-    FollowMe,
 }
 
 /// A whole-body controller on a robot it reads through the seam. Its end

@@ -17,7 +17,7 @@
 
 use super::experiments::Run;
 use super::world::{Record, World, DT};
-use crate::control::whole_body::Gains;
+use crate::control::whole_body::{Gains, LawKind};
 use crate::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
 use crate::pipeline::tactile::TAXELS;
 use nalgebra::Vector3;
@@ -549,7 +549,7 @@ pub const RUNAWAY_TRACKING_M: f64 = 0.05;
 pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, CollisionOutcome), String> {
     case.validate()?;
     let layout = Layout::default();
-    let mut world = World::new(false, gains.clone(), 9);
+    let mut world = World::new(LawKind::Impedance, gains.clone(), 9);
     let t_pos = &layout.taxel[case.taxel - 1];
     let mut person =
         Person::chest([t_pos.x_m, HALF_WIDTH_M + case.gap_m + 0.11]).scaled(case.stiffness_scale, case.person_mass_kg);

@@ -18,7 +18,7 @@ use crate::pipeline::cover::{BlindLimit, CoverSettings};
 use crate::pipeline::frames::FrameDecoder;
 use crate::pipeline::geometry::{Layout, WrenchMap};
 use crate::pipeline::tactile::{TactileSample, TactileState, TaxelCondition, TAXELS};
-use mocas_firmware::mpr121::Config as SensorConfig;
+use mocas_firmware::mpr121::Config as Mpr121Config;
 use mocas_firmware::sim::{Creep, DriftModel, ElectrodeDrift, ElectrodeFault, SimSensor, DEFAULT_NOISE_COUNTS};
 use mocas_firmware::App;
 use mocas_protocol::{Command, ResetCause};
@@ -403,7 +403,7 @@ pub fn run(scenario: &Scenario) -> Outcome {
     let mut sensor = SimSensor::new(scenario.noise_counts, scenario.seed);
     sensor.chip_mut().set_drift(scenario.drift.clone());
     sensor.set_creep(scenario.creep);
-    let mut app = App::new(sensor, SensorConfig::default(), 0);
+    let mut app = App::new(sensor, Mpr121Config::default(), 0);
     let mut wire = Wire::default();
     app.start(ResetCause::PowerOn, &mut wire);
     let layout = Layout::default();

@@ -3,7 +3,7 @@
 //! `sim::collision`'s).
 
 use super::world::{Record, World};
-use crate::control::whole_body::Gains;
+use crate::control::whole_body::{Gains, LawKind};
 use nalgebra::{Vector3, Vector6};
 use serde::Serialize;
 use std::path::Path;
@@ -134,14 +134,14 @@ const SETTLE_S: f64 = 3.0;
 /// Runs each case from the same initial state (Franka's ready pose, base at
 /// the origin), one after the other on one time line: a case then shows
 /// its own effect, not what the previous push left behind.
-pub fn run_pushes(gains: &Gains, follow_me: bool, pushes: &[Push]) -> Run {
+pub fn run_pushes(gains: &Gains, law: LawKind, pushes: &[Push]) -> Run {
     let mut records: Vec<Record> = Vec::new();
     let mut windows = Vec::new();
     let mut start = 1.0;
     for p in pushes {
         let end = start + LEAD_S + p.duration_s + SETTLE_S;
         windows.push((start, end));
-        let mut world = World::new(follow_me, gains.clone(), 7);
+        let mut world = World::new(law, gains.clone(), 7);
         world.t = start;
         // The hand: where the TCP was at the start, and its last two
         // positions (for the hand's damping).
@@ -229,10 +229,10 @@ pub const DEMO_BASE_MASS: [f64; 3] = [20.0, 20.0, 5.0];
 /// [`IMPEDANCE_DEMO_NULLSPACE_STIFFNESS`]; [`FOLLOW_ME_DEMO_BASE_DAMPING`];
 /// [`DEMO_BASE_MASS`]); the base's limits and every other gain as
 /// configured.
-pub fn demo_gains(gains: &Gains, follow_me: bool) -> Gains {
+pub fn demo_gains(gains: &Gains, law: LawKind) -> Gains {
     let mut g = gains.clone();
     g.base.mass = DEMO_BASE_MASS;
-    if follow_me {
+    if law == LawKind::FollowMe {
         g.base.damping = FOLLOW_ME_DEMO_BASE_DAMPING;
     } else {
         g.base.damping = IMPEDANCE_DEMO_BASE_DAMPING;
@@ -308,7 +308,7 @@ pub fn impedance_demo(gains: &Gains) -> Run {
             }),
         },
     ];
-    run_pushes(gains, false, &pushes)
+    run_pushes(gains, LawKind::Impedance, &pushes)
 }
 
 /// The hand holding the TCP in follow-me case iv, N/m: ours (the paper does
@@ -370,7 +370,7 @@ pub fn follow_me_demo(gains: &Gains) -> Run {
             }),
         },
     ];
-    run_pushes(gains, true, &pushes)
+    run_pushes(gains, LawKind::FollowMe, &pushes)
 }
 
 /// Writes the records as CSV.

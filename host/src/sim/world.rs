@@ -7,7 +7,7 @@
 //! the controllers see the cover the way they would on the robot.
 
 use super::Wire;
-use crate::control::whole_body::{CartesianImpedance, Command, FollowMe, Gains, Target};
+use crate::control::whole_body::{BodyCommand, CartesianImpedance, FollowMe, Gains, LawKind, Target};
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
 use crate::pipeline::calibration::Calibration;
@@ -16,7 +16,7 @@ use crate::pipeline::geometry::{Layout, WrenchMap};
 use crate::pipeline::tactile::{TactileSample, TAXELS};
 use crate::robot::control::{BaseLimits, BaseShaper};
 use crate::robot::sim::{integrate_arm, integrate_base};
-use mocas_firmware::mpr121::Config as SensorConfig;
+use mocas_firmware::mpr121::Config as Mpr121Config;
 use mocas_firmware::sim::SimSensor;
 use mocas_firmware::App;
 use mocas_protocol::ResetCause;
@@ -40,7 +40,7 @@ impl TactileChain {
     pub fn new(seed: u64) -> Self {
         let mut app = App::new(
             SimSensor::new(mocas_firmware::sim::DEFAULT_NOISE_COUNTS, seed),
-            SensorConfig::default(),
+            Mpr121Config::default(),
             0,
         );
         let mut wire = Wire::default();
@@ -109,7 +109,7 @@ impl TactileChain {
 pub fn integrate_robot(
     model: &WholeBody,
     state: &mut BodyState,
-    command: &Command,
+    command: &BodyCommand,
     wrench_arm: &Vector6<f64>,
     dt: f64,
 ) {
@@ -182,7 +182,7 @@ pub struct World {
     /// Simulated time, s.
     pub t: f64,
     tactile: TactileChain,
-    last: Command,
+    last: BodyCommand,
     last_fresh_t: f64,
     shaper: BaseShaper,
 }
@@ -190,7 +190,7 @@ pub struct World {
 impl World {
     /// MOCA in Franka's ready pose at the origin, with `controller` built
     /// from the initial state (targets are the initial TCP pose).
-    pub fn new(follow_me: bool, gains: Gains, seed: u64) -> Self {
+    pub fn new(law: LawKind, gains: Gains, seed: u64) -> Self {
         let model = WholeBody::new(Mount::default(), Vector3::from(gains.base.mass));
         // The SUMMIT-XL STEEL's limits (`BaseLimits::default`), the
         // controller's speed and acceleration limits where it has them.
@@ -201,7 +201,7 @@ impl World {
         };
         let state = BodyState::ready();
         let posture = state.arm;
-        let controller = if follow_me {
+        let controller = if law == LawKind::FollowMe {
             let tcp = crate::model::kinematics::Kinematics::new(&state.arm).tcp;
             WorldController::FollowMe(FollowMe::new(gains, Target::at(&tcp), posture))
         } else {
@@ -220,7 +220,7 @@ impl World {
             tactile: TactileChain::new(seed),
             last_fresh_t: 0.0,
             shaper: BaseShaper::new(limits),
-            last: Command {
+            last: BodyCommand {
                 base_velocity: Vector3::zeros(),
                 arm_torque: ArmVector::zeros(),
                 tau_c: Default::default(),
@@ -314,7 +314,7 @@ impl World {
     }
 
     /// The command of the last period.
-    pub fn last_command(&self) -> &Command {
+    pub fn last_command(&self) -> &BodyCommand {
         &self.last
     }
 
