@@ -108,6 +108,27 @@ pub enum LawKind {
     FollowMe,
 }
 
+/// One of the two controllers, as it runs: what the simulated world and
+/// the robot seam's [`crate::robot::control::WholeBodyController`] hold.
+/// Their steps take different inputs (follow-me also needs the arm's
+/// external torques), so callers match on it to step.
+pub enum WholeBodyLaw {
+    /// The expanded whole-body Cartesian impedance.
+    Impedance(CartesianImpedance),
+    /// The expanded follow-me.
+    FollowMe(FollowMe),
+}
+
+impl WholeBodyLaw {
+    /// Stops the base (stale input).
+    pub fn halt(&mut self) {
+        match self {
+            WholeBodyLaw::Impedance(c) => c.halt(),
+            WholeBodyLaw::FollowMe(c) => c.halt(),
+        }
+    }
+}
+
 /// A Franka arm model, for its joint limits.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

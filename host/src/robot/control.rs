@@ -7,17 +7,12 @@
 
 use super::{RobotCommand, RobotState};
 pub use crate::control::whole_body::LawKind;
-use crate::control::whole_body::{CartesianImpedance, FollowMe, Gains, Target};
+use crate::control::whole_body::{CartesianImpedance, FollowMe, Gains, Target, WholeBodyLaw};
 use crate::model::kinematics::Kinematics;
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-
-enum Law {
-    Impedance(CartesianImpedance),
-    FollowMe(FollowMe),
-}
 
 /// A whole-body controller on a robot it reads through the seam. Its end
 /// effector target is the pose the arm is in at the first step (the
@@ -26,7 +21,7 @@ pub struct WholeBodyController {
     model: WholeBody,
     gains: Gains,
     kind: LawKind,
-    law: Option<Law>,
+    law: Option<WholeBodyLaw>,
 }
 
 impl WholeBodyController {
@@ -80,12 +75,12 @@ impl WholeBodyController {
             Some(law) => law,
             None => {
                 let law = match self.kind {
-                    LawKind::Impedance => Law::Impedance(CartesianImpedance::new(
+                    LawKind::Impedance => WholeBodyLaw::Impedance(CartesianImpedance::new(
                         self.gains.clone(),
                         Target::at(&self.model.tcp(&body)),
                         body.arm,
                     )),
-                    LawKind::FollowMe => Law::FollowMe(FollowMe::new(
+                    LawKind::FollowMe => WholeBodyLaw::FollowMe(FollowMe::new(
                         self.gains.clone(),
                         Target::at(&Kinematics::new(&body.arm).tcp),
                         body.arm,
@@ -97,8 +92,8 @@ impl WholeBodyController {
         let terms = self.model.terms(&body);
         let w = Vector3::from(*wrench);
         let command = match law {
-            Law::Impedance(c) => c.step(&body, &terms, &w, dt),
-            Law::FollowMe(c) => {
+            WholeBodyLaw::Impedance(c) => c.step(&body, &terms, &w, dt),
+            WholeBodyLaw::FollowMe(c) => {
                 let m = self.model.mount;
                 c.step(&body, &terms, &w, &tau_ext, (m.x_m, m.y_m, m.yaw_rad), dt)
             }
@@ -112,10 +107,8 @@ impl WholeBodyController {
     /// Forgets the base's motion (its admittance starts from rest again);
     /// the arm keeps its target.
     pub fn halt(&mut self) {
-        match &mut self.law {
-            Some(Law::Impedance(c)) => c.halt(),
-            Some(Law::FollowMe(c)) => c.halt(),
-            None => {}
+        if let Some(law) = &mut self.law {
+            law.halt();
         }
     }
 }

@@ -7,7 +7,7 @@
 //! the controllers see the cover the way they would on the robot.
 
 use super::Wire;
-use crate::control::whole_body::{BodyCommand, CartesianImpedance, FollowMe, Gains, LawKind, Target};
+use crate::control::whole_body::{BodyCommand, CartesianImpedance, FollowMe, Gains, LawKind, Target, WholeBodyLaw};
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
 use crate::pipeline::calibration::Calibration;
@@ -124,14 +124,6 @@ pub fn integrate_robot(
     integrate_base(&mut state.base, &mut state.base_velocity, &command.base_velocity, dt);
 }
 
-/// Which controller runs.
-pub enum WorldController {
-    /// Expanded whole-body Cartesian impedance.
-    Impedance(CartesianImpedance),
-    /// Expanded follow-me.
-    FollowMe(FollowMe),
-}
-
 /// One recorded instant.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Record {
@@ -164,7 +156,7 @@ pub struct World {
     /// The robot's state.
     pub state: BodyState,
     /// The controller.
-    pub controller: WorldController,
+    pub controller: WholeBodyLaw,
     /// External wrench at the TCP, world frame `[f; m]`.
     pub ee_wrench: Vector6<f64>,
     /// Scripted pushes on T1..T11, N.
@@ -203,9 +195,9 @@ impl World {
         let posture = state.arm;
         let controller = if law == LawKind::FollowMe {
             let tcp = crate::model::kinematics::Kinematics::new(&state.arm).tcp;
-            WorldController::FollowMe(FollowMe::new(gains, Target::at(&tcp), posture))
+            WholeBodyLaw::FollowMe(FollowMe::new(gains, Target::at(&tcp), posture))
         } else {
-            WorldController::Impedance(CartesianImpedance::new(gains, Target::at(&model.tcp(&state)), posture))
+            WholeBodyLaw::Impedance(CartesianImpedance::new(gains, Target::at(&model.tcp(&state)), posture))
         };
         World {
             model,
@@ -232,8 +224,8 @@ impl World {
     /// The TCP target in the world.
     pub fn target_world(&self) -> Vector3<f64> {
         match &self.controller {
-            WorldController::Impedance(c) => c.target.position,
-            WorldController::FollowMe(c) => self.model.arm_base(&self.state.base).apply(&c.target.position),
+            WholeBodyLaw::Impedance(c) => c.target.position,
+            WholeBodyLaw::FollowMe(c) => self.model.arm_base(&self.state.base).apply(&c.target.position),
         }
     }
 
@@ -258,14 +250,14 @@ impl World {
         let wrench_arm = Vector6::new(f_arm.x, f_arm.y, f_arm.z, m_arm.x, m_arm.y, m_arm.z);
         let tau_ext = terms.arm_jacobian.transpose() * wrench_arm;
         let mut command = match &mut self.controller {
-            WorldController::Impedance(c) => {
+            WholeBodyLaw::Impedance(c) => {
                 if stale {
                     c.hold(&self.state, &terms, DT)
                 } else {
                     c.step(&self.state, &terms, &taxel_wrench, DT)
                 }
             }
-            WorldController::FollowMe(c) => {
+            WholeBodyLaw::FollowMe(c) => {
                 if stale {
                     c.halt();
                 }
@@ -325,7 +317,7 @@ impl World {
 
     /// Moves the impedance target by `velocity` (world) for one period.
     pub fn move_target(&mut self, velocity: &Vector3<f64>) {
-        if let WorldController::Impedance(c) = &mut self.controller {
+        if let WholeBodyLaw::Impedance(c) = &mut self.controller {
             c.target.position += velocity * DT;
             c.target.twist = Vector6::new(velocity.x, velocity.y, velocity.z, 0.0, 0.0, 0.0);
         }
@@ -333,7 +325,7 @@ impl World {
 
     /// Stops moving the target.
     pub fn hold_target(&mut self) {
-        if let WorldController::Impedance(c) = &mut self.controller {
+        if let WholeBodyLaw::Impedance(c) = &mut self.controller {
             c.target.twist = Vector6::zeros();
         }
     }
