@@ -1,15 +1,11 @@
 //! The tactile pipeline, in the order the data flows: the serial link
-//! ([`link`]) hands bytes to the decoder ([`frames`]), which checks and
-//! de-frames them, dates each sample on the host's clock ([`clock`]),
+//! ([`link`], here) hands bytes to the decoder ([`frames`]), which checks
+//! and de-frames them, dates each sample on the host's clock ([`clock`]),
 //! turns counts into newtons ([`calibration`]) and forces into the base
 //! wrench ([`geometry`]); [`cover`] keeps the cover's baselines and taxel
 //! health over a working day; [`tactile`] is the sample and health that
-//! come out, for the control loop, the outputs and the simulations.
+//! come out, for the control loop, the outputs and the simulations. All
+//! but the link are the `mocas-tactile` crate, re-exported here.
 
-pub mod calibration;
-pub mod clock;
-pub mod cover;
-pub mod frames;
-pub mod geometry;
+pub use mocas_tactile::{calibration, clock, cover, frames, geometry, tactile};
 pub mod link;
-pub mod tactile;

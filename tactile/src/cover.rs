@@ -46,8 +46,8 @@
 //! [`CoverHealth::blind`]; the controller feed then limits the base's speed
 //! towards it (see [`BlindLimit`]).
 
-use crate::pipeline::geometry::Layout;
-use crate::pipeline::tactile::{CoverHealth, TaxelCondition, TAXELS};
+use crate::geometry::Layout;
+use crate::tactile::{CoverHealth, TaxelCondition, TAXELS};
 use mocas_protocol::{Event, Sample, StatusFlags};
 use serde::{Deserialize, Serialize};
 

@@ -1,11 +1,11 @@
 //! Bytes → samples: the protocol's de-framer, version check, sequence
 //! tracking, calibration and the wrench, with the error counts as health.
 
-use crate::pipeline::calibration::Calibration;
-use crate::pipeline::clock::{Arrival, ClockMap, ClockSettings};
-use crate::pipeline::cover::{Cover, CoverSettings};
-use crate::pipeline::geometry::WrenchMap;
-use crate::pipeline::tactile::{FrameErrors, Health, TactileSample, TAXELS};
+use crate::calibration::Calibration;
+use crate::clock::{Arrival, ClockMap, ClockSettings};
+use crate::cover::{Cover, CoverSettings};
+use crate::geometry::WrenchMap;
+use crate::tactile::{FrameErrors, Health, TactileSample, TAXELS};
 use mocas_protocol::frame::MAX_DEVICE_BODY_LEN;
 use mocas_protocol::{Deframer, DeviceInfo, DeviceMessage, Event, Sample, StatusFlags, PROTOCOL_VERSION, SCHEMA_HASH};
 use std::time::{Duration, Instant};

@@ -11,7 +11,7 @@
 //! (T6 on the x axis), T8–T11 along the right side rear to front (T8 at the
 //! rear-right corner), the layout of the paper's Fig. 2e.
 
-use crate::pipeline::tactile::{Wrench, TAXELS};
+use crate::tactile::{Wrench, TAXELS};
 use serde::{Deserialize, Serialize};
 
 /// One taxel's placement.

@@ -10,7 +10,7 @@
 //! The deadband is designed from the chip's noise (docs/experiments.md,
 //! "Reaction time"): see [`DEFAULT_DEADBAND_COUNTS`].
 
-use crate::pipeline::tactile::TAXELS;
+use crate::tactile::TAXELS;
 use serde::{Deserialize, Serialize};
 
 /// The paper's Table I: 100 N gave Δs = 84 counts on PU foam LD30 (the
