@@ -65,6 +65,35 @@ async fn samples_ignored_while_incompatible_are_not_lost_later() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_board_with_the_earlier_wire_compatible_hash_is_used_and_an_unknown_one_is_not() {
+    let board = FakeBoard::start(Behaviour::default(), 0);
+    let bridge = started(&board).await;
+    // An unknown hash of this protocol version: refused.
+    board.inject(&hello_payload(PROTOCOL_VERSION, 0x1234_5678));
+    wait_until(&bridge, Duration::from_secs(2), "incompatible", |s| {
+        s.health.incompatible
+    })
+    .await;
+    // A board flashed before the schema text was derived (its bytes are
+    // this version's): accepted, and its samples are used.
+    assert!(mocas_protocol::WIRE_COMPATIBLE_SCHEMA_HASHES.contains(&0x7859_6b73));
+    board.inject(&hello_payload(PROTOCOL_VERSION, 0x7859_6b73));
+    wait_until(&bridge, Duration::from_secs(2), "compatible", |s| {
+        !s.health.incompatible
+    })
+    .await;
+    let before = bridge.tactile.borrow().health.clone();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let h = bridge.tactile.borrow().health.clone();
+    assert!(h.frames > before.frames + 100, "{h:?}");
+    assert_eq!(
+        h.ignored, before.ignored,
+        "samples ignored after a compatible hello: {h:?}"
+    );
+    bridge.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_sequence_that_steps_back_is_no_false_loss() {
     let board = FakeBoard::start(Behaviour::default(), 0);
     let bridge = started(&board).await;

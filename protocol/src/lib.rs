@@ -32,4 +32,4 @@ pub use frame::{
     MAX_DEVICE_FRAME_LEN,
 };
 pub use message::*;
-pub use schema::{Schema, PROTOCOL_VERSION, SCHEMA_HASH};
+pub use schema::{schema_hash_accepted, Schema, PROTOCOL_VERSION, SCHEMA_HASH, WIRE_COMPATIBLE_SCHEMA_HASHES};

@@ -328,6 +328,33 @@ pub const SCHEMA: &str = match core::str::from_utf8(&SCHEMA_BYTES) {
 /// 32-bit FNV-1a of [`SCHEMA`], computed at compile time.
 pub const SCHEMA_HASH: u32 = fnv1a_32(SCHEMA.as_bytes());
 
+/// Earlier hashes of this protocol version whose messages go on the wire
+/// byte for byte as this version's, which a host accepts too (a board not
+/// yet reflashed, a recording made with it).
+///
+/// - `0x78596b73`: the hand-written schema text before it was derived from
+///   the types (the same definitions in another order) and before the
+///   `command` of `CommandAccepted`/`CommandRejected` was a `CommandKind`
+///   (encoded as the same varint index as the `u8` it was).
+///   `protocol/tests/spec.rs` checks both.
+pub const WIRE_COMPATIBLE_SCHEMA_HASHES: &[u32] = &[0x7859_6b73];
+
+/// Whether a device announcing `schema_hash` speaks this version's bytes:
+/// [`SCHEMA_HASH`] or one of [`WIRE_COMPATIBLE_SCHEMA_HASHES`].
+pub const fn schema_hash_accepted(schema_hash: u32) -> bool {
+    if schema_hash == SCHEMA_HASH {
+        return true;
+    }
+    let mut i = 0;
+    while i < WIRE_COMPATIBLE_SCHEMA_HASHES.len() {
+        if WIRE_COMPATIBLE_SCHEMA_HASHES[i] == schema_hash {
+            return true;
+        }
+        i += 1;
+    }
+    false
+}
+
 /// 32-bit FNV-1a (offset basis 0x811C9DC5, prime 0x01000193, as published by
 /// Fowler, Noll and Vo).
 pub const fn fnv1a_32(bytes: &[u8]) -> u32 {

@@ -674,3 +674,40 @@ fn device_info_table_names_this_hash() {
     let row = format!("`SCHEMA_HASH`, `{SCHEMA_HASH:#010x}` for this version");
     assert!(spec_doc::SPEC.contains(&row), "{row}");
 }
+
+/// The schema text as it was written by hand before it was derived, and
+/// before `CommandAccepted`/`CommandRejected` carried a `CommandKind`
+/// (protocol/src/schema.rs at that time, verbatim).
+const SCHEMA_BEFORE_COMMAND_KIND: &str = "mocas/2;\
+DeviceMessage=Hello(DeviceInfo)|Sample(Sample)|Event(Event);\
+DeviceInfo{protocol_version:u16,schema_hash:u32,firmware_version:FirmwareVersion,electrode_count:u8,sample_period_us:u32,filter_shift:u8,sensor:SensorConfig};\
+FirmwareVersion{major:u8,minor:u8,patch:u8};\
+SensorConfig{afe1:u8,afe2:u8,ecr:u8,auto_config:u8,usl:u8,lsl:u8,target_level:u8,cdc:[u8;12],cdt:[u8;6],out_of_range:u16};\
+StatusFlags(u16);\
+Sample{sequence:u32,timestamp_us:u32,status:StatusFlags,dropped_frames:u32,deltas:[i16;12]};\
+ResetCause=PowerOn|External|BrownOut|Watchdog|Other;\
+BusFault=AddressNack|DataNack|ArbitrationLost|Timeout|BusStuck|Verify;\
+CommandError=OutOfRange|Busy;\
+Event=Boot{cause:ResetCause}|BusFault{fault:BusFault,consecutive:u16}|SensorRecovered{failed_attempts:u16}\
+|BaselineCaptured{baseline:[u16;12],spread:u16}|BaselineNotAtRest{spread:u16,electrode:u8}\
+|CommandAccepted{command:u8}|CommandRejected{command:u8,reason:CommandError}|CommandLinkErrors{total:u16}|OutOfRange{status:u16};\
+Command=RequestInfo|RecaptureBaseline|SetSamplePeriod{period_us:u32}|SetFilter{shift:u8}|EnterBootloader;\
+frame=0x00,COBS(postcard||crc16_ibm3740_le),0x00";
+
+#[test]
+fn the_earlier_schema_hash_names_the_same_definitions_and_is_accepted() {
+    assert_eq!(WIRE_COMPATIBLE_SCHEMA_HASHES, &[0x7859_6b73]);
+    assert_eq!(schema::fnv1a_32(SCHEMA_BEFORE_COMMAND_KIND.as_bytes()), 0x7859_6b73);
+    // The same definitions, in another order, once `command:u8` reads
+    // `command:CommandKind` and `CommandKind` is defined; that kind is
+    // written as the index byte the `u8` was (`command_kind_is_sent_as_the_commands_index_byte` in golden.rs).
+    let defs = |text: &str| -> std::collections::BTreeSet<String> { text.split(';').map(str::to_string).collect() };
+    let before = defs(&SCHEMA_BEFORE_COMMAND_KIND.replace("command:u8", "command:CommandKind"));
+    let mut now = defs(SCHEMA);
+    assert!(now.remove("CommandKind=RequestInfo|RecaptureBaseline|SetSamplePeriod|SetFilter|EnterBootloader"));
+    assert_eq!(before, now);
+    assert!(schema_hash_accepted(SCHEMA_HASH));
+    assert!(schema_hash_accepted(0x7859_6b73));
+    assert!(!schema_hash_accepted(0x7859_6b74));
+    assert!(!schema_hash_accepted(0));
+}

@@ -7,7 +7,9 @@ use crate::cover::{Cover, CoverSettings};
 use crate::geometry::WrenchMap;
 use crate::tactile::{FrameErrors, Health, TactileSample, TAXELS};
 use mocas_protocol::frame::MAX_DEVICE_BODY_LEN;
-use mocas_protocol::{Deframer, DeviceInfo, DeviceMessage, Event, Sample, StatusFlags, PROTOCOL_VERSION, SCHEMA_HASH};
+use mocas_protocol::{
+    schema_hash_accepted, Deframer, DeviceInfo, DeviceMessage, Event, Sample, StatusFlags, PROTOCOL_VERSION,
+};
 use std::time::{Duration, Instant};
 
 /// What a chunk of bytes produced besides samples.
@@ -183,7 +185,7 @@ impl FrameDecoder {
                     on_sample(s);
                 }
                 DeviceMessage::Hello(info) => {
-                    let ok = info.protocol_version == PROTOCOL_VERSION && info.schema_hash == SCHEMA_HASH;
+                    let ok = info.protocol_version == PROTOCOL_VERSION && schema_hash_accepted(info.schema_hash);
                     self.health.incompatible = !ok;
                     self.hello = ok;
                     self.health.awaiting_hello = false;
