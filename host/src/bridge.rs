@@ -175,32 +175,45 @@ pub struct Bridge {
 
 pub use crate::pipeline::link::command_frame;
 
-impl Bridge {
-    /// Starts the link on `port` and the tasks behind it, with the base
-    /// admittance as the controller.
-    pub fn start(config: &Config, port: PortSpec) -> Bridge {
-        let controller = Box::new(BaseAdmittance::new(config.controller.admittance.clone()));
-        Bridge::start_with(config, port, controller)
+/// How a bridge is put together before it starts: the link's port and the
+/// configuration, the controller (the base admittance unless another is
+/// given) and an optional recorder. Made by [`Bridge::builder`].
+pub struct BridgeBuilder<'a> {
+    config: &'a Config,
+    port: PortSpec,
+    controller: Option<Box<dyn Controller>>,
+    recorder: Option<Recorder>,
+}
+
+impl BridgeBuilder<'_> {
+    /// Runs `controller` in the control loop instead of the base
+    /// admittance.
+    pub fn controller(mut self, controller: Box<dyn Controller>) -> Self {
+        self.controller = Some(controller);
+        self
     }
 
-    /// Starts the bridge with any controller.
-    pub fn start_with(config: &Config, port: PortSpec, controller: Box<dyn Controller>) -> Bridge {
-        Bridge::start_recording(config, port, controller, None)
+    /// Records the raw bytes, the samples, the health, the controller
+    /// output and the scene to `recorder`.
+    pub fn recorder(mut self, recorder: Recorder) -> Self {
+        self.recorder = Some(recorder);
+        self
     }
 
-    /// Starts the bridge with any controller, recording to `recorder`.
-    pub fn start_recording(
-        config: &Config,
-        port: PortSpec,
-        controller: Box<dyn Controller>,
-        recorder: Option<Recorder>,
-    ) -> Bridge {
-        let recorder = Arc::new(Mutex::new(recorder));
-        let record = recorder.clone();
-        let (events_tx, mut events) = mpsc::channel::<LinkEvent>(1024);
+    /// Starts the link and the tasks behind it (decoding, the control loop
+    /// and, with a recorder, the recording of the controller output and the
+    /// scene), each supervised.
+    pub fn start(self) -> Bridge {
+        let config = self.config;
+        let controller = self
+            .controller
+            .unwrap_or_else(|| Box::new(BaseAdmittance::new(config.controller.admittance.clone())));
+        let recording = self.recorder.is_some();
+        let recorder = Arc::new(Mutex::new(self.recorder));
+        let (events_tx, events) = mpsc::channel::<LinkEvent>(1024);
         let link = Link::spawn(
             LinkSettings {
-                port,
+                port: self.port,
                 baud: config.link.baud,
                 heartbeat_timeout: Duration::from_millis(config.link.heartbeat_timeout_ms),
                 backoff: Duration::from_millis(config.link.backoff_ms),
@@ -221,121 +234,18 @@ impl Bridge {
         let robot_tx = Arc::new(robot_tx);
         let (notices, _) = broadcast::channel(64);
         let (every_sample, _) = broadcast::channel(SAMPLE_QUEUE);
-        let every_sample_tx = every_sample.clone();
         let mut decoder = FrameDecoder::new(config.calibration.clone(), WrenchMap::new(&config.geometry));
         decoder.set_staleness(settings.staleness);
         decoder.set_cover(config.cover.clone());
-        let commands = link.sender();
-        let notice_tx = notices.clone();
-        let staleness = settings.staleness;
-        let decode = async move {
-            let mut last_health_s = 0;
-            let mut event_log = crate::output::log::RateLimit::default();
-            // Asking for a hello: when last, and whether the user was told.
-            let mut asked: Option<Instant> = None;
-            let mut told = false;
-            while let Some(event) = events.recv().await {
-                match event {
-                    LinkEvent::Connected { path } => {
-                        tracing::info!("connected to {path}");
-                        decoder.reset_stream();
-                        let h = decoder.health_mut();
-                        h.link_up = true;
-                        h.connects += 1;
-                        // Whatever the board said at boot is long gone.
-                        let _ = commands.send(command_frame(&Command::RequestInfo));
-                        asked = Some(Instant::now());
-                        told = false;
-                    }
-                    LinkEvent::Disconnected { reason } => {
-                        if matches!(reason, crate::pipeline::link::DisconnectReason::Stopped) {
-                            tracing::debug!("link closed");
-                        } else {
-                            tracing::warn!("link down: {reason}");
-                        }
-                        decoder.health_mut().link_up = false;
-                        decoder.health_mut().frame_rate_hz = 0.0;
-                    }
-                    LinkEvent::Bytes(bytes, at) => {
-                        let mut samples = Vec::new();
-                        let ignored = decoder.health().ignored;
-                        decoder.feed(
-                            &bytes,
-                            at,
-                            |s| samples.push(s),
-                            |n| {
-                                log_notice(&n, &mut event_log);
-                                let _ = notice_tx.send(n);
-                            },
-                        );
-                        if decoder.take_recapture_request() {
-                            tracing::warn!(
-                                "the cover was not at rest after its baseline capture; asking the board for another"
-                            );
-                            let _ = commands.send(command_frame(&Command::RecaptureBaseline));
-                        }
-                        if decoder.needs_hello() && !decoder.health().incompatible {
-                            if decoder.health().ignored > ignored && !told {
-                                tracing::warn!(
-                                    "the device streams samples but has not said hello: its version is unchecked, \
-                                     so its samples are not used; asking it for a hello every {} ms",
-                                    HELLO_RETRY.as_millis()
-                                );
-                                told = true;
-                            }
-                            if asked.is_none_or(|t| t.elapsed() >= HELLO_RETRY) {
-                                tracing::debug!("asking the device for a hello");
-                                let _ = commands.send(command_frame(&Command::RequestInfo));
-                                asked = Some(Instant::now());
-                            }
-                        } else if told && !decoder.needs_hello() {
-                            tracing::info!("the device said hello; using its samples");
-                            told = false;
-                        }
-                        let health = decoder.health().clone();
-                        if let Ok(mut guard) = record.lock() {
-                            if let Some(r) = guard.as_mut() {
-                                let t = now_ns();
-                                let mut ok = r.raw(t, &bytes).is_ok();
-                                for s in &samples {
-                                    ok &= r.sample(t, s).is_ok();
-                                }
-                                if t / 1_000_000_000 != last_health_s {
-                                    last_health_s = t / 1_000_000_000;
-                                    ok &= r.health(t, &health).is_ok();
-                                }
-                                if !ok {
-                                    tracing::error!("recording failed; stopping it");
-                                    *guard = None;
-                                }
-                            }
-                        }
-                        // Outputs that carry every sample (ROS 2) get
-                        // them all, backlog included: each has its own
-                        // stamp. (Nobody listening is no error.)
-                        for s in &samples {
-                            let _ = every_sample_tx.send(s.clone());
-                        }
-                        // The newest state is the newest sample that is
-                        // still fresh by the device's clock: a backlog is
-                        // dropped, never acted on.
-                        let now = Instant::now();
-                        let newest = samples
-                            .into_iter()
-                            .rev()
-                            .find(|s| !s.behind && s.age(now).is_some_and(|a| a <= staleness));
-                        state_tx.send_modify(|state| {
-                            if newest.is_some() {
-                                state.sample = newest;
-                            }
-                            state.health = health;
-                        });
-                        continue;
-                    }
-                }
-                let health = decoder.health().clone();
-                state_tx.send_modify(|state| state.health = health);
-            }
+        let decoding = Decoding {
+            events,
+            decoder,
+            commands: link.sender(),
+            notices: notices.clone(),
+            every_sample: every_sample.clone(),
+            state: state_tx,
+            recorder: recorder.clone(),
+            staleness: settings.staleness,
         };
         let (control_tx, control) = watch::channel(ControlOutput::default());
         let control_tx = Arc::new(control_tx);
@@ -346,63 +256,20 @@ impl Bridge {
             control: control_tx.clone(),
             tasks: Mutex::new(Vec::new()),
         });
-        let mut monitors = vec![supervisor.spawn("decoding", decode)];
+        let mut monitors = vec![supervisor.spawn("decoding", decoding.run())];
         let feed_tactile = tactile.clone();
         monitors.push(supervisor.spawn("control loop", async move {
             control::run_control_loop(controller, feed_tactile, &control_tx, settings).await
         }));
-        if recorder.lock().map(|g| g.is_some()).unwrap_or(false) {
-            let mut rx = control.clone();
-            let record = recorder.clone();
-            let scene_tactile = tactile.clone();
-            let scene_robot = robot.clone();
-            let layout = config.geometry.clone();
-            monitors.push(supervisor.spawn("recorder", async move {
-                // The controller output at 100 Hz; the scene, the frames and
-                // the joints every other tick (50 Hz, as the live view).
-                let mut tick = tokio::time::interval(Duration::from_millis(10));
-                let per_scene = (scene::SCENE_PERIOD.as_millis() / 10).max(1) as u64;
-                let mut ticks = 0u64;
-                loop {
-                    tick.tick().await;
-                    if rx.has_changed().is_err() {
-                        break;
-                    }
-                    let out = rx.borrow_and_update().clone();
-                    let drawn = (ticks % per_scene == 0).then(|| {
-                        let t = now_ns();
-                        let arm = *scene_robot.borrow();
-                        let state = scene_tactile.borrow().clone();
-                        (
-                            t,
-                            scene::frame_transforms(arm.as_ref(), t),
-                            scene::cover_scene(&layout, &state, t),
-                            arm.map(|a| scene::JointStateJson::of(&a)),
-                        )
-                    });
-                    ticks += 1;
-                    if let Ok(mut guard) = record.lock() {
-                        if let Some(r) = guard.as_mut() {
-                            let t = now_ns();
-                            // tick: a failure of the writer thread shows even when
-                            // the link is down and nothing else is written.
-                            let mut result = r.control(t, &out).and_then(|()| r.tick());
-                            if let Some((t, frames, cover, joints)) = &drawn {
-                                result = result
-                                    .and_then(|()| r.transforms(*t, frames))
-                                    .and_then(|()| r.scene(*t, cover));
-                                if let Some(j) = joints {
-                                    result = result.and_then(|()| r.joints(*t, j));
-                                }
-                            }
-                            if let Err(e) = result {
-                                tracing::error!("recording failed ({e}); stopping it");
-                                *guard = None;
-                            }
-                        }
-                    }
-                }
-            }));
+        if recording {
+            let scene = SceneRecording {
+                control: control.clone(),
+                recorder: recorder.clone(),
+                tactile: tactile.clone(),
+                robot: robot.clone(),
+                layout: config.geometry.clone(),
+            };
+            monitors.push(supervisor.spawn("recorder", scene.run()));
         }
         Bridge {
             tactile,
@@ -416,6 +283,222 @@ impl Bridge {
             supervisor,
             failure,
             recorder,
+        }
+    }
+}
+
+/// The decoding task: the link's events into samples, health and notices;
+/// the newest fresh sample into the tactile state, every sample to the
+/// recorder and to the outputs that carry the whole stream.
+struct Decoding {
+    events: mpsc::Receiver<LinkEvent>,
+    decoder: FrameDecoder,
+    commands: std::sync::mpsc::Sender<Vec<u8>>,
+    notices: broadcast::Sender<Notice>,
+    every_sample: broadcast::Sender<TactileSample>,
+    state: watch::Sender<TactileState>,
+    recorder: Arc<Mutex<Option<Recorder>>>,
+    staleness: Duration,
+}
+
+impl Decoding {
+    async fn run(self) {
+        let Decoding {
+            mut events,
+            mut decoder,
+            commands,
+            notices: notice_tx,
+            every_sample: every_sample_tx,
+            state: state_tx,
+            recorder: record,
+            staleness,
+        } = self;
+        let mut last_health_s = 0;
+        let mut event_log = crate::output::log::RateLimit::default();
+        // Asking for a hello: when last, and whether the user was told.
+        let mut asked: Option<Instant> = None;
+        let mut told = false;
+        while let Some(event) = events.recv().await {
+            match event {
+                LinkEvent::Connected { path } => {
+                    tracing::info!("connected to {path}");
+                    decoder.reset_stream();
+                    let h = decoder.health_mut();
+                    h.link_up = true;
+                    h.connects += 1;
+                    // Whatever the board said at boot is long gone.
+                    let _ = commands.send(command_frame(&Command::RequestInfo));
+                    asked = Some(Instant::now());
+                    told = false;
+                }
+                LinkEvent::Disconnected { reason } => {
+                    if matches!(reason, crate::pipeline::link::DisconnectReason::Stopped) {
+                        tracing::debug!("link closed");
+                    } else {
+                        tracing::warn!("link down: {reason}");
+                    }
+                    decoder.health_mut().link_up = false;
+                    decoder.health_mut().frame_rate_hz = 0.0;
+                }
+                LinkEvent::Bytes(bytes, at) => {
+                    let mut samples = Vec::new();
+                    let ignored = decoder.health().ignored;
+                    decoder.feed(
+                        &bytes,
+                        at,
+                        |s| samples.push(s),
+                        |n| {
+                            log_notice(&n, &mut event_log);
+                            let _ = notice_tx.send(n);
+                        },
+                    );
+                    if decoder.take_recapture_request() {
+                        tracing::warn!(
+                            "the cover was not at rest after its baseline capture; asking the board for another"
+                        );
+                        let _ = commands.send(command_frame(&Command::RecaptureBaseline));
+                    }
+                    if decoder.needs_hello() && !decoder.health().incompatible {
+                        if decoder.health().ignored > ignored && !told {
+                            tracing::warn!(
+                                "the device streams samples but has not said hello: its version is unchecked, \
+                                 so its samples are not used; asking it for a hello every {} ms",
+                                HELLO_RETRY.as_millis()
+                            );
+                            told = true;
+                        }
+                        if asked.is_none_or(|t| t.elapsed() >= HELLO_RETRY) {
+                            tracing::debug!("asking the device for a hello");
+                            let _ = commands.send(command_frame(&Command::RequestInfo));
+                            asked = Some(Instant::now());
+                        }
+                    } else if told && !decoder.needs_hello() {
+                        tracing::info!("the device said hello; using its samples");
+                        told = false;
+                    }
+                    let health = decoder.health().clone();
+                    if let Ok(mut guard) = record.lock() {
+                        if let Some(r) = guard.as_mut() {
+                            let t = now_ns();
+                            let mut ok = r.raw(t, &bytes).is_ok();
+                            for s in &samples {
+                                ok &= r.sample(t, s).is_ok();
+                            }
+                            if t / 1_000_000_000 != last_health_s {
+                                last_health_s = t / 1_000_000_000;
+                                ok &= r.health(t, &health).is_ok();
+                            }
+                            if !ok {
+                                tracing::error!("recording failed; stopping it");
+                                *guard = None;
+                            }
+                        }
+                    }
+                    // Outputs that carry every sample (ROS 2) get
+                    // them all, backlog included: each has its own
+                    // stamp. (Nobody listening is no error.)
+                    for s in &samples {
+                        let _ = every_sample_tx.send(s.clone());
+                    }
+                    // The newest state is the newest sample that is
+                    // still fresh by the device's clock: a backlog is
+                    // dropped, never acted on.
+                    let now = Instant::now();
+                    let newest = samples
+                        .into_iter()
+                        .rev()
+                        .find(|s| !s.behind && s.age(now).is_some_and(|a| a <= staleness));
+                    state_tx.send_modify(|state| {
+                        if newest.is_some() {
+                            state.sample = newest;
+                        }
+                        state.health = health;
+                    });
+                    continue;
+                }
+            }
+            let health = decoder.health().clone();
+            state_tx.send_modify(|state| state.health = health);
+        }
+    }
+}
+
+/// The recording of the controller output and the scene, beside the
+/// samples the decoding task records.
+struct SceneRecording {
+    control: watch::Receiver<ControlOutput>,
+    recorder: Arc<Mutex<Option<Recorder>>>,
+    tactile: watch::Receiver<TactileState>,
+    robot: watch::Receiver<Option<RobotSnapshot>>,
+    layout: crate::pipeline::geometry::Layout,
+}
+
+impl SceneRecording {
+    async fn run(self) {
+        let SceneRecording {
+            control: mut rx,
+            recorder: record,
+            tactile: scene_tactile,
+            robot: scene_robot,
+            layout,
+        } = self;
+        // The controller output at 100 Hz; the scene, the frames and
+        // the joints every other tick (50 Hz, as the live view).
+        let mut tick = tokio::time::interval(Duration::from_millis(10));
+        let per_scene = (scene::SCENE_PERIOD.as_millis() / 10).max(1) as u64;
+        let mut ticks = 0u64;
+        loop {
+            tick.tick().await;
+            if rx.has_changed().is_err() {
+                break;
+            }
+            let out = rx.borrow_and_update().clone();
+            let drawn = (ticks % per_scene == 0).then(|| {
+                let t = now_ns();
+                let arm = *scene_robot.borrow();
+                let state = scene_tactile.borrow().clone();
+                (
+                    t,
+                    scene::frame_transforms(arm.as_ref(), t),
+                    scene::cover_scene(&layout, &state, t),
+                    arm.map(|a| scene::JointStateJson::of(&a)),
+                )
+            });
+            ticks += 1;
+            if let Ok(mut guard) = record.lock() {
+                if let Some(r) = guard.as_mut() {
+                    let t = now_ns();
+                    // tick: a failure of the writer thread shows even when
+                    // the link is down and nothing else is written.
+                    let mut result = r.control(t, &out).and_then(|()| r.tick());
+                    if let Some((t, frames, cover, joints)) = &drawn {
+                        result = result
+                            .and_then(|()| r.transforms(*t, frames))
+                            .and_then(|()| r.scene(*t, cover));
+                        if let Some(j) = joints {
+                            result = result.and_then(|()| r.joints(*t, j));
+                        }
+                    }
+                    if let Err(e) = result {
+                        tracing::error!("recording failed ({e}); stopping it");
+                        *guard = None;
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Bridge {
+    /// A bridge on `port`, configured by `config`, with the base admittance
+    /// as the controller and no recorder unless the builder is told
+    /// otherwise; [`BridgeBuilder::start`] starts it.
+    pub fn builder(config: &Config, port: PortSpec) -> BridgeBuilder<'_> {
+        BridgeBuilder {
+            config,
+            port,
+            controller: None,
+            recorder: None,
         }
     }
 

@@ -17,7 +17,7 @@ async fn the_bridge_steps_on_each_sample_as_it_arrives() {
     .expect("pseudo-terminal");
     let mut config = Config::default();
     config.controller.rate_hz = 10.0;
-    let bridge = Bridge::start(&config, PortSpec::Path(board.path().into()));
+    let bridge = Bridge::builder(&config, PortSpec::Path(board.path().into())).start();
     let mut control = bridge.control.clone();
     // Fresh data first (hello, clock map).
     let start = Instant::now();

@@ -8,7 +8,7 @@ use std::time::Duration;
 use support::*;
 
 async fn started(board: &FakeBoard) -> Bridge {
-    let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
+    let bridge = Bridge::builder(&Config::default(), PortSpec::Path(board.path().into())).start();
     wait_until(&bridge, Duration::from_secs(5), "frames", |s| s.health.frames > 200).await;
     bridge
 }

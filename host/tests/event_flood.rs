@@ -11,7 +11,7 @@ use support::*;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_event_flood_costs_no_sample_and_no_freshness() {
     let board = FakeBoard::start(Behaviour::default(), 123);
-    let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
+    let bridge = Bridge::builder(&Config::default(), PortSpec::Path(board.path().into())).start();
     wait_until(&bridge, Duration::from_secs(5), "fresh", |s| {
         s.health.clock_synced && s.sample.is_some()
     })

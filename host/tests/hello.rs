@@ -20,7 +20,7 @@ async fn a_board_that_never_says_hello_is_not_used() {
         },
         0,
     );
-    let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
+    let bridge = Bridge::builder(&Config::default(), PortSpec::Path(board.path().into())).start();
     let (outputs, watcher) = collect_outputs(&bridge);
     wait_until(&bridge, Duration::from_secs(5), "link up", |s| s.health.link_up).await;
     tokio::time::sleep(Duration::from_millis(1600)).await;

@@ -21,7 +21,10 @@ async fn record_read_back_and_replay() {
     let config = Config::default();
     let recorder = Recorder::create(&path).unwrap();
     let controller = Box::new(BaseAdmittance::new(config.controller.admittance.clone()));
-    let bridge = Bridge::start_recording(&config, PortSpec::Path(board.path().into()), controller, Some(recorder));
+    let bridge = Bridge::builder(&config, PortSpec::Path(board.path().into()))
+        .controller(controller)
+        .recorder(recorder)
+        .start();
     // Long enough for the demo's push on T1 (0.5–2.0 s).
     tokio::time::sleep(Duration::from_millis(1800)).await;
     bridge.shutdown().await;

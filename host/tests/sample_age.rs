@@ -22,7 +22,7 @@ type Outputs = std::sync::Arc<std::sync::Mutex<Vec<mocas_host::control::ControlO
 /// A bridge on `board` with its control outputs collected, once its clock
 /// is synced and a sample is in.
 async fn synced_bridge(board: &FakeBoard) -> (Bridge, Outputs, tokio::task::JoinHandle<()>) {
-    let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
+    let bridge = Bridge::builder(&Config::default(), PortSpec::Path(board.path().into())).start();
     let (outputs, watcher) = collect_outputs(&bridge);
     wait_until(&bridge, Duration::from_secs(5), "a synced clock", |s| {
         s.health.clock_synced && s.sample.is_some()

@@ -30,11 +30,9 @@ impl Controller for Fragile {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_controller_panic_stops_the_base_and_fails_the_bridge() {
     let board = FakeBoard::start(Behaviour::default(), 0);
-    let bridge = Bridge::start_with(
-        &Config::default(),
-        PortSpec::Path(board.path().into()),
-        Box::new(Fragile { steps: 300 }),
-    );
+    let bridge = Bridge::builder(&Config::default(), PortSpec::Path(board.path().into()))
+        .controller(Box::new(Fragile { steps: 300 }))
+        .start();
     let mut control = bridge.control.clone();
     tokio::time::timeout(
         Duration::from_secs(5),
@@ -60,7 +58,7 @@ async fn a_controller_panic_stops_the_base_and_fails_the_bridge() {
 async fn an_output_task_that_ends_or_panics_fails_the_bridge() {
     for panics in [false, true] {
         let board = FakeBoard::start(Behaviour::default(), 0);
-        let mut bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
+        let mut bridge = Bridge::builder(&Config::default(), PortSpec::Path(board.path().into())).start();
         let mut control = bridge.control.clone();
         tokio::time::timeout(Duration::from_secs(5), control.wait_for(|o| !o.stale))
             .await
@@ -100,7 +98,7 @@ async fn absurd_rates_and_limits_do_not_panic_the_feed() {
         let mut config = Config::default();
         config.controller.rate_hz = rate_hz;
         config.controller.staleness_ms = staleness_ms;
-        let bridge = Bridge::start(&config, PortSpec::Path(board.path().into()));
+        let bridge = Bridge::builder(&config, PortSpec::Path(board.path().into())).start();
         tokio::time::sleep(Duration::from_millis(300)).await;
         assert_eq!(bridge.failure(), None, "rate {rate_hz}, staleness {staleness_ms}");
         assert!(
@@ -114,7 +112,7 @@ async fn absurd_rates_and_limits_do_not_panic_the_feed() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_clean_shutdown_is_no_failure_and_leaves_the_output_stale() {
     let board = FakeBoard::start(Behaviour::default(), 0);
-    let bridge = Bridge::start(&Config::default(), PortSpec::Path(board.path().into()));
+    let bridge = Bridge::builder(&Config::default(), PortSpec::Path(board.path().into())).start();
     let mut control = bridge.control.clone();
     tokio::time::timeout(Duration::from_secs(5), control.wait_for(|o| !o.stale))
         .await

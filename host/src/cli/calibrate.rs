@@ -157,7 +157,7 @@ async fn capture(port: Option<String>, out: &Path, taxel: usize, forces: &[f64],
     }
     let config = Config::default();
     let (spec, _board) = open_target(port)?;
-    let bridge = Bridge::start(&config, spec);
+    let bridge = Bridge::builder(&config, spec).start();
     let mut notices = bridge.notices.subscribe();
     if wait_for(&mut notices, Duration::from_secs(3), |n| {
         matches!(n, Notice::Hello(_)).then_some(())

@@ -156,11 +156,9 @@ impl Drive {
             }
             // The bridge's own feed runs the plain admittance: its output
             // goes nowhere, the robot loop below reads the cover itself.
-            let mut bridge = Bridge::start_with(
-                config,
-                spec,
-                Box::new(BaseAdmittance::new(config.controller.admittance.clone())),
-            );
+            let mut bridge = Bridge::builder(config, spec)
+                .controller(Box::new(BaseAdmittance::new(config.controller.admittance.clone())))
+                .start();
             let (writer, reader) = tactile::channel();
             let tactile_state = bridge.tactile.clone();
             bridge.spawn("tactile cell", tactile::forward(tactile_state, writer));

@@ -12,7 +12,7 @@ use std::time::Duration;
 pub async fn info(port: Option<String>, json: bool) -> Result<()> {
     let config = Config::default();
     let (spec, _board) = open_target(port)?;
-    let bridge = Bridge::start(&config, spec);
+    let bridge = Bridge::builder(&config, spec).start();
     let mut notices = bridge.notices.subscribe();
     bridge.send(&Command::RequestInfo);
     let hello = wait_for(&mut notices, Duration::from_secs(3), |n| match n {

@@ -31,7 +31,10 @@ pub async fn monitor(session: Session, robot: Option<PathBuf>, enable: bool, sto
             let (spec, board) = open_target(port)?;
             _board = board;
             let controller = make_controller(ControllerKind::Impedance, &config);
-            (None, Some(Bridge::start_recording(&config, spec, controller, None)))
+            (
+                None,
+                Some(Bridge::builder(&config, spec).controller(controller).start()),
+            )
         }
     };
     let bridge = match (&drive, &own) {

@@ -13,7 +13,7 @@ use std::time::Duration;
 pub async fn rebaseline(port: Option<String>) -> Result<()> {
     let config = Config::default();
     let (spec, _board) = open_target(port)?;
-    let bridge = Bridge::start(&config, spec);
+    let bridge = Bridge::builder(&config, spec).start();
     let mut notices = bridge.notices.subscribe();
     // Wait for the link (the hello it asks for) before sending.
     let hello = wait_for(&mut notices, Duration::from_secs(3), |n| {

@@ -99,7 +99,10 @@ async fn record_to(session: Session, file: &Path, caps: &Caps, mut stop: Stop) -
     let recorder = caps.create(file, &config)?;
     let (spec, _board) = open_target(port)?;
     let controller = make_controller(ControllerKind::Impedance, &config);
-    let mut bridge = Bridge::start_recording(&config, spec, controller, Some(recorder));
+    let mut bridge = Bridge::builder(&config, spec)
+        .controller(controller)
+        .recorder(recorder)
+        .start();
     super::common::attach_simulated_moca(&mut bridge);
     eprintln!("recording to {} (Ctrl-C stops)", file.display());
     let deadline = async {

@@ -73,7 +73,11 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
     };
     let (spec, _board) = open_target(port)?;
     let controller = make_controller(controller, &config);
-    let mut bridge = Bridge::start_recording(&config, spec, controller, recorder);
+    let mut builder = Bridge::builder(&config, spec).controller(controller);
+    if let Some(recorder) = recorder {
+        builder = builder.recorder(recorder);
+    }
+    let mut bridge = builder.start();
     attach_simulated_moca(&mut bridge);
     super::ros2::start(ros2, &config, &mut bridge)?;
     let view = match foxglove {

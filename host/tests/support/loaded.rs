@@ -58,7 +58,7 @@ pub async fn loaded_run(duration: Duration, busy: usize) -> LoadedReport {
         },
         3_000_000_000,
     );
-    let bridge = Bridge::start(&config, PortSpec::Path(board.path().into()));
+    let bridge = Bridge::builder(&config, PortSpec::Path(board.path().into())).start();
     let (outputs, watcher) = collect_outputs(&bridge);
     let stop = Arc::new(AtomicBool::new(false));
     let spinners: Vec<_> = (0..busy)
