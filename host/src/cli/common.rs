@@ -24,13 +24,26 @@ pub fn load_config(explicit: Option<&Path>) -> Result<Config> {
     Ok(load_layers(explicit)?.config)
 }
 
-/// What `run`, `record` and `monitor` share: the configuration, the port
-/// (from `--port` or `[link] port`) and `--duration`.
-pub fn setup(session: Session) -> Result<(Config, Option<String>, Option<f64>)> {
-    let Session { port, config, duration } = session;
-    let mut config = load_config(config.as_deref())?;
-    let port = port.or_else(|| config.link.port.take());
-    Ok((config, port, duration))
+/// A [`Session`] with its configuration read: what `run`, `record`,
+/// `monitor` and `drive` start from.
+pub struct ResolvedSession {
+    /// The effective configuration (`--config` and the layers behind it).
+    pub config: Config,
+    /// The port: `--port`, else `[link] port`; `None` is a simulated board.
+    pub port: Option<String>,
+    /// `--duration`, s: `None` runs until a signal (or q in the monitor).
+    pub duration: Option<f64>,
+}
+
+impl Session {
+    /// Reads the configuration and takes the port from `--port` or
+    /// `[link] port`.
+    pub fn resolve(self) -> Result<ResolvedSession> {
+        let Session { port, config, duration } = self;
+        let mut config = load_config(config.as_deref())?;
+        let port = port.or_else(|| config.link.port.take());
+        Ok(ResolvedSession { config, port, duration })
+    }
 }
 
 /// The port to use, or a simulated board when none is given.

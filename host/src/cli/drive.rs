@@ -7,7 +7,7 @@
 // the loop would need goes unused.
 #![cfg_attr(not(feature = "ros2"), allow(unused_imports, unused_variables, dead_code))]
 
-use super::common::{open_target, round, setup};
+use super::common::{open_target, round, ResolvedSession};
 use super::stop::Stop;
 use super::Session;
 use anyhow::{bail, Context, Result};
@@ -397,7 +397,7 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
         ros2,
         foxglove,
     } = args;
-    let (config, port, duration) = setup(session)?;
+    let ResolvedSession { config, port, duration } = session.resolve()?;
     let robot_config = load_robot(&robot)?;
     let mut drive = Drive::start(&config, &robot_config, port, enable, ros2)?;
     let view = match foxglove {

@@ -1,6 +1,6 @@
 //! `mocas monitor`: the cover, the wrench and the health in the terminal.
 
-use super::common::{make_controller, open_target, setup};
+use super::common::{make_controller, open_target, ResolvedSession};
 use super::stop::Stop;
 use super::{ControllerKind, Session};
 use anyhow::{anyhow, Result};
@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 /// drive` does and shows the robot's state and the safety state below the
 /// cover.
 pub async fn monitor(session: Session, robot: Option<PathBuf>, enable: bool, stop: Stop) -> Result<()> {
-    let (config, port, duration) = setup(session)?;
+    let ResolvedSession { config, port, duration } = session.resolve()?;
     let mut _board = None;
     let (drive, own) = match &robot {
         Some(path) => {

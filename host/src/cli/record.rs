@@ -1,7 +1,7 @@
 //! `mocas record`: the bridge with the default controller, no view, into
 //! an MCAP file; `mocas record --recover CUT OUT` salvages a file cut short.
 
-use super::common::{make_controller, open_target, setup};
+use super::common::{make_controller, open_target, ResolvedSession};
 use super::stop::Stop;
 use super::{ControllerKind, Session};
 use anyhow::{Context, Result};
@@ -95,7 +95,7 @@ fn salvage(input: &Path, output: &Path) -> Result<()> {
 /// Records until `--duration` ends or a stop is requested; a stop by signal
 /// still finishes the file.
 async fn record_to(session: Session, file: &Path, caps: &Caps, mut stop: Stop) -> Result<()> {
-    let (config, port, duration) = setup(session)?;
+    let ResolvedSession { config, port, duration } = session.resolve()?;
     let recorder = caps.create(file, &config)?;
     let (spec, _board) = open_target(port)?;
     let controller = make_controller(ControllerKind::Impedance, &config);

@@ -1,7 +1,7 @@
 //! `mocas run`: the bridge with a live view, JSON lines, a recording or
 //! ROS 2 topics.
 
-use super::common::{attach_simulated_moca, make_controller, open_target, round, setup};
+use super::common::{attach_simulated_moca, make_controller, open_target, round, ResolvedSession};
 use super::stop::Stop;
 use super::{ControllerKind, Session};
 use anyhow::Result;
@@ -66,7 +66,7 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
         ros2,
         foxglove,
     } = args;
-    let (config, port, duration) = setup(session)?;
+    let ResolvedSession { config, port, duration } = session.resolve()?;
     let recorder = match &record {
         Some(path) => Some(caps.create(path, &config)?),
         None => None,
