@@ -12,31 +12,31 @@ use nalgebra::Vector3;
 #[test]
 fn the_papers_run_meets_its_figures_and_the_cover_beats_no_cover() {
     let run = paper_run(&Gains::default()).unwrap();
-    let x = |k: &str| run.extra[k].as_f64().unwrap_or(f64::NAN);
-    let peak = x("peak_force_n");
-    let off = x("cover_off_peak_force_n");
+    let f = &run.figures;
+    let peak = f.peak_force_n;
+    let off = f.cover_off_peak_force_n;
     // Done-when figures (issue 15) and the paper: less than 25 N (Section
     // IV-C), the base turns about 1 rad (Fig. 7), the target is tracked.
     assert!(peak > 5.0, "the base never met the person ({peak} N)");
     assert!(peak < 25.0, "peak contact force {peak} N");
     assert!(off > peak, "cover off {off} N, cover on {peak} N");
-    let yaw = x("max_base_yaw_rad");
+    let yaw = f.max_base_yaw_rad;
     assert!(yaw < 1.5, "yaw {yaw} rad");
     assert!(yaw > 0.3, "the base should turn as in Fig. 7 ({yaw} rad)");
-    assert!(run.extra["contact_ended"].as_bool().unwrap(), "{:?}", run.extra);
-    let after = x("tracking_error_after_m");
+    assert!(f.contact_ended, "{f:?}");
+    let after = f.tracking_error_after_m;
     assert!(after < 0.02, "tracking error 2 s after the contact {after} m");
-    assert!(x("contact_duration_s") > 0.2, "{:?}", run.extra);
+    assert!(f.contact_duration_s > 0.2, "{f:?}");
     // The base bounces: more than one touch (Fig. 7 shows three peaks).
-    assert!(x("contacts") >= 2.0, "{:?}", run.extra);
+    assert!(f.contacts >= 2, "{f:?}");
     // The cover measured it on T1.
-    assert!(x("peak_measured_t1_n") > 5.0, "{:?}", run.extra);
+    assert!(f.peak_measured_t1_n > 5.0, "{f:?}");
     // The target moved through the contact: about 2 m in 10 s.
     let first = run.records.first().unwrap();
     let last = run.records.last().unwrap();
     let travel = last.ee_target[1] - first.ee_target[1];
     assert!((travel - 2.0).abs() < 0.01, "target travel {travel} m");
-    assert!(!run.extra["runaway"].as_bool().unwrap());
+    assert!(!f.runaway, "{f:?}");
 }
 
 #[test]

@@ -6,76 +6,108 @@ use anyhow::{Context, Result};
 use mocas_host::control::whole_body::LawKind;
 use mocas_host::sim::reaction::{self, ReactionOptions, ReactionReport, Spread};
 use mocas_host::sim::{experiments, plot};
+use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
 
 /// Runs `experiment`, writes its CSV and plot into `out`, prints the
 /// figures (to stderr; with `json`, one JSON document on stdout).
 pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool) -> Result<()> {
-    let name = experiment.name();
     let config = load_config(config)?;
     let gains = &config.whole_body;
     let started = Instant::now();
-    let (run, title) = match experiment {
+    let report = Report {
+        experiment,
+        out,
+        json,
+        started,
+    };
+    match experiment {
         // The demos run with their gains fitted to the paper's figures.
-        Experiment::ImpedanceDemo => (
-            experiments::impedance_demo(&experiments::demo_gains(gains, LawKind::Impedance)),
+        Experiment::ImpedanceDemo => report.finish(
+            &experiments::impedance_demo(&experiments::demo_gains(gains, LawKind::Impedance)),
             "Expanded whole-body Cartesian impedance controller",
         ),
-        Experiment::FollowMeDemo => (
-            experiments::follow_me_demo(&experiments::demo_gains(gains, LawKind::FollowMe)),
+        Experiment::FollowMeDemo => report.finish(
+            &experiments::follow_me_demo(&experiments::demo_gains(gains, LawKind::FollowMe)),
             "Expanded follow-me controller",
         ),
-        Experiment::Collision => (
-            mocas_host::sim::collision::paper_run(gains).map_err(anyhow::Error::msg)?,
+        Experiment::Collision => report.finish(
+            &mocas_host::sim::collision::paper_run(gains).map_err(anyhow::Error::msg)?,
             "Unexpected collision at T1",
         ),
         Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),
         Experiment::Drift => anyhow::bail!("`sim drift` has its own runner"),
         Experiment::CollisionSweep => anyhow::bail!("`collision-sweep` is run by `sim::collision_sweep`"),
-    };
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let csv = out.join(format!("{name}.csv"));
-    let png = out.join(format!("{name}.png"));
-    experiments::write_csv(&csv, &run.records).with_context(|| format!("cannot write {}", csv.display()))?;
-    // Only the collision's person has a modelled contact force.
-    let contact = if experiment == Experiment::Collision {
-        plot::ContactTrace::Drawn
-    } else {
-        plot::ContactTrace::Omitted
-    };
-    plot::plot(&png, title, &run.records, contact).with_context(|| format!("cannot draw {}", png.display()))?;
-    eprintln!(
-        "{name}: {:.1} s simulated in {:.2} s; wrote {} and {}",
-        run.records.last().map(|r| r.t).unwrap_or(0.0),
-        started.elapsed().as_secs_f64(),
-        csv.display(),
-        png.display()
-    );
-    for c in &run.cases {
+    }
+}
+
+/// Where and how a finished run of [`sim`] is reported.
+struct Report<'a> {
+    experiment: Experiment,
+    out: &'a Path,
+    json: bool,
+    started: Instant,
+}
+
+impl Report<'_> {
+    /// Writes the run's CSV and plot, prints its figures to stderr and,
+    /// with `json`, its summary (the experiment's own figures as keys,
+    /// beside `experiment`, `cases`, `csv` and `png`) on stdout.
+    fn finish<F: Serialize>(&self, run: &experiments::Run<F>, title: &str) -> Result<()> {
+        let Report {
+            experiment,
+            out,
+            json,
+            started,
+        } = *self;
+        let name = experiment.name();
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+        let csv = out.join(format!("{name}.csv"));
+        let png = out.join(format!("{name}.png"));
+        experiments::write_csv(&csv, &run.records).with_context(|| format!("cannot write {}", csv.display()))?;
+        // Only the collision's person has a modelled contact force.
+        let contact = if experiment == Experiment::Collision {
+            plot::ContactTrace::Drawn
+        } else {
+            plot::ContactTrace::Omitted
+        };
+        plot::plot(&png, title, &run.records, contact).with_context(|| format!("cannot draw {}", png.display()))?;
         eprintln!(
-            "  {:<44} ee max dev {:.4} m, ee shift ({:+.4}, {:+.4}) m, base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad, peak wrench ({:+.1} N, {:+.1} N, {:+.2} N·m)",
-            c.case, c.ee_max_deviation_m, c.ee_shift_m[0], c.ee_shift_m[1], c.base_shift_m[0], c.base_shift_m[1], c.base_yaw_rad, c.peak_wrench[0], c.peak_wrench[1], c.peak_wrench[2]
+            "{name}: {:.1} s simulated in {:.2} s; wrote {} and {}",
+            run.records.last().map(|r| r.t).unwrap_or(0.0),
+            started.elapsed().as_secs_f64(),
+            csv.display(),
+            png.display()
         );
-        if let Some(p) = &c.paper {
+        for c in &run.cases {
             eprintln!(
-                "  {:<44} paper ({}): base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad; push {}",
-                "", p.figure, p.base_shift_m[0], p.base_shift_m[1], p.base_yaw_rad, c.push
+                "  {:<44} ee max dev {:.4} m, ee shift ({:+.4}, {:+.4}) m, base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad, peak wrench ({:+.1} N, {:+.1} N, {:+.2} N·m)",
+                c.case, c.ee_max_deviation_m, c.ee_shift_m[0], c.ee_shift_m[1], c.base_shift_m[0], c.base_shift_m[1], c.base_yaw_rad, c.peak_wrench[0], c.peak_wrench[1], c.peak_wrench[2]
             );
+            if let Some(p) = &c.paper {
+                eprintln!(
+                    "  {:<44} paper ({}): base shift ({:+.4}, {:+.4}) m, yaw {:+.4} rad; push {}",
+                    "", p.figure, p.base_shift_m[0], p.base_shift_m[1], p.base_yaw_rad, c.push
+                );
+            }
         }
+        let mut summary = match serde_json::to_value(&run.figures)? {
+            serde_json::Value::Object(figures) => figures,
+            other => anyhow::bail!("{name}: its figures are not a JSON object ({other})"),
+        };
+        for (k, v) in &summary {
+            eprintln!("  {k}: {v}");
+        }
+        summary.insert("experiment".into(), name.into());
+        summary.insert("cases".into(), serde_json::to_value(&run.cases)?);
+        summary.insert("csv".into(), csv.display().to_string().into());
+        summary.insert("png".into(), png.display().to_string().into());
+        if json {
+            println!("{}", serde_json::Value::Object(summary));
+        }
+        Ok(())
     }
-    for (k, v) in &run.extra {
-        eprintln!("  {k}: {v}");
-    }
-    let mut summary = run.extra.clone();
-    summary.insert("experiment".into(), name.into());
-    summary.insert("cases".into(), serde_json::to_value(&run.cases)?);
-    summary.insert("csv".into(), csv.display().to_string().into());
-    summary.insert("png".into(), png.display().to_string().into());
-    if json {
-        println!("{}", serde_json::Value::Object(summary));
-    }
-    Ok(())
 }
 
 /// `mocas sim reaction`: the reaction-time and false-trigger figures of the

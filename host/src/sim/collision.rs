@@ -698,38 +698,78 @@ fn round(v: f64, places: i32) -> f64 {
     (v * k).round() / k
 }
 
+/// The figures of the paper's run (`mocas sim collision`): the cover-on
+/// run's, rounded, with the cover-off twin's alongside.
+#[derive(Clone, Debug, Serialize)]
+pub struct CollisionFigures {
+    /// Largest contact force, cover on, N (2 places).
+    pub peak_force_n: f64,
+    /// Largest force the cover measured on T1, N (2 places).
+    pub peak_measured_t1_n: f64,
+    /// Largest contact force, cover off, N (2 places).
+    pub cover_off_peak_force_n: f64,
+    /// Largest base yaw change, cover on, rad (3 places).
+    pub max_base_yaw_rad: f64,
+    /// TCP tracking error 2 s after the contact, m (4 places).
+    pub tracking_error_after_m: f64,
+    /// Largest TCP tracking error while touching, m (4 places).
+    pub tracking_error_during_m: f64,
+    /// From the first touch to the end of the last, cover on, s (3 places).
+    pub contact_duration_s: f64,
+    /// Separate touches, cover on.
+    pub contacts: usize,
+    /// Whether the contact ended before the run did (cover on).
+    pub contact_ended: bool,
+    /// ∫F dt, cover on, N·s (2 places).
+    pub impulse_n_s: f64,
+    /// ∫F dt, cover off, N·s (2 places).
+    pub cover_off_impulse_n_s: f64,
+    /// Contact duration, cover off, s (3 places).
+    pub cover_off_contact_duration_s: f64,
+    /// Largest base yaw change, cover off, rad (3 places).
+    pub cover_off_max_base_yaw_rad: f64,
+    /// Largest displacement of the person, cover on, m (3 places).
+    pub person_displacement_m: f64,
+    /// The TCP target's speed, m/s.
+    pub target_speed_m_s: f64,
+    /// The TCP target's travel, m.
+    pub target_travel_m: f64,
+    /// Whether the cover-on run ran away (see [`is_runaway`]).
+    pub runaway: bool,
+    /// Largest TCP tracking error over the whole run, m (4 places).
+    pub max_tracking_error_m: f64,
+}
+
 /// The paper's run (`mocas sim collision`): cover on, plotted and
 /// reported, with the cover-off twin's figures alongside.
-pub fn paper_run(gains: &Gains) -> Result<Run, String> {
+pub fn paper_run(gains: &Gains) -> Result<Run<CollisionFigures>, String> {
     let case = CollisionCase::default();
     let (records, on) = run_case(gains, &case)?;
     let (_, off) = run_case(gains, &CollisionCase { cover: false, ..case })?;
-    let mut extra = serde_json::Map::new();
-    let mut put = |k: &str, v: serde_json::Value| {
-        extra.insert(k.into(), v);
-    };
-    put("peak_force_n", round(on.peak_force_n, 2).into());
-    put("peak_measured_t1_n", round(on.peak_measured_n, 2).into());
-    put("cover_off_peak_force_n", round(off.peak_force_n, 2).into());
-    put("max_base_yaw_rad", round(on.max_base_yaw_rad, 3).into());
-    put("tracking_error_after_m", round(on.tracking_error_after_m, 4).into());
-    put("tracking_error_during_m", round(on.tracking_error_during_m, 4).into());
-    put("contact_duration_s", round(on.contact_duration_s, 3).into());
-    put("contacts", on.contacts.into());
-    put("contact_ended", on.contact_end_s.is_some().into());
-    put("impulse_n_s", round(on.impulse_n_s, 2).into());
-    put("cover_off_impulse_n_s", round(off.impulse_n_s, 2).into());
-    put("cover_off_contact_duration_s", round(off.contact_duration_s, 3).into());
-    put("cover_off_max_base_yaw_rad", round(off.max_base_yaw_rad, 3).into());
-    put("person_displacement_m", round(on.person_displacement_m, 3).into());
-    put("target_speed_m_s", case.speed_m_s.into());
-    put("target_travel_m", case.travel_m.into());
-    put("runaway", on.runaway.into());
     let max_tracking = records
         .iter()
         .map(|r| (Vector3::from(r.ee) - Vector3::from(r.ee_target)).norm())
         .fold(0.0, f64::max);
-    put("max_tracking_error_m", round(max_tracking, 4).into());
+    let figures = CollisionFigures {
+        peak_force_n: round(on.peak_force_n, 2),
+        peak_measured_t1_n: round(on.peak_measured_n, 2),
+        cover_off_peak_force_n: round(off.peak_force_n, 2),
+        max_base_yaw_rad: round(on.max_base_yaw_rad, 3),
+        tracking_error_after_m: round(on.tracking_error_after_m, 4),
+        tracking_error_during_m: round(on.tracking_error_during_m, 4),
+        contact_duration_s: round(on.contact_duration_s, 3),
+        contacts: on.contacts,
+        contact_ended: on.contact_end_s.is_some(),
+        impulse_n_s: round(on.impulse_n_s, 2),
+        cover_off_impulse_n_s: round(off.impulse_n_s, 2),
+        cover_off_contact_duration_s: round(off.contact_duration_s, 3),
+        cover_off_max_base_yaw_rad: round(off.max_base_yaw_rad, 3),
+        person_displacement_m: round(on.person_displacement_m, 3),
+        target_speed_m_s: case.speed_m_s,
+        target_travel_m: case.travel_m,
+        runaway: on.runaway,
+        max_tracking_error_m: round(max_tracking, 4),
+    };
     let end = records.last().map_or(0.0, |r| r.t);
     let cases = vec![super::experiments::case_figures(
         "collision at T1",
@@ -738,7 +778,11 @@ pub fn paper_run(gains: &Gains) -> Result<Run, String> {
         end,
         on.contact_start_s.unwrap_or(0.0),
     )];
-    Ok(Run { records, cases, extra })
+    Ok(Run {
+        records,
+        cases,
+        figures,
+    })
 }
 
 /// The sweep's cases, each with the cover on and off: for each of T1–T4,

@@ -57,15 +57,23 @@ pub struct CaseFigures {
     pub paper: Option<PaperCase>,
 }
 
-/// A finished run.
-pub struct Run {
+/// A finished run, with the experiment's own figures `F` beside the
+/// per-case ones (`mocas sim <experiment> --json` prints them as keys of
+/// its summary).
+pub struct Run<F = NoFigures> {
     /// Everything recorded, every 10 ms.
     pub records: Vec<Record>,
     /// Per-case figures.
     pub cases: Vec<CaseFigures>,
-    /// Experiment-wide figures (collision).
-    pub extra: serde_json::Map<String, serde_json::Value>,
+    /// Experiment-wide figures (the collision's
+    /// [`super::collision::CollisionFigures`]).
+    pub figures: F,
 }
+
+/// The figures of an experiment that has none beyond its cases (the
+/// impedance and follow-me demos): an empty JSON object.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct NoFigures {}
 
 fn signed_peak(values: impl Iterator<Item = f64>) -> f64 {
     values.fold(0.0, |best, v| if v.abs() > best.abs() { v } else { best })
@@ -183,7 +191,7 @@ pub fn run_pushes(gains: &Gains, law: LawKind, pushes: &[Push]) -> Run {
     Run {
         records,
         cases,
-        extra: Default::default(),
+        figures: NoFigures {},
     }
 }
 
