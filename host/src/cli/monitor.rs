@@ -1,6 +1,6 @@
 //! `mocas monitor`: the cover, the wrench and the health in the terminal.
 
-use super::common::{make_controller, open_target, setup};
+use super::common::{make_controller, open_target, ResolvedSession};
 use super::stop::Stop;
 use super::{ControllerKind, Session};
 use anyhow::{anyhow, Result};
@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 /// drive` does and shows the robot's state and the safety state below the
 /// cover.
 pub async fn monitor(session: Session, robot: Option<PathBuf>, enable: bool, stop: Stop) -> Result<()> {
-    let (config, port, duration) = setup(session)?;
+    let ResolvedSession { config, port, duration } = session.resolve()?;
     let mut _board = None;
     let (drive, own) = match &robot {
         Some(path) => {
@@ -31,7 +31,10 @@ pub async fn monitor(session: Session, robot: Option<PathBuf>, enable: bool, sto
             let (spec, board) = open_target(port)?;
             _board = board;
             let controller = make_controller(ControllerKind::Impedance, &config);
-            (None, Some(Bridge::start_recording(&config, spec, controller, None)))
+            (
+                None,
+                Some(Bridge::builder(&config, spec).controller(controller).start()),
+            )
         }
     };
     let bridge = match (&drive, &own) {

@@ -1,7 +1,7 @@
 //! `mocas run`: the bridge with a live view, JSON lines, a recording or
 //! ROS 2 topics.
 
-use super::common::{attach_simulated_moca, make_controller, open_target, round, setup};
+use super::common::{attach_simulated_moca, make_controller, open_target, round, ResolvedSession};
 use super::stop::Stop;
 use super::{ControllerKind, Session};
 use anyhow::Result;
@@ -66,14 +66,18 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
         ros2,
         foxglove,
     } = args;
-    let (config, port, duration) = setup(session)?;
+    let ResolvedSession { config, port, duration } = session.resolve()?;
     let recorder = match &record {
         Some(path) => Some(caps.create(path, &config)?),
         None => None,
     };
     let (spec, _board) = open_target(port)?;
     let controller = make_controller(controller, &config);
-    let mut bridge = Bridge::start_recording(&config, spec, controller, recorder);
+    let mut builder = Bridge::builder(&config, spec).controller(controller);
+    if let Some(recorder) = recorder {
+        builder = builder.recorder(recorder);
+    }
+    let mut bridge = builder.start();
     attach_simulated_moca(&mut bridge);
     super::ros2::start(ros2, &config, &mut bridge)?;
     let view = match foxglove {
