@@ -341,18 +341,8 @@ pub const WIRE_COMPATIBLE_SCHEMA_HASHES: &[u32] = &[0x7859_6b73];
 
 /// Whether a device announcing `schema_hash` speaks this version's bytes:
 /// [`SCHEMA_HASH`] or one of [`WIRE_COMPATIBLE_SCHEMA_HASHES`].
-pub const fn schema_hash_accepted(schema_hash: u32) -> bool {
-    if schema_hash == SCHEMA_HASH {
-        return true;
-    }
-    let mut i = 0;
-    while i < WIRE_COMPATIBLE_SCHEMA_HASHES.len() {
-        if WIRE_COMPATIBLE_SCHEMA_HASHES[i] == schema_hash {
-            return true;
-        }
-        i += 1;
-    }
-    false
+pub fn schema_hash_accepted(schema_hash: u32) -> bool {
+    schema_hash == SCHEMA_HASH || WIRE_COMPATIBLE_SCHEMA_HASHES.contains(&schema_hash)
 }
 
 /// 32-bit FNV-1a (offset basis 0x811C9DC5, prime 0x01000193, as published by

@@ -9,7 +9,6 @@
 //! The drift is generated from a seed and ranges ([`DriftRanges`]), not
 //! from the tracker's parameters: tests run it over a range of them.
 
-use super::Wire;
 use crate::config::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
 use crate::control::{fail_safe_step, ControlSettings};
@@ -19,6 +18,7 @@ use crate::pipeline::frames::FrameDecoder;
 use crate::pipeline::geometry::{Layout, WrenchMap};
 use crate::pipeline::tactile::{TactileSample, TactileState, TaxelCondition, TAXELS};
 use mocas_firmware::mpr121::Config as Mpr121Config;
+use mocas_firmware::sim::Wire;
 use mocas_firmware::sim::{Creep, DriftModel, ElectrodeDrift, ElectrodeFault, SimSensor, DEFAULT_NOISE_COUNTS};
 use mocas_firmware::App;
 use mocas_protocol::{Command, ResetCause};
@@ -483,7 +483,7 @@ pub fn run(scenario: &Scenario) -> Outcome {
         }
         active = now_faults;
         app.tick(t_us as u32, &mut wire);
-        let bytes = std::mem::take(&mut wire.0);
+        let bytes = std::mem::take(&mut wire.bytes);
         let at = epoch + Duration::from_micros(t_us);
         if k == CALIBRATE_AT_MS {
             decoder.set_calibration(fitted_calibration(app.sensor_mut().bus_mut()));

@@ -6,7 +6,6 @@
 //! with the virtual MPR121, the wire protocol and the host's decoder — so
 //! the controllers see the cover the way they would on the robot.
 
-use super::Wire;
 use crate::control::whole_body::{BodyCommand, CartesianImpedance, FollowMe, Gains, LawKind, Target, WholeBodyLaw};
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
@@ -18,6 +17,7 @@ use crate::robot::control::{BaseLimits, BaseShaper};
 use crate::robot::sim::{integrate_arm, integrate_base};
 use mocas_firmware::mpr121::Config as Mpr121Config;
 use mocas_firmware::sim::SimSensor;
+use mocas_firmware::sim::Wire;
 use mocas_firmware::App;
 use mocas_protocol::ResetCause;
 use nalgebra::{Vector3, Vector6};
@@ -77,7 +77,7 @@ impl TactileChain {
         }
         sensor.advance_to(self.t_us);
         self.app.tick(self.t_us as u32, &mut self.wire);
-        let bytes = std::mem::take(&mut self.wire.0);
+        let bytes = std::mem::take(&mut self.wire.bytes);
         if !link_up {
             return false;
         }

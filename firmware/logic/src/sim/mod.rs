@@ -15,6 +15,27 @@ pub use mpr121::{BusFaultMode, ChipBehaviour, VirtualMpr121};
 
 use embedded_hal::i2c::{self, ErrorKind, ErrorType, I2c, NoAcknowledgeSource, Operation};
 
+/// A transport that keeps every frame it is given, for a firmware run
+/// in-process (tests, the host's simulations); `refuse` makes it turn
+/// frames away, as a full link does.
+#[derive(Debug, Default)]
+pub struct Wire {
+    /// The frames' bytes, in order.
+    pub bytes: std::vec::Vec<u8>,
+    /// Turn every frame away.
+    pub refuse: bool,
+}
+
+impl crate::Transport for Wire {
+    fn send(&mut self, frame: &[u8]) -> bool {
+        if self.refuse {
+            return false;
+        }
+        self.bytes.extend_from_slice(frame);
+        true
+    }
+}
+
 /// Noise of the simulated chip's filtered data, standard deviation in counts.
 pub const DEFAULT_NOISE_COUNTS: f64 = 0.5;
 

@@ -4,27 +4,11 @@
 
 use mocas_firmware::mpr121::Config;
 use mocas_firmware::sim::SimSensor;
-use mocas_firmware::{Action, App, Transport};
+use mocas_firmware::{Action, App};
 use mocas_protocol::frame::MAX_DEVICE_BODY_LEN;
 use mocas_protocol::{Deframer, DeviceMessage, Event, ResetCause, Sample};
 
-/// Collects every frame; can be told to refuse frames to simulate a busy
-/// link.
-#[derive(Default)]
-pub struct Wire {
-    pub bytes: Vec<u8>,
-    pub refuse: bool,
-}
-
-impl Transport for Wire {
-    fn send(&mut self, frame: &[u8]) -> bool {
-        if self.refuse {
-            return false;
-        }
-        self.bytes.extend_from_slice(frame);
-        true
-    }
-}
+pub use mocas_firmware::sim::Wire;
 
 pub struct Board {
     pub app: App<SimSensor>,
