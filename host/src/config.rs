@@ -287,6 +287,15 @@ impl Config {
         check.base("whole_body.base", &g.base)?;
         check.f64("whole_body.heading_stiffness", g.heading_stiffness, STIFFNESS)?;
         check.f64("whole_body.heading_margin", g.heading_margin, HEADING_MARGIN)?;
+        let [full, none] = g.contact_yield_n;
+        check.f64("whole_body.contact_yield_n[0]", full, CONTACT_YIELD_N)?;
+        check.f64("whole_body.contact_yield_n[1]", none, CONTACT_YIELD_N)?;
+        if full > none {
+            return Err(err(
+                "whole_body.contact_yield_n".into(),
+                format!("[{full}, {none}]: the first force must not exceed the second"),
+            ));
+        }
         #[cfg(feature = "ros2")]
         {
             // DDS binds its sockets to this one address (RustDDS listens on
@@ -681,6 +690,11 @@ const HEADING_MARGIN: Range<f64> = Range {
     min: 0.0,
     max: 10.0,
     unit: "rad",
+};
+const CONTACT_YIELD_N: Range<f64> = Range {
+    min: 0.0,
+    max: 1000.0,
+    unit: "N",
 };
 const ETA: Range<f64> = Range {
     min: 0.001,

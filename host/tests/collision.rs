@@ -365,3 +365,39 @@ fn the_heading_spring_acts_only_beyond_its_margin() {
     assert!((heading_torque(-1.3, 1.0, 10.0) - 3.0).abs() < 1e-12);
     assert_eq!(heading_torque(f64::NAN, 1.0, 10.0), 0.0);
 }
+
+/// The sweep's T4 case with a firm person who steps only when pushed 3 cm
+/// from their feet, on `gains`.
+fn firm_person_at_t4(gains: &Gains, cover: bool) -> mocas_host::sim::collision::CollisionOutcome {
+    let case = CollisionCase {
+        taxel: 4,
+        stance_stiffness_n_per_m: 500.0,
+        stance_damping_n_s_per_m: 250.0,
+        step_threshold_m: 0.03,
+        cover,
+        ..CollisionCase::default()
+    };
+    run_case(gains, &case).unwrap().1
+}
+
+#[test]
+fn the_base_does_not_lean_on_a_firm_person_in_its_path() {
+    // Without the light-contact yield the posture task leaves the base
+    // resting on the person at about 7 N until the run ends: the contact
+    // never ends (a runaway), and the cover's gentle push pushes for
+    // longer than no cover does.
+    let no_yield = Gains {
+        contact_yield_n: [0.0, 0.0],
+        ..Gains::default()
+    };
+    let leaning = firm_person_at_t4(&no_yield, true);
+    assert!(leaning.contact_end_s.is_none() && leaning.runaway, "{leaning:?}");
+    // With it the base gives way, the contact ends, the end effector is
+    // back on its target, and the cover beats no cover.
+    let on = firm_person_at_t4(&Gains::default(), true);
+    let off = firm_person_at_t4(&Gains::default(), false);
+    assert!(on.contact_end_s.is_some() && !on.runaway, "{on:?}");
+    assert!(on.tracking_error_after_m < 0.02, "{on:?}");
+    assert!(!is_worse(&on, &off), "on {on:?}\noff {off:?}");
+    assert!(on.peak_force_n < 40.0, "{on:?}");
+}

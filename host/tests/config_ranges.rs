@@ -64,6 +64,23 @@ fn the_range_is_in_the_message() {
 }
 
 #[test]
+fn a_contact_yield_band_must_be_in_order_and_in_range() {
+    let e = error("[whole_body]\ncontact_yield_n = [40.0, 10.0]\n");
+    assert!(
+        e.contains("whole_body.contact_yield_n") && e.contains("must not exceed"),
+        "{e}"
+    );
+    let e = error("[whole_body]\ncontact_yield_n = [-1.0, 10.0]\n");
+    assert!(
+        e.contains("whole_body.contact_yield_n[0]") && e.contains("out of range"),
+        "{e}"
+    );
+    let e = error("[whole_body]\ncontact_yield_n = [nan, 10.0]\n");
+    assert!(e.contains("whole_body.contact_yield_n[0]"), "{e}");
+    assert!(Config::from_toml_str("[whole_body]\ncontact_yield_n = [0.0, 0.0]\n", Path::new("c.toml")).is_ok());
+}
+
+#[test]
 fn staleness_shorter_than_a_period_is_refused() {
     let e = error("[controller]\nrate_hz = 100\nstaleness_ms = 5\n");
     assert!(

@@ -85,3 +85,41 @@ fn ee_wrench_maps_to_the_base_by_the_mount() {
     );
     assert!((w - Vector3::new(0.0, 10.0, 7.0)).abs().max() < 1e-12, "{w}");
 }
+
+#[test]
+fn a_light_contact_takes_out_only_the_push_into_it() {
+    use mocas_host::control::whole_body::without_push_into;
+    let mass = [13.0, 13.0, 5.0];
+    let band = [10.0, 40.0];
+    // Touched on the left side at the centre: the cover pushes −y.
+    let cover = Vector3::new(0.0, -5.0, 0.0);
+    // A pull into the contact (+y) with a part along it (+x) and a turn.
+    let tau = Vector3::new(3.0, 8.0, 0.5);
+    let out = without_push_into(&tau, &cover, &mass, band);
+    assert!(out.y.abs() < 1e-12, "{out:?}");
+    assert!((out.x - 3.0).abs() < 1e-12 && (out.z - 0.5).abs() < 1e-12, "{out:?}");
+    // Away from the contact: untouched.
+    let away = Vector3::new(3.0, -8.0, 0.5);
+    assert_eq!(without_push_into(&away, &cover, &mass, band), away);
+    // Between the band's ends, in proportion: at 25 N half of it.
+    let firm = Vector3::new(0.0, -25.0, 0.0);
+    let half = without_push_into(&tau, &firm, &mass, band);
+    assert!((half.y - 4.0).abs() < 1e-12, "{half:?}");
+    // A firm push (≥ 40 N), no contact, or the band off: untouched.
+    assert_eq!(
+        without_push_into(&tau, &Vector3::new(0.0, -45.0, 0.0), &mass, band),
+        tau
+    );
+    assert_eq!(without_push_into(&tau, &Vector3::zeros(), &mass, band), tau);
+    assert_eq!(without_push_into(&tau, &cover, &mass, [0.0, 0.0]), tau);
+    // An off-centre touch: the touched point stops accelerating into it.
+    let off_centre = Vector3::new(0.0, -5.0, 1.35); // 0.27 m behind the centre
+    let out = without_push_into(&tau, &off_centre, &mass, band);
+    let j = off_centre / 5.0;
+    let a = j.x * out.x / mass[0] + j.y * out.y / mass[1] + j.z * out.z / mass[2];
+    assert!(a.abs() < 1e-12, "{out:?}: {a}");
+    // Bad input: untouched, never NaN.
+    let nan = Vector3::new(f64::NAN, -5.0, 0.0);
+    assert_eq!(without_push_into(&tau, &nan, &mass, band), tau);
+    assert_eq!(without_push_into(&tau, &cover, &[0.0, 13.0, 5.0], band), tau);
+}

@@ -56,6 +56,15 @@ pub struct Gains {
     /// That spring's stiffness (N·m/rad beyond the margin), in the base's
     /// null-space torque; 0: none.
     pub heading_stiffness: f64,
+    /// Impedance controller: while the cover feels a light contact, the
+    /// part of the base torque from the end-effector and posture tasks
+    /// that would drive the touched point further into it is removed, so
+    /// the base does not lean on a person it feels and the arm carries the
+    /// task meanwhile. All of it below the first force (N), none above the
+    /// second, linearly between: a firm push meets the posture spring as
+    /// in the paper's demo (docs/controllers.md, "Light contacts").
+    /// `[0, 0]`: off.
+    pub contact_yield_n: [f64; 2],
 }
 
 impl Default for Gains {
@@ -95,6 +104,11 @@ impl Default for Gains {
             // holds a 2.7 N·m task yaw moment at 1.27 rad.
             heading_margin: 1.0,
             heading_stiffness: 10.0,
+            // Ours (docs/controllers.md, "Light contacts"): the lean the
+            // posture task left on a person standing in the path was 3-7 N
+            // in the collision sweep; the first impacts at 0.2 m/s peak at
+            // 23-36 N, the paper's demo pushes at 41-45 N.
+            contact_yield_n: [10.0, 40.0],
         }
     }
 }
@@ -420,8 +434,9 @@ impl CartesianImpedance {
         let error = pose_error(&self.target, &terms.tcp);
         let force = task_force(&self.gains, &self.target, &error, &twist);
         let mut tau0 = BodyVector::zeros();
-        let mut base0 = base_to_world(taxel_wrench, state.base.z);
+        let cover = base_to_world(taxel_wrench, state.base.z);
         let heading = *self.heading.get_or_insert(state.base.z);
+        let mut base0 = cover;
         base0.z += heading_torque(
             state.base.z - heading,
             self.gains.heading_margin,
@@ -430,17 +445,31 @@ impl CartesianImpedance {
         tau0.fixed_rows_mut::<BASE_DOF>(0).copy_from(&base0);
         let posture = posture_torque(&self.gains, &self.posture, state);
         tau0.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&posture);
-        let tau_c = weighted_solution(
+        let solution = weighted_solution(
             &terms.mass_inv,
             &terms.jacobian,
             self.gains.eta_base,
             self.gains.eta_arm,
             &force,
             &tau0,
-        )
-        .map(|s| s.tau_c)
-        .unwrap_or_else(BodyVector::zeros);
-        let tau_v = Vector3::new(tau_c[0], tau_c[1], tau_c[2]);
+        );
+        let (tau_c, tau_v) = match solution {
+            Some(s) => {
+                let tau_v = Vector3::new(s.tau_c[0], s.tau_c[1], s.tau_c[2]);
+                let tau_v = if self.gains.contact_yield_n[1] > 0.0 {
+                    // The cover's own share of the base torque, N·[cover; 0].
+                    let mut only_cover = BodyVector::zeros();
+                    only_cover.fixed_rows_mut::<BASE_DOF>(0).copy_from(&cover);
+                    let from_cover = (s.nullspace * only_cover).fixed_rows::<BASE_DOF>(0).into_owned();
+                    let rest = tau_v - from_cover;
+                    from_cover + without_push_into(&rest, &cover, &self.gains.base.mass, self.gains.contact_yield_n)
+                } else {
+                    tau_v
+                };
+                (s.tau_c, tau_v)
+            }
+            None => (BodyVector::zeros(), Vector3::zeros()),
+        };
         let v_world = Vector3::from(self.admittance.integrate(tau_v.into(), dt));
         let arm = tau_c.fixed_rows::<ARM_DOF>(BASE_DOF).into_owned() + terms.coriolis;
         BodyCommand {
@@ -479,6 +508,48 @@ impl CartesianImpedance {
             task_force: force,
         }
     }
+}
+
+/// Below this force the cover's wrench gives no contact direction, N.
+const CONTACT_DIRECTION_MIN_N: f64 = 0.5;
+
+/// `tau` (a planar base torque, world frame) without the part that would
+/// accelerate the touched point of the base into what it touches, for a
+/// light contact. `cover` is the cover's wrench `(F_x, F_y, M_z)` in the
+/// world frame: it pushes the base away from the contact, so `j =
+/// cover/|F|` maps a base twist to the touched point's velocity away from
+/// the contact (`M_z/|F|` is the lever `(r × u)_z` of the contact point
+/// about the base origin). With the admittance's mass `M`, `tau`
+/// accelerates that point by `a = j M⁻¹ tau`; if `a < 0` (into the
+/// contact), the least change in the metric of `M⁻¹` that makes it zero
+/// is `−jᵀ a/(j M⁻¹ jᵀ)`. It is applied whole for `|F| ≤ yield_n[0]`,
+/// not at all for `|F| ≥ yield_n[1]`, in proportion between. Motion along
+/// the contact and away from it is left alone. No contact (`|F|` below
+/// [`CONTACT_DIRECTION_MIN_N`]), a non-positive mass or a bad band: `tau`
+/// unchanged.
+pub fn without_push_into(tau: &Vector3<f64>, cover: &Vector3<f64>, mass: &[f64; 3], yield_n: [f64; 2]) -> Vector3<f64> {
+    let f = cover.x.hypot(cover.y);
+    let [full, none] = yield_n;
+    let band_ok = full.is_finite() && none.is_finite() && 0.0 <= full && full <= none && none > 0.0;
+    let masses_ok = mass.iter().all(|m| m.is_finite() && *m > 0.0);
+    if f.is_nan() || f < CONTACT_DIRECTION_MIN_N || !band_ok || !masses_ok {
+        return *tau;
+    }
+    let share = if f <= full {
+        1.0
+    } else if f >= none {
+        0.0
+    } else {
+        (none - f) / (none - full)
+    };
+    let j = cover / f;
+    let m_inv = Vector3::new(1.0 / mass[0], 1.0 / mass[1], 1.0 / mass[2]);
+    let a = j.component_mul(&m_inv).dot(tau);
+    let jmj = j.component_mul(&m_inv).dot(&j);
+    if !a.is_finite() || a >= 0.0 || jmj <= 0.0 || share == 0.0 {
+        return *tau;
+    }
+    tau - j * (share * a / jmj)
 }
 
 /// The end-effector task wrench `F = K_d(x_d − x) + D_d(ẋ_d − ẋ)` for the

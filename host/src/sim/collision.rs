@@ -362,7 +362,7 @@ pub fn taxel_shares(layout: &Layout, side: Side, span: [f64; 2]) -> [f64; TAXELS
 }
 
 /// One collision run's settings.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CollisionCase {
     /// The end-effector target's speed along world +y, m/s.
     pub speed_m_s: f64,
@@ -951,13 +951,14 @@ pub fn sweep(gains: &Gains, cases: &[CollisionCase], threads: usize) -> Result<S
     }
     let mut pairs = Vec::new();
     for on in on_runs {
+        // The twin has every setting the same but the cover (the stance
+        // and contact-law variants share speed, stiffness, mass and delay
+        // with the nominal case).
         let twin = off_runs.iter().position(|off| {
-            let (a, b) = (&on.case, &off.case);
-            a.taxel == b.taxel
-                && a.speed_m_s == b.speed_m_s
-                && a.stiffness_scale == b.stiffness_scale
-                && a.person_mass_kg == b.person_mass_kg
-                && a.delay_ms == b.delay_ms
+            CollisionCase {
+                cover: true,
+                ..off.case.clone()
+            } == on.case
         });
         let Some(k) = twin else {
             return Err(format!("{}: no cover-off twin", on.case.name()));
