@@ -511,7 +511,7 @@ impl CartesianImpedance {
 }
 
 /// Below this force the cover's wrench gives no contact direction, N.
-const CONTACT_DIRECTION_MIN_N: f64 = 0.5;
+pub const CONTACT_DIRECTION_MIN_N: f64 = 0.5;
 
 /// `tau` (a planar base torque, world frame) without the part that would
 /// accelerate the touched point of the base into what it touches, for a
