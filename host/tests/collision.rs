@@ -367,7 +367,7 @@ fn the_heading_spring_acts_only_beyond_its_margin() {
 }
 
 /// The sweep's T4 case with a firm person who steps only when pushed 3 cm
-/// from their feet, on `gains`.
+/// from their feet (run to its end, not stopped early), on `gains`.
 fn firm_person_at_t4(gains: &Gains, cover: bool) -> mocas_host::sim::collision::CollisionOutcome {
     let case = CollisionCase {
         taxel: 4,
@@ -384,8 +384,7 @@ fn firm_person_at_t4(gains: &Gains, cover: bool) -> mocas_host::sim::collision::
 fn the_base_does_not_lean_on_a_firm_person_in_its_path() {
     // Without the light-contact yield the posture task leaves the base
     // resting on the person at about 7 N until the run ends: the contact
-    // never ends (a runaway), and the cover's gentle push pushes for
-    // longer than no cover does.
+    // never ends (a runaway).
     let no_yield = Gains {
         contact_yield_n: [0.0, 0.0],
         ..Gains::default()

@@ -118,8 +118,56 @@ fn a_light_contact_takes_out_only_the_push_into_it() {
     let j = off_centre / 5.0;
     let a = j.x * out.x / mass[0] + j.y * out.y / mass[1] + j.z * out.z / mass[2];
     assert!(a.abs() < 1e-12, "{out:?}: {a}");
+    // Pushes on opposite sides nearly cancelling (the demo's T4 + T8, 45
+    // and 40 N): a moment no single contact on the outline can make, so
+    // judged as a firm push and left alone.
+    let couple = Vector3::new(0.0, -7.2, -23.7);
+    let spin = Vector3::new(0.0, 0.0, 2.0);
+    assert_eq!(without_push_into(&spin, &couple, &mass, band), spin);
+    // The yield fades in over the first newtons of |F|: half at 1.25 N.
+    let faint = Vector3::new(0.0, -1.25, 0.0);
+    let out = without_push_into(&tau, &faint, &mass, band);
+    assert!((out.y - 4.0).abs() < 1e-12, "{out:?}");
     // Bad input: untouched, never NaN.
     let nan = Vector3::new(f64::NAN, -5.0, 0.0);
     assert_eq!(without_push_into(&tau, &nan, &mass, band), tau);
     assert_eq!(without_push_into(&tau, &cover, &[0.0, 13.0, 5.0], band), tau);
+}
+
+#[test]
+fn the_yield_leaves_the_covers_own_push_alone() {
+    use mocas_host::control::whole_body::{CartesianImpedance, Gains, Target};
+    // At rest on its target and posture, the only base torque is the
+    // cover's (through the null space): the yield, which strips only the
+    // other tasks' push into the contact, must change nothing.
+    let model = WholeBody::new(Mount::default(), Vector3::new(13.0, 13.0, 5.0));
+    let state = BodyState::ready();
+    let terms = model.terms(&state);
+    let cover = Vector3::new(0.0, -6.0, 1.6);
+    let command = |gains: Gains| {
+        let mut c = CartesianImpedance::new(gains, Target::at(&terms.tcp), state.arm);
+        c.step(&state, &terms, &cover, 0.001).base_velocity
+    };
+    let with = command(Gains::default());
+    let without = command(Gains {
+        contact_yield_n: [0.0, 0.0],
+        ..Gains::default()
+    });
+    assert!(with.norm() > 0.0, "the cover moves the base");
+    assert!((with - without).norm() < 1e-12, "{with:?} vs {without:?}");
+    // A target beyond the contact (+y, where the cover pushes −y) pulls the
+    // base into it without the yield; with it, the base does not start
+    // towards the contact.
+    let mut far = Target::at(&terms.tcp);
+    far.position.y += 0.05;
+    let pulled = |gains: Gains| {
+        let mut c = CartesianImpedance::new(gains, far, state.arm);
+        c.step(&state, &terms, &cover, 0.001).base_velocity
+    };
+    let free = pulled(Gains {
+        contact_yield_n: [0.0, 0.0],
+        ..Gains::default()
+    });
+    let yielded = pulled(Gains::default());
+    assert!(yielded.y < free.y, "{yielded:?} vs {free:?}");
 }

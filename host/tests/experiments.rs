@@ -52,8 +52,14 @@ fn impedance_demo_cases_match_fig_5() {
     // yield (`contact_yield_n`, docs/controllers.md) lets the base keep
     // giving way while the push eases, so the arm reaches after it, then
     // the posture task brings the base back once the hand is off. 4.3 cm
-    // with it, 1.9 cm without; Fig. 5 shows no visible dip.
+    // with it, 1.9 cm without (checked below); Fig. 5 shows no visible dip.
     assert!(front.ee_max_deviation_m < 0.05, "{front:?}");
+    let without_yield = Gains {
+        contact_yield_n: [0.0, 0.0],
+        ..demo_gains(&Gains::default(), LawKind::Impedance)
+    };
+    let plain = impedance_demo(&without_yield);
+    assert!(plain.cases[2].ee_max_deviation_m < 0.02, "{:?}", plain.cases[2]);
     // iv) T4 + T8: a clockwise yaw (Mz < 0); v) T1 + T11: anticlockwise,
     // the base drifting to −y as in Fig. 5 at 35-40 s.
     for c in [yaw_minus, yaw_plus] {

@@ -18,6 +18,7 @@ use crate::model::panda::{Q_MAX, Q_MIN, TAU_MAX, TAU_RATE_MAX};
 use crate::model::spatial::Pose;
 use crate::model::whole_body::{BodyJacobian, BodyMatrix, BodyState, BodyTerms, BodyVector};
 use crate::model::{ArmMatrix, ArmVector, ARM_DOF, BASE_DOF, DOF};
+use crate::pipeline::geometry::{HALF_LENGTH_M, HALF_WIDTH_M};
 use nalgebra::{SMatrix, UnitQuaternion, Vector3, Vector6};
 use serde::Deserialize;
 
@@ -57,12 +58,13 @@ pub struct Gains {
     /// null-space torque; 0: none.
     pub heading_stiffness: f64,
     /// Impedance controller: while the cover feels a light contact, the
-    /// part of the base torque from the end-effector and posture tasks
-    /// that would drive the touched point further into it is removed, so
-    /// the base does not lean on a person it feels and the arm carries the
-    /// task meanwhile. All of it below the first force (N), none above the
-    /// second, linearly between: a firm push meets the posture spring as
-    /// in the paper's demo (docs/controllers.md, "Light contacts").
+    /// part of the base torque from the end-effector task, the posture
+    /// task and the heading spring that would drive the touched point
+    /// further into it is removed, so the base does not lean on a person
+    /// it feels and the arm carries the task meanwhile. All of it below
+    /// the first force (N), none above the second, linearly between: a
+    /// firm push meets the posture spring as in the paper's demo
+    /// (docs/controllers.md, "Light contacts"; [`without_push_into`]).
     /// `[0, 0]`: off.
     pub contact_yield_n: [f64; 2],
 }
@@ -104,10 +106,10 @@ impl Default for Gains {
             // holds a 2.7 N·m task yaw moment at 1.27 rad.
             heading_margin: 1.0,
             heading_stiffness: 10.0,
-            // Ours (docs/controllers.md, "Light contacts"): the lean the
-            // posture task left on a person standing in the path was 3-7 N
-            // in the collision sweep; the first impacts at 0.2 m/s peak at
-            // 23-36 N, the paper's demo pushes at 41-45 N.
+            // Ours (docs/controllers.md, "Light contacts"): without it the
+            // posture task leaves the base leaning on a person who stands
+            // in its path at 3-7 N in the collision sweep; the paper's
+            // demo pushes are 40-45 N.
             contact_yield_n: [10.0, 40.0],
         }
     }
@@ -513,6 +515,18 @@ impl CartesianImpedance {
 /// Below this force the cover's wrench gives no contact direction, N.
 pub const CONTACT_DIRECTION_MIN_N: f64 = 0.5;
 
+/// Above this force the contact direction counts in full; from
+/// [`CONTACT_DIRECTION_MIN_N`] to here the yield fades in, N. Ours: a
+/// single taxel's first reading is about 2.7 N (the deadband), so the fade
+/// matters only where contacts on opposite sides nearly cancel.
+pub const CONTACT_DIRECTION_FULL_N: f64 = 2.0;
+
+/// The longest lever a single contact on the chassis outline can have
+/// about the base origin: its corner, m (`geometry`'s chassis rectangle).
+pub fn contact_lever_max_m() -> f64 {
+    HALF_LENGTH_M.hypot(HALF_WIDTH_M)
+}
+
 /// `tau` (a planar base torque, world frame) without the part that would
 /// accelerate the touched point of the base into what it touches, for a
 /// light contact. `cover` is the cover's wrench `(F_x, F_y, M_z)` in the
@@ -522,26 +536,34 @@ pub const CONTACT_DIRECTION_MIN_N: f64 = 0.5;
 /// about the base origin). With the admittance's mass `M`, `tau`
 /// accelerates that point by `a = j M⁻¹ tau`; if `a < 0` (into the
 /// contact), the least change in the metric of `M⁻¹` that makes it zero
-/// is `−jᵀ a/(j M⁻¹ jᵀ)`. It is applied whole for `|F| ≤ yield_n[0]`,
-/// not at all for `|F| ≥ yield_n[1]`, in proportion between. Motion along
-/// the contact and away from it is left alone. No contact (`|F|` below
-/// [`CONTACT_DIRECTION_MIN_N`]), a non-positive mass or a bad band: `tau`
-/// unchanged.
+/// is `δ = −jᵀ a/(j M⁻¹ jᵀ)`, and the result is `tau + s·δ`.
+///
+/// The share `s` is 1 for a contact of at most `yield_n[0]`, 0 from
+/// `yield_n[1]`, linear between, judged by `max(|F|, |M_z|/r_max)` with
+/// `r_max` the [`contact_lever_max_m`]: a moment no single contact on the
+/// outline can make means pushes on opposite sides (a couple), at least
+/// that strong. It fades in from [`CONTACT_DIRECTION_MIN_N`] to
+/// [`CONTACT_DIRECTION_FULL_N`] of `|F|`. Motion along the contact and
+/// away from it is left alone. No contact, a non-positive mass or a bad
+/// band: `tau` unchanged.
 pub fn without_push_into(tau: &Vector3<f64>, cover: &Vector3<f64>, mass: &[f64; 3], yield_n: [f64; 2]) -> Vector3<f64> {
     let f = cover.x.hypot(cover.y);
     let [full, none] = yield_n;
     let band_ok = full.is_finite() && none.is_finite() && 0.0 <= full && full <= none && none > 0.0;
     let masses_ok = mass.iter().all(|m| m.is_finite() && *m > 0.0);
-    if f.is_nan() || f < CONTACT_DIRECTION_MIN_N || !band_ok || !masses_ok {
+    if !f.is_finite() || !cover.z.is_finite() || f < CONTACT_DIRECTION_MIN_N || !band_ok || !masses_ok {
         return *tau;
     }
-    let share = if f <= full {
+    let strength = f.max(cover.z.abs() / contact_lever_max_m());
+    let by_strength = if strength <= full {
         1.0
-    } else if f >= none {
+    } else if strength >= none {
         0.0
     } else {
-        (none - f) / (none - full)
+        (none - strength) / (none - full)
     };
+    let fade_in = ((f - CONTACT_DIRECTION_MIN_N) / (CONTACT_DIRECTION_FULL_N - CONTACT_DIRECTION_MIN_N)).clamp(0.0, 1.0);
+    let share = by_strength * fade_in;
     let j = cover / f;
     let m_inv = Vector3::new(1.0 / mass[0], 1.0 / mass[1], 1.0 / mass[2]);
     let a = j.component_mul(&m_inv).dot(tau);
