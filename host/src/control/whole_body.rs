@@ -562,7 +562,8 @@ pub fn without_push_into(tau: &Vector3<f64>, cover: &Vector3<f64>, mass: &[f64; 
     } else {
         (none - strength) / (none - full)
     };
-    let fade_in = ((f - CONTACT_DIRECTION_MIN_N) / (CONTACT_DIRECTION_FULL_N - CONTACT_DIRECTION_MIN_N)).clamp(0.0, 1.0);
+    let fade_in =
+        ((f - CONTACT_DIRECTION_MIN_N) / (CONTACT_DIRECTION_FULL_N - CONTACT_DIRECTION_MIN_N)).clamp(0.0, 1.0);
     let share = by_strength * fade_in;
     let j = cover / f;
     let m_inv = Vector3::new(1.0 / mass[0], 1.0 / mass[1], 1.0 / mass[2]);
