@@ -520,14 +520,24 @@ fn hold_until_the_enable_service_is_called() {
     // Nothing moves before the call, although the cover is pushed.
     let before: Vec<&Received> = t.iter().filter(|r| r.t < called && r.v != [0.0; 3]).collect();
     assert!(before.is_empty(), "moved before the enable: {before:?}");
-    let first = t.iter().find(|r| speed(r) > 0.01).map(|r| r.t).expect("never moved");
-    println!("enabled at {called:.2} s, moving from {first:.2} s");
-    assert!(first > called && first < called + 1.5, "{first}");
     let states: Vec<&str> = r
         .drive_lines
         .iter()
         .filter_map(|l| l["safety"]["state"].as_str())
         .collect();
+    let Some(first) = t.iter().find(|r| speed(r) > 0.01).map(|r| r.t) else {
+        panic!(
+            "never moved; {} twists; safety states {states:?}; drive stderr:\n{}",
+            t.len(),
+            r.drive_stderr
+        )
+    };
+    println!("enabled at {called:.2} s, moving from {first:.2} s");
+    assert!(
+        first > called && first < called + 1.5,
+        "moving from {first} s; safety states {states:?}; drive stderr:\n{}",
+        r.drive_stderr
+    );
     let hold = states.iter().position(|s| *s == "hold").expect("never in hold");
     let active = states.iter().position(|s| *s == "active").expect("never active");
     assert!(hold < active);

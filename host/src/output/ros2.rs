@@ -79,8 +79,9 @@ pub struct Ros2Config {
     /// Reliability of the 1 kHz streams.
     pub reliability: StreamReliability,
     /// `SCHED_FIFO` priority (1–99) for every thread of a process that
-    /// publishes or listens to the 1 kHz streams (the board's reader, the
-    /// decoder, the publisher, DDS); 0 leaves the scheduler alone. On a
+    /// publishes or listens to the 1 kHz streams or drives the base (the
+    /// board's reader, the decoder, the publisher, DDS, the robot loop);
+    /// 0 leaves the scheduler alone. On a
     /// loaded machine normal threads are descheduled for tens of
     /// milliseconds and samples are lost on the way (docs/integration.md);
     /// below the arm thread's 80 (`[arm] priority`).

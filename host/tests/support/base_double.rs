@@ -232,7 +232,11 @@ pub fn write_config(dir: &Path, domain: u16) -> PathBuf {
     let config = dir.join("mocas.toml");
     std::fs::write(
         &config,
-        format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\n"),
+        // Real time for the drive, as on a robot PC (docs/integration.md):
+        // on a loaded machine a starved bridge makes the cover's data stale
+        // and the safety machine stops the base, which is right but is not
+        // what these tests are about.
+        format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\nrealtime_priority = 40\n"),
     )
     .unwrap();
     config
