@@ -186,14 +186,11 @@ impl Drive {
                 controls.clone(),
                 done.clone(),
             ));
-            if !publish_cover {
-                // The bridge's, the board's and the participant's threads
-                // exist now; the robot loop's, started below, inherits it.
-                // A starved bridge makes the cover's data stale, and the
-                // safety machine stops the base (`start_on` did this for
-                // `--ros2`).
-                mocas_host::realtime::apply_fifo_priority(config.ros2.realtime_priority, "drive");
-            }
+            // The bridge's, the board's and the participant's threads exist
+            // now; the robot loop's, started below, inherits it. A starved
+            // bridge makes the cover's data stale, and the safety machine
+            // stops the base.
+            mocas_host::realtime::apply_fifo_priority(config.ros2.realtime_priority, "drive");
             let mut gains = config.whole_body.clone();
             if let Some(arm) = &robot.arm {
                 gains.arm = arm.arm_kind();

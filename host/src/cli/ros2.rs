@@ -14,11 +14,15 @@ pub fn start(on: bool, config: &Config, bridge: &mut Bridge) -> Result<()> {
     }
     let context = mocas_host::output::ros2::context(&config.ros2).map_err(anyhow::Error::msg)?;
     start_on(context, config, bridge);
+    // The bridge's threads and the participant's exist now; those started
+    // later inherit the policy.
+    mocas_host::realtime::apply_fifo_priority(config.ros2.realtime_priority, "ROS 2 publisher");
     Ok(())
 }
 
 /// Starts the publisher on a node of `context`, a participant the
-/// process already has.
+/// process already has; the caller puts the process on real time
+/// (`[ros2] realtime_priority`) once its threads exist.
 #[cfg(feature = "ros2")]
 pub fn start_on(context: ros2_client::Context, config: &Config, bridge: &mut Bridge) {
     let c = config.ros2.clone();
@@ -26,9 +30,6 @@ pub fn start_on(context: ros2_client::Context, config: &Config, bridge: &mut Bri
         "ROS 2: domain {}, namespace {}, networks {:?}",
         c.domain_id, c.namespace, c.networks
     );
-    // The bridge's threads and the participant's exist now; those started
-    // later inherit the policy.
-    mocas_host::realtime::apply_fifo_priority(c.realtime_priority, "ROS 2 publisher");
     let tactile = bridge.tactile.clone();
     let samples = bridge.every_sample();
     let robot = bridge.robot.clone();
