@@ -85,11 +85,11 @@ fn wrong_type_and_missing_file() {
 
 #[cfg(feature = "ros2")]
 #[test]
-fn ros2_realtime_priority_is_off_by_default_and_a_fifo_priority_when_set() {
+fn ros2_realtime_priority_is_fifo_40_by_default_off_at_zero_and_range_checked() {
     let c = Config::from_toml_str("", Path::new("empty.toml")).unwrap();
-    assert_eq!(c.ros2.realtime_priority, 0);
-    let c = Config::from_toml_str("[ros2]\nrealtime_priority = 40\n", Path::new("r.toml")).unwrap();
     assert_eq!(c.ros2.realtime_priority, 40);
+    let c = Config::from_toml_str("[ros2]\nrealtime_priority = 0\n", Path::new("r.toml")).unwrap();
+    assert_eq!(c.ros2.realtime_priority, 0);
     let e = error("[ros2]\nrealtime_priority = 100\n");
     assert!(e.contains("ros2.realtime_priority") && e.contains("100"), "{e}");
 }

@@ -404,6 +404,11 @@ pub async fn drive(args: DriveArgs, mut stop: Stop) -> Result<()> {
     } = args;
     let ResolvedSession { config, port, duration } = session.resolve()?;
     let robot_config = load_robot(&robot)?;
+    // A signal's clean stop must finish the ramp and the zero twists
+    // after it, and release the arm (a second of margin for that).
+    stop.allow(Duration::from_secs_f64(
+        robot_config.limits.stop_ramp_s() + robot_config.safety.shutdown_max_s + 1.0,
+    ));
     let mut drive = Drive::start(&config, &robot_config, port, enable, ros2)?;
     let view = match foxglove {
         Some(address) => match super::foxglove::start(address, &config, &drive.bridge).await {

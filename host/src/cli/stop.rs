@@ -3,14 +3,20 @@
 //! started before anything else, so no signal is lost between two polls.
 //! The first one asks every subcommand to finish cleanly (a recording is
 //! closed, the base is left stopped); if the process is still alive
-//! [`GRACE`] later, or a second signal comes, it exits at once.
+//! [`GRACE`] later (or longer, where a subcommand's clean stop needs it:
+//! [`Stop::allow`]), or a second signal comes, it exits at once.
 
-use std::time::Duration;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 use tokio::signal::unix::{signal, SignalKind};
 use tokio::sync::watch;
 
-/// How long a clean stop may take before the process exits regardless.
+/// How long a clean stop may take before the process exits regardless,
+/// unless a subcommand needs longer.
 pub const GRACE: Duration = Duration::from_secs(5);
+
+/// The grace in force, ms: [`GRACE`] or what [`Stop::allow`] raised it to.
+static GRACE_MS: AtomicU64 = AtomicU64::new(GRACE.as_millis() as u64);
 
 /// A handle on the stop request; clone it freely.
 #[derive(Clone)]
@@ -41,13 +47,29 @@ impl Stop {
                 tracing::info!("{name}: stopping");
                 let _ = tx.send(Some(name));
                 std::thread::spawn(move || {
-                    std::thread::sleep(GRACE);
-                    eprintln!("mocas: did not stop within {} s of {name}: exiting", GRACE.as_secs());
+                    let since = Instant::now();
+                    // Re-read: a grace raised after the signal still counts.
+                    loop {
+                        let grace = Duration::from_millis(GRACE_MS.load(Ordering::Acquire));
+                        match grace.checked_sub(since.elapsed()) {
+                            Some(left) if !left.is_zero() => std::thread::sleep(left),
+                            _ => break,
+                        }
+                    }
+                    let grace = GRACE_MS.load(Ordering::Acquire) as f64 / 1000.0;
+                    eprintln!("mocas: did not stop within {grace} s of {name}: exiting");
                     std::process::exit(128 + number);
                 });
             }
         });
         Ok(Stop { requested })
+    }
+
+    /// Lets a clean stop take at least `grace` before the process exits
+    /// regardless (the base's stop ramp, for `mocas drive`).
+    pub fn allow(&self, grace: Duration) {
+        let ms = u64::try_from(grace.as_millis()).unwrap_or(u64::MAX);
+        GRACE_MS.fetch_max(ms, Ordering::AcqRel);
     }
 
     /// Whether a stop has been asked for.

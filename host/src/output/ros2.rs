@@ -84,9 +84,16 @@ pub struct Ros2Config {
     /// 0 leaves the scheduler alone. On a
     /// loaded machine normal threads are descheduled for tens of
     /// milliseconds and samples are lost on the way (docs/integration.md);
-    /// below the arm thread's 80 (`[arm] priority`).
+    /// below the arm thread's 80 (`[arm] priority`). On by default at 40:
+    /// where the system refuses it (no `CAP_SYS_NICE`, no `rtprio` limit)
+    /// the process warns once and runs at normal priority.
     pub realtime_priority: u8,
 }
+
+/// `[ros2] realtime_priority` unless configured: above every normal thread,
+/// below the arm thread's 80, and what the stock-ROS 2 measurements ran at
+/// (docs/integration.md).
+pub const DEFAULT_REALTIME_PRIORITY: u8 = 40;
 
 /// Reliability of the wrench and force streams.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, Deserialize)]
@@ -115,7 +122,7 @@ impl Default for Ros2Config {
             tf_topic: "/tf".into(),
             networks: vec![IpAddr::from([127, 0, 0, 1])],
             reliability: StreamReliability::BestEffort,
-            realtime_priority: 0,
+            realtime_priority: DEFAULT_REALTIME_PRIORITY,
         }
     }
 }

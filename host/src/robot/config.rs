@@ -308,12 +308,16 @@ impl RobotConfig {
                 50.0,
                 "m/s² or rad/s²",
             )?;
+            // The stop ramp from the velocity limit must fit in the
+            // driver's own `cmd_vel_timeout` (2 s,
+            // rbsummit_steel_ros2_control.yaml): a slower deceleration
+            // would leave the base moving when a shutdown ends.
             k.range(
                 &format!("limits.max_deceleration[{i}]"),
                 l.max_deceleration[i],
-                0.001,
+                l.max_velocity[i] / BaseLimits::MAX_STOP_RAMP_S,
                 50.0,
-                "m/s² or rad/s²",
+                "m/s² or rad/s² (the stop from the velocity limit within 2 s)",
             )?;
         }
         let s = &self.safety;
@@ -323,6 +327,9 @@ impl RobotConfig {
         // Both inside the signal handler's 5 s grace (cli/stop.rs).
         k.range("safety.shutdown_zero_s", s.shutdown_zero_s, 0.0, 4.0, "s")?;
         k.range("safety.shutdown_max_s", s.shutdown_max_s, s.shutdown_zero_s, 4.0, "s")?;
+        // At least two 1 kHz periods (one late packet is no silence); at
+        // most what still stops the base within the 50 ms the design holds.
+        k.range("safety.arm_silence_s", s.arm_silence_s, 0.002, 0.05, "s")?;
         if s.max_recoveries > 1000 {
             return Err(k.fail(
                 "safety.max_recoveries",
@@ -399,6 +406,21 @@ mod tests {
         let e =
             RobotConfig::from_toml_str("[limits]\nmax_deceleration = [3, 1e9, 1]\n", Path::new("r.toml")).unwrap_err();
         assert_eq!(e.key, "limits.max_deceleration[1]", "{e}");
+        // A stop from 1 m/s at 0.02 m/s² takes 50 s: no shutdown could
+        // finish it.
+        let e = RobotConfig::from_toml_str("[limits]\nmax_deceleration = [0.02, 3, 7.5]\n", Path::new("r.toml"))
+            .unwrap_err();
+        assert_eq!(e.key, "limits.max_deceleration[0]", "{e}");
+        // The bound follows the velocity limit: a slow base may brake
+        // gently.
+        let c = RobotConfig::from_toml_str(
+            "[limits]\nmax_velocity = [0.05, 1, 1.5]\nmax_deceleration = [0.03, 3, 7.5]\n",
+            Path::new("r.toml"),
+        )
+        .unwrap();
+        assert!(c.limits.stop_ramp_s() <= BaseLimits::MAX_STOP_RAMP_S);
+        let e = RobotConfig::from_toml_str("[safety]\narm_silence_s = 1.0\n", Path::new("r.toml")).unwrap_err();
+        assert_eq!(e.key, "safety.arm_silence_s", "{e}");
         let e = RobotConfig::from_toml_str("[mount]\nz_m = nan\n", Path::new("r.toml")).unwrap_err();
         assert_eq!(e.key, "mount.z_m", "{e}");
         let e =

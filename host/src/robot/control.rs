@@ -111,6 +111,13 @@ impl WholeBodyController {
             law.halt();
         }
     }
+
+    /// Forgets the law: the next step starts it again from the measured
+    /// state (the end-effector target where the arm is then, the base at
+    /// rest), as the first step of a run does.
+    pub fn restart(&mut self) {
+        self.law = None;
+    }
 }
 
 /// What the base may be commanded. Defaults: Robotnik's controller
@@ -138,6 +145,19 @@ impl Default for BaseLimits {
             max_acceleration: [1.5, 1.5, 7.5],
             max_deceleration: [3.0, 3.0, 7.5],
         }
+    }
+}
+
+impl BaseLimits {
+    /// The longest stop ramp the configuration accepts, s: from the velocity
+    /// limit to rest at the deceleration limit.
+    pub const MAX_STOP_RAMP_S: f64 = 2.0;
+
+    /// How long a stop from the velocity limit takes, s (the slowest axis).
+    pub fn stop_ramp_s(&self) -> f64 {
+        (0..3)
+            .map(|i| self.max_velocity[i] / self.max_deceleration[i])
+            .fold(0.0, f64::max)
     }
 }
 

@@ -1,11 +1,20 @@
 //! The robot loop: the whole-body controller, the safety state machine and
 //! the base shaping joined over the seam, one period at a time, and the
-//! thread that runs it with the arm as the clock.
+//! threads that run it.
 //!
-//! [`RobotLoop::cycle`] is what runs inside the arm's control callback: it
-//! reads the tactile cell and the base (both lock-free), steps the safety
-//! machine and the controller, writes the base twist and a report, and
-//! returns the arm torques. It allocates nothing and takes no lock.
+//! [`RobotLoop::cycle_at`] is one period: it reads the tactile cell and the
+//! base (both lock-free), steps the safety machine and the controller,
+//! writes the base twist and a report, and returns the arm torques. It
+//! allocates nothing. Every rate limit and ramp in it runs on the monotonic
+//! time since the period before, whoever ran that one, never on a period
+//! the caller assumes: a callback held up for 100 ms is 100 ms of ramp.
+//!
+//! [`run`] gives the loop two clocks. The arm's callback runs it every
+//! period while the arm answers; a watchdog thread runs it whenever the arm
+//! has been silent for `safety.arm_silence_s` (frozen, faulted, lost,
+//! reconnecting), so the base's stop decisions (stale tactile data, stale
+//! odometry, the silent arm, a signal) never wait for the arm. The two
+//! share the loop behind one mutex, contended only in the handover.
 
 use super::control::{BaseLimits, BaseShaper, WholeBodyController};
 use super::safety::{ArmHealth, Decision, Safety, SafetyConfig, SafetyState};
@@ -13,8 +22,8 @@ use super::seqlock::{self, get_f64, put_f64, SeqReader, SeqWriter, Words};
 use super::tactile::{TactileInput, TactileReader};
 use super::{ArmCycle, ArmFaultKind, ArmReply, ArmState, BaseInterface, ClockedArm, RobotCommand, RobotState};
 use crate::model::ARM_DOF;
-use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 /// Flags the rest of the process sets for the loop (atomics: no lock).
@@ -25,8 +34,11 @@ pub struct LoopControls {
     /// A signal asked for a clean stop.
     pub shutdown: AtomicBool,
     /// The arm's health as its driver last saw it ([`ArmHealth`] as 0 ok,
-    /// 1 fault, 2 lost).
+    /// 1 fault, 2 lost, 3 silent).
     arm: AtomicU8,
+    /// The safety machine asked for an arm recovery and [`run`] has not
+    /// tried it yet.
+    recover: AtomicBool,
 }
 
 impl LoopControls {
@@ -36,6 +48,7 @@ impl LoopControls {
             ArmHealth::Ok => 0,
             ArmHealth::Fault => 1,
             ArmHealth::Lost => 2,
+            ArmHealth::Silent => 3,
         };
         self.arm.store(v, Ordering::Release);
     }
@@ -45,10 +58,16 @@ impl LoopControls {
         match self.arm.load(Ordering::Acquire) {
             0 => ArmHealth::Ok,
             1 => ArmHealth::Fault,
+            3 => ArmHealth::Silent,
             _ => ArmHealth::Lost,
         }
     }
 }
+
+/// The longest time one period integrates, s: after a longer gap (both
+/// clocks starved) the ramps go on at no more than their rate over this,
+/// and the controller does not integrate a gap it did not see.
+pub const MAX_STEP_S: f64 = 0.05;
 
 /// What the loop reports each period (for the view, the log and tests).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -162,6 +181,11 @@ pub struct RobotLoop {
     odometry_timeout: Duration,
     cycles: u64,
     last: Decision,
+    /// When the period before began (the time base of every ramp).
+    last_at: Option<Instant>,
+    /// A period ran without the arm: the controller restarts from the
+    /// measured state when the arm is back.
+    reenter: bool,
 }
 
 impl RobotLoop {
@@ -197,6 +221,8 @@ impl RobotLoop {
                 odometry_timeout,
                 cycles: 0,
                 last,
+                last_at: None,
+                reenter: false,
             },
             reader,
         )
@@ -207,16 +233,32 @@ impl RobotLoop {
         self.last
     }
 
-    /// One period at `now`, `dt` after the last, with the arm's state
-    /// (`None`: no arm state this period, the arm faulted or lost, as
-    /// `arm_health` says). Returns the command and the decision.
+    /// One period at `now` with the arm's state (`None`: no arm state this
+    /// period, the arm silent, faulted or lost, as `arm_health` says).
+    /// Returns the command and the decision. Its time step is the time
+    /// since the period before, at most [`MAX_STEP_S`].
     pub fn cycle_at(
         &mut self,
         arm: Option<&ArmState>,
         arm_health: ArmHealth,
         now: Instant,
-        dt: f64,
     ) -> (RobotCommand, Decision) {
+        let dt = match self.last_at {
+            Some(last) => now.saturating_duration_since(last).as_secs_f64().min(MAX_STEP_S),
+            None => 0.0,
+        };
+        self.last_at = Some(self.last_at.map_or(now, |last| last.max(now)));
+        match arm {
+            None => self.reenter = true,
+            Some(_) if self.reenter => {
+                // Back from a silence, a fault or a reconnection: the
+                // targets are captured again from where the robot is, so
+                // the arm never goes for a pose from before.
+                self.controller.restart();
+                self.reenter = false;
+            }
+            Some(_) => {}
+        }
         let tactile = self.tactile.read();
         let tactile_fresh = tactile.is_some_and(|t: TactileInput| t.fresh_age(now, self.staleness).is_some());
         let base = self.base.read(now);
@@ -261,6 +303,9 @@ impl RobotLoop {
         let twist = self.shaper.next(&wanted, dt);
         self.base.write(&twist, now, dt);
         self.cycles += 1;
+        if decision.recover_arm {
+            self.controls.recover.store(true, Ordering::Release);
+        }
         self.report.write(&RobotReport {
             stamp: now,
             safety: decision.state,
@@ -288,8 +333,8 @@ impl RobotLoop {
 }
 
 impl ArmCycle for RobotLoop {
-    fn cycle(&mut self, arm: &ArmState, dt: f64) -> ArmReply {
-        let (command, decision) = self.cycle_at(Some(arm), ArmHealth::Ok, Instant::now(), dt);
+    fn cycle(&mut self, arm: &ArmState, _dt: f64) -> ArmReply {
+        let (command, decision) = self.cycle_at(Some(arm), ArmHealth::Ok, Instant::now());
         ArmReply {
             torque: command.arm_torque,
             finished: decision.finished,
@@ -300,25 +345,147 @@ impl ArmCycle for RobotLoop {
 /// Why a run of the robot loop did not finish cleanly.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum DriverError {
-    /// The loop ended with the arm faulted: its last fault, not recovered.
-    #[error("{arm}: {fault}")]
+    /// The loop ended with the arm faulted or lost: the fault that took it
+    /// (not a later failed attempt to get it back), and the last attempt's
+    /// failure if there was one.
+    #[error("{arm}: {fault}{}", last_attempt.as_ref().map(|a| format!(" (last recovery attempt: {a})")).unwrap_or_default())]
     Arm {
         /// The arm's name.
         arm: String,
-        /// Its fault.
+        /// The fault that took the arm.
         fault: super::ArmFault,
+        /// How the last recovery attempt failed.
+        last_attempt: Option<super::ArmFault>,
     },
 }
 
-/// Runs `robot_loop` with `arm` as the clock until the loop is done: on an
-/// arm fault the base is run on `period` by this thread (ramping down)
-/// while the safety machine allows recoveries. Returns the reason the run
-/// ended when it was not a clean finish.
+/// The loop as both clocks hold it.
+struct Shared<'a> {
+    robot_loop: Mutex<&'a mut RobotLoop>,
+    /// When the arm's callback last ran a period ([`super::instant_to_ns`]).
+    last_arm_cycle: AtomicU64,
+    /// Periods the arm's callback ran in the current `control` call.
+    arm_cycles: AtomicU64,
+    /// The arm's callback has run a period in this run.
+    arm_started: AtomicBool,
+    /// The run is over: the watchdog ends.
+    over: AtomicBool,
+}
+
+impl<'a> Shared<'a> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, &'a mut RobotLoop> {
+        // A panic in a period poisons the lock; the loop's state is still
+        // the last consistent one, and stopping the base needs it.
+        self.robot_loop.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// The arm's callback: one period of the shared loop.
+struct ArmClock<'s, 'a> {
+    shared: &'s Shared<'a>,
+}
+
+impl ArmCycle for ArmClock<'_, '_> {
+    fn cycle(&mut self, arm: &ArmState, dt: f64) -> ArmReply {
+        let mut robot_loop = self.shared.lock();
+        let reply = robot_loop.cycle(arm, dt);
+        self.shared
+            .last_arm_cycle
+            .store(super::instant_to_ns(Some(Instant::now())), Ordering::Release);
+        self.shared.arm_cycles.fetch_add(1, Ordering::AcqRel);
+        self.shared.arm_started.store(true, Ordering::Release);
+        reply
+    }
+}
+
+/// The second clock: every `period`, if the arm's callback has not run a
+/// period for `silence`, one period without the arm (health from the
+/// arm's driver, or silent).
+fn watchdog(shared: &Shared<'_>, period: Duration, silence: Duration) {
+    let mut next = Instant::now();
+    while !shared.over.load(Ordering::Acquire) {
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now;
+        }
+        let silent = |now: Instant| {
+            super::ns_to_instant(shared.last_arm_cycle.load(Ordering::Acquire))
+                .is_none_or(|t| now.saturating_duration_since(t) > silence)
+        };
+        if !silent(Instant::now()) {
+            continue;
+        }
+        let mut robot_loop = shared.lock();
+        // The arm may have answered while this thread waited for the lock.
+        let now = Instant::now();
+        if !silent(now) {
+            continue;
+        }
+        let health = match robot_loop.controls.arm() {
+            // Still connecting: the base has not moved yet.
+            ArmHealth::Ok if !shared.arm_started.load(Ordering::Acquire) => continue,
+            ArmHealth::Ok => ArmHealth::Silent,
+            other => other,
+        };
+        robot_loop.cycle_at(None, health, now);
+    }
+}
+
+/// Runs `robot_loop` until the loop is done, with `arm` as its clock while
+/// the arm answers and a watchdog on `period` whenever it has been silent
+/// for the safety settings' `arm_silence_s`: then the base ramps down on
+/// the watchdog's clock, and arm recoveries are tried as the safety machine
+/// allows. Returns the reason the run ended when it was not a clean finish.
 pub fn run(arm: &mut dyn ClockedArm, robot_loop: &mut RobotLoop, period: Duration) -> Result<(), DriverError> {
+    let silence = Duration::from_secs_f64(robot_loop.safety.config().arm_silence_s);
+    let controls = robot_loop.controls.clone();
+    let shared = Shared {
+        robot_loop: Mutex::new(robot_loop),
+        last_arm_cycle: AtomicU64::new(super::instant_to_ns(Some(Instant::now()))),
+        arm_cycles: AtomicU64::new(0),
+        arm_started: AtomicBool::new(false),
+        over: AtomicBool::new(false),
+    };
+    std::thread::scope(|scope| {
+        let watchdog = std::thread::Builder::new()
+            .name("robot watchdog".into())
+            .spawn_scoped(scope, || watchdog(&shared, period, silence));
+        if let Err(e) = &watchdog {
+            tracing::error!("cannot start the robot loop's watchdog ({e}): a silent arm stops the base only when its driver reports it");
+        }
+        let result = drive_arm(arm, &shared, &controls, period, watchdog.is_ok());
+        shared.over.store(true, Ordering::Release);
+        result
+    })
+}
+
+/// The arm's side of [`run`]: its control loop, and after a fault the
+/// recoveries the safety machine asks for, while the watchdog drives the
+/// base.
+fn drive_arm(
+    arm: &mut dyn ClockedArm,
+    shared: &Shared<'_>,
+    controls: &LoopControls,
+    period: Duration,
+    watchdog: bool,
+) -> Result<(), DriverError> {
+    // The fault that took the arm, kept until the arm runs periods again.
+    let mut took: Option<super::ArmFault> = None;
+    let mut last_attempt = None;
     loop {
-        robot_loop.controls.set_arm(ArmHealth::Ok);
-        let fault = match arm.control(robot_loop) {
-            Ok(()) if robot_loop.decision().finished => return Ok(()),
+        controls.set_arm(ArmHealth::Ok);
+        shared.arm_cycles.store(0, Ordering::Release);
+        let mut clock = ArmClock { shared };
+        let result = arm.control(&mut clock);
+        if shared.arm_cycles.load(Ordering::Acquire) > 0 {
+            took = None;
+            last_attempt = None;
+        }
+        let fault = match result {
+            Ok(()) if shared.lock().decision().finished => return Ok(()),
             Ok(()) => super::ArmFault {
                 kind: ArmFaultKind::ConnectionLost,
                 message: format!("{} ended its control loop", arm.name()),
@@ -329,38 +496,45 @@ pub fn run(arm: &mut dyn ClockedArm, robot_loop: &mut RobotLoop, period: Duratio
             ArmFaultKind::Reflex => ArmHealth::Fault,
             ArmFaultKind::ConnectionLost | ArmFaultKind::Unavailable => ArmHealth::Lost,
         };
-        tracing::error!("{}: {fault}; base stopping", arm.name());
-        robot_loop.controls.set_arm(health);
-        // The base alone, on this thread's clock, until a recovery works
-        // or the loop is done.
-        let mut next = Instant::now();
-        let mut last = next;
-        loop {
-            let now = Instant::now();
-            let dt = (now - last).as_secs_f64();
-            last = now;
-            let (_, decision) = robot_loop.cycle_at(None, health, now, dt);
-            if decision.finished {
-                return Err(DriverError::Arm {
-                    arm: arm.name().to_string(),
-                    fault,
-                });
+        controls.set_arm(health);
+        // The arm's clock has stopped: from now on the watchdog drives the
+        // base (it takes over after `arm_silence_s`).
+        match &took {
+            None => {
+                tracing::error!("{}: {fault}; base stopping", arm.name());
+                took = Some(fault);
             }
-            if decision.recover_arm {
+            Some(_) => {
+                tracing::warn!("{}: back for no period: {fault}", arm.name());
+                last_attempt = Some(fault);
+            }
+        }
+        loop {
+            std::thread::sleep(period);
+            if !watchdog {
+                shared.lock().cycle_at(None, health, Instant::now());
+            }
+            if shared.lock().decision().finished {
+                if let Some(fault) = took.take() {
+                    return Err(DriverError::Arm {
+                        arm: arm.name().to_string(),
+                        fault,
+                        last_attempt,
+                    });
+                }
+                return Ok(());
+            }
+            if controls.recover.swap(false, Ordering::AcqRel) {
                 match arm.recover() {
                     Ok(()) => {
                         tracing::info!("{}: recovered", arm.name());
                         break;
                     }
-                    Err(e) => tracing::warn!("{}: recovery failed: {e}", arm.name()),
+                    Err(e) => {
+                        tracing::warn!("{}: recovery failed: {e}", arm.name());
+                        last_attempt = Some(e);
+                    }
                 }
-            }
-            next += period;
-            let now = Instant::now();
-            if next > now {
-                std::thread::sleep(next - now);
-            } else {
-                next = now;
             }
         }
     }
@@ -374,7 +548,7 @@ mod tests {
     use crate::pipeline::tactile::TAXELS;
     use crate::robot::control::LawKind;
     use crate::robot::sim::{SimArm, SimBase};
-    use crate::robot::PolledArm;
+    use crate::robot::{BaseInterface, PolledArm};
 
     fn push(now: Instant, fy: f64) -> TactileInput {
         TactileInput {
@@ -430,7 +604,7 @@ mod tests {
             input.blind = 1 << 8;
             tactile.write(&input);
             let a = arm.read(now);
-            let (cmd, _) = l.cycle_at(Some(&a), ArmHealth::Ok, now, 0.001);
+            let (cmd, _) = l.cycle_at(Some(&a), ArmHealth::Ok, now);
             arm.write(&cmd.arm_torque, 0.001);
             fastest = fastest.max(-cmd.base_twist[1]);
         }
@@ -458,7 +632,7 @@ mod tests {
                 tactile.write(&push(now, -40.0));
             }
             let a = arm.read(now);
-            let (cmd, d) = l.cycle_at(Some(&a), ArmHealth::Ok, now, dt);
+            let (cmd, d) = l.cycle_at(Some(&a), ArmHealth::Ok, now);
             arm.write(&cmd.arm_torque, dt);
             (cmd, d)
         };
@@ -615,5 +789,404 @@ mod tests {
         assert_eq!(r.twist, [0.0; 3]);
         assert_eq!(r.recoveries, 1);
         assert!(started.elapsed() < Duration::from_secs(5));
+    }
+
+    /// Stamped values shared between a test and a thread it runs.
+    type Log<T> = Arc<std::sync::Mutex<Vec<(Instant, T)>>>;
+
+    /// A base that records every twist it is sent, with its write stamp.
+    struct Recording {
+        base: SimBase,
+        writes: Log<[f64; 3]>,
+    }
+
+    impl BaseInterface for Recording {
+        fn name(&self) -> &str {
+            "recording base"
+        }
+        fn read(&mut self, now: Instant) -> crate::robot::BaseState {
+            self.base.read(now)
+        }
+        fn write(&mut self, twist: &[f64; 3], now: Instant, dt: f64) {
+            self.writes.lock().unwrap().push((now, *twist));
+            self.base.write(twist, now, dt);
+        }
+    }
+
+    /// What a scripted arm does next.
+    #[derive(Clone)]
+    enum Step {
+        /// Answer every 1 ms for this long, at rest in `q`.
+        Answer(Duration, [f64; ARM_DOF]),
+        /// Hold the callback up this long (a frozen link).
+        Freeze(Duration),
+        /// End the control loop with this fault.
+        Fail(ArmFaultKind, &'static str),
+    }
+
+    /// An arm that follows a script, then answers at its last pose until
+    /// the loop finishes; records when each step began and every torque.
+    struct Scripted {
+        steps: std::collections::VecDeque<Step>,
+        q: [f64; ARM_DOF],
+        began: Arc<std::sync::Mutex<Vec<Instant>>>,
+        torques: Log<[f64; ARM_DOF]>,
+        recoveries: u32,
+    }
+
+    impl Scripted {
+        fn new(steps: Vec<Step>) -> Self {
+            Scripted {
+                steps: steps.into(),
+                q: crate::model::panda::Q_READY,
+                began: Default::default(),
+                torques: Default::default(),
+                recoveries: 0,
+            }
+        }
+
+        fn answer(&mut self, cycle: &mut dyn ArmCycle) -> bool {
+            let reply = cycle.cycle(&ArmState::at_rest(self.q, Instant::now()), 0.001);
+            self.torques.lock().unwrap().push((Instant::now(), reply.torque));
+            std::thread::sleep(Duration::from_millis(1));
+            reply.finished
+        }
+    }
+
+    impl ClockedArm for Scripted {
+        fn name(&self) -> &str {
+            "scripted arm"
+        }
+
+        fn control(&mut self, cycle: &mut dyn ArmCycle) -> Result<(), crate::robot::ArmFault> {
+            while let Some(step) = self.steps.pop_front() {
+                self.began.lock().unwrap().push(Instant::now());
+                match step {
+                    Step::Answer(d, q) => {
+                        self.q = q;
+                        let until = Instant::now() + d;
+                        while Instant::now() < until {
+                            if self.answer(cycle) {
+                                return Ok(());
+                            }
+                        }
+                    }
+                    Step::Freeze(d) => std::thread::sleep(d),
+                    Step::Fail(kind, message) => {
+                        return Err(crate::robot::ArmFault {
+                            kind,
+                            message: message.into(),
+                        })
+                    }
+                }
+            }
+            loop {
+                if self.answer(cycle) {
+                    return Ok(());
+                }
+            }
+        }
+
+        fn recover(&mut self) -> Result<(), crate::robot::ArmFault> {
+            self.recoveries += 1;
+            Ok(())
+        }
+    }
+
+    fn shutdown_after(controls: &Arc<LoopControls>, after: Duration) -> std::thread::JoinHandle<()> {
+        let controls = controls.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(after);
+            controls.shutdown.store(true, Ordering::Release);
+        })
+    }
+
+    /// Every change between two twists the base was sent is within the
+    /// limits over the time between their write stamps (5 % slack, the
+    /// design's bound), planar as a vector and in yaw.
+    fn assert_ramped(writes: &[(Instant, [f64; 3])], limits: &BaseLimits) {
+        let planar = limits.max_deceleration[0].max(limits.max_acceleration[0]) * 1.05;
+        let yaw = limits.max_deceleration[2].max(limits.max_acceleration[2]) * 1.05;
+        for w in writes.windows(2) {
+            let dt = (w[1].0 - w[0].0).as_secs_f64();
+            let (a, b) = (w[0].1, w[1].1);
+            let dv = (b[0] - a[0]).hypot(b[1] - a[1]);
+            assert!(dv <= planar * dt + 1e-9, "a step of {dv} m/s in {dt} s: {a:?} → {b:?}");
+            assert!(
+                (b[2] - a[2]).abs() <= yaw * dt + 1e-9,
+                "a yaw step in {dt} s: {a:?} → {b:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn every_twist_change_is_ramped_on_the_clock_whatever_the_gaps() {
+        // Periods 1 ms apart with gaps of 20-150 ms (a callback held up):
+        // each gap's change is within the deceleration over the gap, never
+        // the whole stop at once, and never more than one period's worth
+        // the old way after a short one.
+        let (mut tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        controls.enabled.store(true, Ordering::Release);
+        let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let settings = LoopSettings {
+            staleness: Duration::from_millis(20),
+            safety: SafetyConfig {
+                fresh_for_s: 0.05,
+                ..SafetyConfig::default()
+            },
+            limits: BaseLimits::default(),
+            blind: None,
+        };
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
+        let base = Recording {
+            base: SimBase::default(),
+            writes: writes.clone(),
+        };
+        let (mut l, _) = RobotLoop::new(controller, Box::new(base), reader, controls.clone(), settings);
+        let mut arm = SimArm::ready();
+        let t0 = Instant::now();
+        let mut now = t0;
+        let gaps = [20u64, 150, 80, 100, 35];
+        for k in 0..6000u64 {
+            now += if k % 900 == 899 {
+                Duration::from_millis(gaps[(k / 900) as usize % gaps.len()])
+            } else {
+                Duration::from_millis(1)
+            };
+            // Fresh for 1 s, stale for 0.5 s, in turn: stops mid-motion.
+            if (k / 500) % 3 != 2 {
+                tactile.write(&push(now, -40.0));
+            }
+            let a = arm.read(now);
+            let (cmd, _) = l.cycle_at(Some(&a), ArmHealth::Ok, now);
+            arm.write(&cmd.arm_torque, 0.001);
+        }
+        let writes = writes.lock().unwrap();
+        assert_eq!(writes.len(), 6000);
+        assert!(writes.iter().any(|w| w.1[1] < -0.3), "the push never moved the base");
+        assert_ramped(&writes, &BaseLimits::default());
+    }
+
+    #[test]
+    fn the_arm_callbacks_own_period_is_not_the_ramps_time_base() {
+        // The arm's callback reports periods that are not the time between
+        // its calls (an FCI client catching up after a stall gets several
+        // states at once): the ramp still keeps to the limits between the
+        // twists' write stamps.
+        let (mut tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        controls.enabled.store(true, Ordering::Release);
+        let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let settings = LoopSettings {
+            staleness: Duration::from_secs(3600),
+            safety: SafetyConfig {
+                fresh_for_s: 0.05,
+                ..SafetyConfig::default()
+            },
+            limits: BaseLimits::default(),
+            blind: None,
+        };
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
+        let base = Recording {
+            base: SimBase::default(),
+            writes: writes.clone(),
+        };
+        let (mut l, _) = RobotLoop::new(controller, Box::new(base), reader, controls.clone(), settings);
+        let q = crate::model::panda::Q_READY;
+        for k in 0..1500u32 {
+            // The push turns round every 0.4 s: the base brakes and reverses.
+            let fy = if (k / 400) % 2 == 0 { -40.0 } else { 40.0 };
+            tactile.write(&push(Instant::now(), fy));
+            let reported = if k % 300 == 299 { 0.08 } else { 0.1 };
+            l.cycle(&ArmState::at_rest(q, Instant::now()), reported);
+            if k % 300 == 299 {
+                std::thread::sleep(Duration::from_millis(80));
+            } else {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        let writes = writes.lock().unwrap();
+        assert!(writes.iter().any(|w| w.1[1] < -0.1), "the push never moved the base");
+        assert!(writes.iter().any(|w| w.1[1] > 0.05), "the base never reversed");
+        assert_ramped(&writes, &BaseLimits::default());
+    }
+
+    #[test]
+    fn a_frozen_arm_stops_the_base_on_the_loops_own_clock_and_it_moves_again_after() {
+        let (mut tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        controls.enabled.store(true, Ordering::Release);
+        let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let limits = BaseLimits::default();
+        let settings = LoopSettings {
+            staleness: Duration::from_secs(3600),
+            safety: SafetyConfig {
+                fresh_for_s: 0.05,
+                ..SafetyConfig::default()
+            },
+            limits: limits.clone(),
+            blind: None,
+        };
+        tactile.write(&push(Instant::now(), -40.0));
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::FollowMe);
+        let base = Recording {
+            base: SimBase::default(),
+            writes: writes.clone(),
+        };
+        let (mut l, mut reports) = RobotLoop::new(controller, Box::new(base), reader, controls.clone(), settings);
+        let q = crate::model::panda::Q_READY;
+        let mut arm = Scripted::new(vec![
+            Step::Answer(Duration::from_millis(1200), q),
+            Step::Freeze(Duration::from_millis(1500)),
+            Step::Answer(Duration::from_millis(1500), q),
+        ]);
+        let began = arm.began.clone();
+        let stopper = shutdown_after(&controls, Duration::from_millis(4400));
+        let observer = std::thread::spawn(move || {
+            let mut seen = Vec::new();
+            let until = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < until {
+                if let Some(r) = reports.read() {
+                    if seen.last() != Some(&r.safety) {
+                        seen.push(r.safety);
+                    }
+                    if r.safety == SafetyState::Done {
+                        break;
+                    }
+                }
+                std::thread::sleep(Duration::from_micros(300));
+            }
+            seen
+        });
+        let result = run(&mut arm, &mut l, Duration::from_millis(1));
+        stopper.join().unwrap();
+        let seen = observer.join().unwrap();
+        assert_eq!(result, Ok(()));
+        let writes = writes.lock().unwrap();
+        let began = began.lock().unwrap();
+        let (frozen, thawed) = (began[1], began[2]);
+        let at = |t: Instant| writes.iter().rev().find(|w| w.0 <= t).map(|w| w.1).unwrap();
+        let moving = at(frozen);
+        assert!(moving[1] < -0.2, "not moving when the arm froze: {moving:?}");
+        // The base slowed while the arm was frozen, and was at rest before
+        // the arm answered again.
+        let first_slower = writes
+            .iter()
+            .find(|w| w.0 > frozen && w.1[1].abs() < moving[1].abs() - 1e-9)
+            .expect("the base never slowed while the arm was frozen");
+        let blind_ms = (first_slower.0 - frozen).as_secs_f64() * 1e3;
+        eprintln!("blind for {blind_ms:.1} ms after the arm froze");
+        assert!(first_slower.0 < thawed);
+        assert_eq!(at(thawed - Duration::from_millis(5)), [0.0; 3]);
+        use crate::robot::safety::Cause;
+        assert!(seen.contains(&SafetyState::Stopped(Cause::ArmSilent)), "{seen:?}");
+        // Back after the freeze: active, moving with the push again.
+        let silent = seen
+            .iter()
+            .position(|s| *s == SafetyState::Stopped(Cause::ArmSilent))
+            .unwrap();
+        assert!(seen[silent..].contains(&SafetyState::Active), "{seen:?}");
+        assert!(
+            writes.iter().any(|w| w.0 > thawed && w.1[1] < -0.1),
+            "never moved again"
+        );
+        assert_ramped(&writes, &limits);
+        assert_eq!(writes.last().unwrap().1, [0.0; 3]);
+    }
+
+    #[test]
+    fn after_a_reconnection_the_arm_holds_where_it_is_instead_of_going_for_the_old_target() {
+        // franka-sim starts each client session from its own initial
+        // state: the arm comes back somewhere else.
+        let (_tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        let settings = LoopSettings {
+            staleness: Duration::from_secs(3600),
+            safety: SafetyConfig {
+                fresh_for_s: 0.05,
+                recovery_interval_s: 0.1,
+                ..SafetyConfig::default()
+            },
+            limits: BaseLimits::default(),
+            blind: None,
+        };
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::Impedance);
+        let (mut l, _) = RobotLoop::new(
+            controller,
+            Box::new(SimBase::default()),
+            reader,
+            controls.clone(),
+            settings,
+        );
+        let q = crate::model::panda::Q_READY;
+        let mut elsewhere = q;
+        elsewhere[0] += 0.4;
+        elsewhere[3] += 0.3;
+        let mut arm = Scripted::new(vec![
+            Step::Answer(Duration::from_millis(400), q),
+            Step::Fail(ArmFaultKind::ConnectionLost, "connection reset"),
+            Step::Answer(Duration::from_millis(600), elsewhere),
+        ]);
+        let began = arm.began.clone();
+        let torques = arm.torques.clone();
+        let stopper = shutdown_after(&controls, Duration::from_millis(900));
+        let result = run(&mut arm, &mut l, Duration::from_millis(1));
+        stopper.join().unwrap();
+        assert_eq!(result, Ok(()));
+        assert_eq!(arm.recoveries, 1);
+        let back = began.lock().unwrap()[2];
+        let torques = torques.lock().unwrap();
+        let after: Vec<_> = torques.iter().filter(|t| t.0 >= back).collect();
+        assert!(after.len() > 50, "{} periods after the reconnection", after.len());
+        let largest = after
+            .iter()
+            .flat_map(|t| t.1.iter())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        // Going for the old target from 0.4 rad away takes tens of N·m.
+        assert!(largest < 1.0, "{largest} N·m after the reconnection");
+    }
+
+    #[test]
+    fn the_exit_error_names_the_fault_that_took_the_arm_not_a_later_attempt() {
+        let (_tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        let settings = LoopSettings {
+            staleness: Duration::from_secs(3600),
+            safety: SafetyConfig {
+                recovery_interval_s: 0.05,
+                max_recoveries: 2,
+                ..SafetyConfig::default()
+            },
+            limits: BaseLimits::default(),
+            blind: None,
+        };
+        let controller = WholeBodyController::new(Gains::default(), Mount::default(), LawKind::Impedance);
+        let (mut l, _) = RobotLoop::new(
+            controller,
+            Box::new(SimBase::default()),
+            reader,
+            controls.clone(),
+            settings,
+        );
+        let q = crate::model::panda::Q_READY;
+        let mut arm = Scripted::new(vec![
+            Step::Answer(Duration::from_millis(300), q),
+            Step::Fail(ArmFaultKind::ConnectionLost, "the arm stopped answering"),
+            Step::Fail(ArmFaultKind::Unavailable, "connection refused"),
+            Step::Fail(ArmFaultKind::Unavailable, "connection refused"),
+        ]);
+        let stopper = shutdown_after(&controls, Duration::from_millis(1200));
+        let result = run(&mut arm, &mut l, Duration::from_millis(1));
+        stopper.join().unwrap();
+        let Err(DriverError::Arm {
+            fault, last_attempt, ..
+        }) = result
+        else {
+            panic!("{result:?}");
+        };
+        assert_eq!(fault.kind, ArmFaultKind::ConnectionLost, "{fault}");
+        assert_eq!(last_attempt.map(|a| a.kind), Some(ArmFaultKind::Unavailable));
+        assert_eq!(arm.recoveries, 2);
     }
 }

@@ -196,12 +196,91 @@ pub struct Odometry {
 }
 
 /// std_srvs/SetBool request.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+///
+/// It is read from the whole payload rather than field by field, because
+/// the RMWs frame it differently on the same request topic:
+/// rmw_fastrtps_cpp sends the bare message (the request's identity travels
+/// as inline QoS), rmw_cyclonedds_cpp puts its own 16-byte request header
+/// first (`cdds_request_header_t`: the client GUID's last 8 bytes and a
+/// 64-bit sequence number, rmw_cyclonedds_cpp/src/serdata.hpp). A decoder
+/// that read the first byte as `data` would take a header byte for the
+/// answer. So [`SetBoolRequest`] accepts exactly these two lengths (with
+/// CDR's padding to 4 bytes, zero-filled), a value byte of 0 or 1, and
+/// refuses every other payload: a request it cannot read is never an
+/// enable.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct SetBoolRequest {
     /// Enable (true) or disable.
     pub data: bool,
 }
 impl ros2_client::Message for SetBoolRequest {}
+
+/// Why a SetBool request was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum EnableRequestError {
+    /// Neither the bare message nor one behind rmw_cyclonedds_cpp's header.
+    #[error("a SetBool request of {0} bytes is neither framing (1 or 17 bytes, padded to 4)")]
+    Length(usize),
+    /// The padding after the value is not zero.
+    #[error("a SetBool request with non-zero padding")]
+    Padding,
+    /// The value is not a CDR boolean.
+    #[error("a SetBool request's value is {0:#04x}, not 0 or 1")]
+    Value(u8),
+}
+
+/// The request header rmw_cyclonedds_cpp writes before the message.
+const CYCLONE_REQUEST_HEADER: usize = 16;
+
+impl SetBoolRequest {
+    /// Reads a request from its payload (after the 4-byte encapsulation
+    /// header): the bare message or one behind rmw_cyclonedds_cpp's header.
+    pub fn from_payload(payload: &[u8]) -> Result<SetBoolRequest, EnableRequestError> {
+        // The message is one byte; CDR pads the payload to a multiple of 4.
+        let value_at = match payload.len() {
+            1..=4 => 0,
+            n if (CYCLONE_REQUEST_HEADER + 1..=CYCLONE_REQUEST_HEADER + 4).contains(&n) => CYCLONE_REQUEST_HEADER,
+            n => return Err(EnableRequestError::Length(n)),
+        };
+        if payload[value_at + 1..].iter().any(|b| *b != 0) {
+            return Err(EnableRequestError::Padding);
+        }
+        match payload[value_at] {
+            0 => Ok(SetBoolRequest { data: false }),
+            1 => Ok(SetBoolRequest { data: true }),
+            b => Err(EnableRequestError::Value(b)),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for SetBoolRequest {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        /// Every byte left in the payload: CDR has no length for it, so the
+        /// visitor reads bytes until the input ends.
+        struct Payload;
+        impl<'de> Visitor<'de> for Payload {
+            type Value = SetBoolRequest;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a std_srvs/SetBool request")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<SetBoolRequest, A::Error> {
+                let mut bytes = [0u8; 64];
+                let mut n = 0;
+                // The end of the input ends the sequence (an error from the
+                // deserializer, by design here).
+                while let Ok(Some(b)) = seq.next_element::<u8>() {
+                    if n == bytes.len() {
+                        return Err(serde::de::Error::custom(EnableRequestError::Length(n + 1)));
+                    }
+                    bytes[n] = b;
+                    n += 1;
+                }
+                SetBoolRequest::from_payload(&bytes[..n]).map_err(serde::de::Error::custom)
+            }
+        }
+        d.deserialize_tuple(usize::MAX, Payload)
+    }
+}
 
 /// std_srvs/SetBool response.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -558,7 +637,7 @@ pub async fn run(
                             },
                         );
                     }
-                    Err(e) => tracing::warn!("enable service: {e:?}"),
+                    Err(e) => tracing::warn!("enable service: request refused, the robot stays as it is: {e:?}"),
                 }
             }
         });
@@ -588,5 +667,59 @@ pub async fn run(
                 link.odometry.write(&state);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ros2_client::dds::rustdds::serialization::deserialize_from_cdr_with_rep_id;
+    use ros2_client::dds::rustdds::RepresentationIdentifier;
+
+    fn decode(payload: &[u8]) -> Option<bool> {
+        deserialize_from_cdr_with_rep_id::<SetBoolRequest>(payload, RepresentationIdentifier::CDR_LE)
+            .ok()
+            .map(|(r, _)| r.data)
+    }
+
+    #[test]
+    fn reads_the_bare_request_of_rmw_fastrtps_with_or_without_padding() {
+        assert_eq!(decode(&[0]), Some(false));
+        assert_eq!(decode(&[1]), Some(true));
+        assert_eq!(decode(&[0, 0, 0, 0]), Some(false));
+        assert_eq!(decode(&[1, 0, 0, 0]), Some(true));
+    }
+
+    #[test]
+    fn reads_the_value_behind_rmw_cyclonedds_request_header() {
+        // The header's first byte is 0x01 (a GUID byte): read as the value
+        // it would enable the robot on a `data: false`.
+        let mut false_request = vec![0x01, 0xab, 0x10, 0x00, 0x00, 0x00, 0x00, 0x07];
+        false_request.extend_from_slice(&5i64.to_le_bytes());
+        false_request.extend_from_slice(&[0, 0, 0, 0]);
+        assert_eq!(decode(&false_request), Some(false));
+        let mut true_request = false_request.clone();
+        true_request[16] = 1;
+        assert_eq!(decode(&true_request), Some(true));
+        // Unpadded too.
+        assert_eq!(decode(&true_request[..17]), Some(true));
+    }
+
+    #[test]
+    fn refuses_a_request_it_cannot_read() {
+        // Empty, between the framings, too long, a value that is no bool,
+        // garbage in the padding.
+        assert_eq!(decode(&[]), None);
+        assert_eq!(decode(&[1, 0, 0, 0, 0, 0, 0, 0]), None);
+        assert_eq!(decode(&[1; 100]), None);
+        assert_eq!(decode(&[2, 0, 0, 0]), None);
+        assert_eq!(decode(&[1, 0, 7, 0]), None);
+        let mut header = vec![0u8; 16];
+        header.extend_from_slice(&[0x80, 0, 0, 0]);
+        assert_eq!(decode(&header), None);
+        assert_eq!(
+            SetBoolRequest::from_payload(&[0; 9]),
+            Err(EnableRequestError::Length(9))
+        );
     }
 }

@@ -9,7 +9,8 @@
 //! - **active**: enabled and every input healthy for long enough: the
 //!   controller drives the arm and the base.
 //! - **stopped** (with a cause: tactile data stale or invalid, odometry
-//!   stale, an arm fault or reflex, the arm connection lost): the base ramps
+//!   stale, the arm silent for `arm_silence_s`, an arm fault or reflex, the
+//!   arm connection lost): the base ramps
 //!   down at its configured deceleration and is sent zero twists; the arm
 //!   keeps holding. It stays stopped until the cause has been gone for
 //!   `fresh_for_s`; an arm fault is recovered automatically at most
@@ -51,6 +52,10 @@ pub struct SafetyConfig {
     /// zero, even if the odometry still shows motion (the driver's own
     /// `cmd_vel_timeout` is 2 s: rbsummit_steel_ros2_control.yaml).
     pub shutdown_max_s: f64,
+    /// The arm's callback silent this long (s) stops the base, on the
+    /// loop's own clock, before the arm's driver reports anything (FCI
+    /// declares a connection lost only after many missed packets).
+    pub arm_silence_s: f64,
 }
 
 impl Default for SafetyConfig {
@@ -62,6 +67,7 @@ impl Default for SafetyConfig {
             recovery_interval_s: 5.0,
             shutdown_zero_s: 0.5,
             shutdown_max_s: 2.0,
+            arm_silence_s: 0.01,
         }
     }
 }
@@ -75,6 +81,8 @@ pub enum Cause {
     TactileStale,
     /// Odometry stale or invalid.
     OdometryStale,
+    /// The arm's callback has not run for `arm_silence_s`.
+    ArmSilent,
     /// The arm reported an error or a reflex.
     ArmFault,
     /// The connection to the arm is lost.
@@ -109,6 +117,7 @@ impl SafetyState {
             SafetyState::Stopped(Cause::ArmLost) => 5,
             SafetyState::ShuttingDown => 6,
             SafetyState::Done => 7,
+            SafetyState::Stopped(Cause::ArmSilent) => 8,
         }
     }
 
@@ -122,6 +131,7 @@ impl SafetyState {
             5 => SafetyState::Stopped(Cause::ArmLost),
             6 => SafetyState::ShuttingDown,
             7 => SafetyState::Done,
+            8 => SafetyState::Stopped(Cause::ArmSilent),
             _ => SafetyState::Hold,
         }
     }
@@ -133,6 +143,7 @@ impl SafetyState {
             SafetyState::Active => "active",
             SafetyState::Stopped(Cause::TactileStale) => "stopped: tactile data stale",
             SafetyState::Stopped(Cause::OdometryStale) => "stopped: odometry stale",
+            SafetyState::Stopped(Cause::ArmSilent) => "stopped: arm silent",
             SafetyState::Stopped(Cause::ArmFault) => "stopped: arm error or reflex",
             SafetyState::Stopped(Cause::ArmLost) => "stopped: arm connection lost",
             SafetyState::ShuttingDown => "shutting down",
@@ -146,6 +157,9 @@ impl SafetyState {
 pub enum ArmHealth {
     /// Taking commands.
     Ok,
+    /// Its callback has not run for `arm_silence_s` (frozen, or gone
+    /// without its driver knowing yet).
+    Silent,
     /// Stopped itself (error or reflex).
     Fault,
     /// Gone.
@@ -236,6 +250,11 @@ impl Safety {
         self.state
     }
 
+    /// Its settings.
+    pub fn config(&self) -> &SafetyConfig {
+        &self.config
+    }
+
     /// Automatic recoveries so far.
     pub fn recoveries(&self) -> u32 {
         self.recoveries
@@ -276,7 +295,9 @@ impl Safety {
                 SafetyState::ShuttingDown
             }
         } else if i.arm != ArmHealth::Ok || !arm_ok {
-            if i.arm != ArmHealth::Ok {
+            // A silent arm is not recovered: it has reported nothing to
+            // recover from, and its driver reports it lost if it is.
+            if matches!(i.arm, ArmHealth::Fault | ArmHealth::Lost) {
                 let interval = Duration::from_secs_f64(self.config.recovery_interval_s);
                 let began = *self.fault_began.get_or_insert(i.now);
                 let since = |t: Instant| i.now.saturating_duration_since(t) >= interval;
@@ -290,8 +311,9 @@ impl Safety {
             match (i.arm, self.state) {
                 (ArmHealth::Lost, _) => SafetyState::Stopped(Cause::ArmLost),
                 (ArmHealth::Fault, _) => SafetyState::Stopped(Cause::ArmFault),
+                (ArmHealth::Silent, _) => SafetyState::Stopped(Cause::ArmSilent),
                 // Recovered, settling: keep the cause it had.
-                (ArmHealth::Ok, SafetyState::Stopped(c @ (Cause::ArmLost | Cause::ArmFault))) => {
+                (ArmHealth::Ok, SafetyState::Stopped(c @ (Cause::ArmLost | Cause::ArmFault | Cause::ArmSilent))) => {
                     SafetyState::Stopped(c)
                 }
                 (ArmHealth::Ok, _) => SafetyState::Stopped(Cause::ArmFault),
@@ -501,7 +523,7 @@ mod tests {
 
     #[test]
     fn codes_round_trip() {
-        for c in 0..8 {
+        for c in 0..9 {
             assert_eq!(SafetyState::from_code(c).code(), c);
         }
     }
