@@ -35,10 +35,68 @@ struct Run {
     sim_log: String,
 }
 
+/// A fault to break the link with, at `at` s after the drive started.
+#[derive(Clone, Copy, Debug)]
+enum Fault {
+    None,
+    /// franka-sim killed (a crash, a pulled cable).
+    KillArm {
+        at: f64,
+    },
+    /// franka-sim stopped (SIGSTOP) for `for_s`, then continued.
+    FreezeArm {
+        at: f64,
+        for_s: f64,
+    },
+    /// franka-sim killed, and a new server started `after_s` later.
+    Reconnect {
+        at: f64,
+        after_s: f64,
+    },
+    /// The base double stops publishing odometry.
+    StopOdometry {
+        at: f64,
+    },
+    /// SIGTERM to the drive.
+    Sigterm {
+        at: f64,
+    },
+}
+
+impl Fault {
+    fn at(self) -> Option<f64> {
+        match self {
+            Fault::None => None,
+            Fault::KillArm { at }
+            | Fault::FreezeArm { at, .. }
+            | Fault::Reconnect { at, .. }
+            | Fault::StopOdometry { at }
+            | Fault::Sigterm { at } => Some(at),
+        }
+    }
+}
+
+/// When things happened during a run, s since the Unix epoch (the clock of
+/// the twists' header stamps).
+#[derive(Default)]
+struct Marks {
+    /// The fault began.
+    fault: Option<f64>,
+    /// The arm server was back (a reconnection).
+    back: Option<f64>,
+}
+
+fn wall_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
 /// franka-sim, the double and `mocas drive --robot` (FR3 at 127.0.0.1) in
-/// one namespace for `drive_s`; `kill_arm_at` kills franka-sim then (s
-/// after the drive started). `rate` is the drive's JSON lines per second.
-fn run(tag: &str, robot: &str, drive_s: f64, kill_arm_at: Option<f64>, rate: u32) -> Run {
+/// one namespace for `drive_s`, with `fault` injected. `rate` is the
+/// drive's JSON lines per second.
+fn run(tag: &str, robot: &str, drive_s: f64, fault: Fault, rate: u32) -> (Run, Marks) {
     let mut sim = FrankaSim::start();
     let dir = tempfile::tempdir().unwrap();
     let domain = 120 + (std::process::id() % 80) as u16 + tag.len() as u16;
@@ -49,7 +107,11 @@ fn run(tag: &str, robot: &str, drive_s: f64, kill_arm_at: Option<f64>, rate: u32
         config: config.clone(),
         stamped: true,
         duration_s: drive_s + 4.0,
-        odometry_for_s: f64::INFINITY,
+        // The double starts 0.3 s before the drive.
+        odometry_for_s: match fault {
+            Fault::StopOdometry { at } => at + 0.3,
+            _ => f64::INFINITY,
+        },
         out: dir.path().join("twists.jsonl"),
         enable_at_s: None,
     };
@@ -66,17 +128,45 @@ fn run(tag: &str, robot: &str, drive_s: f64, kill_arm_at: Option<f64>, rate: u32
     .map(String::from)
     .into();
     let drive = Drive::spawn(sim.ns.command(env!("CARGO_BIN_EXE_mocas")), &args, &config, &robot_toml);
-    let mut killed = false;
+    let pid = drive.id() as i32;
+    let mut marks = Marks::default();
+    let mut thaw_at = None;
+    let mut serve_at = None;
     let end = drive.wait(
-        Duration::from_secs_f64(drive_s + 15.0),
-        Duration::from_millis(20),
+        Duration::from_secs_f64(drive_s + 20.0),
+        Duration::from_millis(2),
         &mut double,
         |elapsed| {
-            if let Some(at) = kill_arm_at {
-                if !killed && elapsed.as_secs_f64() >= at {
-                    sim.kill();
-                    killed = true;
+            let t = elapsed.as_secs_f64();
+            if let (Some(at), None) = (fault.at(), marks.fault) {
+                if t >= at {
+                    marks.fault = Some(wall_now());
+                    match fault {
+                        Fault::KillArm { .. } => sim.kill(),
+                        Fault::FreezeArm { for_s, .. } => {
+                            sim.freeze(true);
+                            thaw_at = Some(t + for_s);
+                        }
+                        Fault::Reconnect { after_s, .. } => {
+                            sim.kill();
+                            serve_at = Some(t + after_s);
+                        }
+                        // SAFETY: a signal to the drive, our child.
+                        Fault::Sigterm { .. } => unsafe {
+                            libc::kill(pid, libc::SIGTERM);
+                        },
+                        Fault::StopOdometry { .. } | Fault::None => {}
+                    }
                 }
+            }
+            if thaw_at.is_some_and(|a| t >= a) {
+                sim.freeze(false);
+                thaw_at = None;
+            }
+            if serve_at.is_some_and(|a| t >= a) {
+                sim.serve();
+                marks.back = Some(wall_now());
+                serve_at = None;
             }
         },
     );
@@ -86,14 +176,15 @@ fn run(tag: &str, robot: &str, drive_s: f64, kill_arm_at: Option<f64>, rate: u32
         .iter()
         .position(|l| l.get("fci").is_some())
         .map(|i| lines.remove(i)["fci"].clone());
-    Run {
+    let run = Run {
         twists: spec.twists(),
         lines,
         fci,
         status: end.status,
         stderr: end.stderr,
         sim_log: sim.log_text(),
-    }
+    };
+    (run, marks)
 }
 
 fn robot_toml(push: &str, extra: &str) -> String {
@@ -113,7 +204,7 @@ fn safety_of(l: &serde_json::Value) -> (String, String) {
 #[test]
 fn fr3_push_moves_the_base_away_with_the_arm_on_fci() {
     let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [2.0, 4.0]", "");
-    let r = run("push", &robot, 6.0, None, 50);
+    let (r, _) = run("push", &robot, 6.0, Fault::None, 50);
     assert!(r.status.success(), "{}\n{}", r.stderr, r.sim_log);
     let fci = r.fci.as_ref().unwrap_or_else(|| panic!("no FCI summary: {}", r.stderr));
     let cycles = fci["cycles"].as_u64().unwrap();
@@ -148,7 +239,7 @@ fn killing_the_arm_server_stops_the_base() {
     // Pushed from 1.5 s (board time) on; franka-sim killed 4.0 s after the
     // drive started.
     let robot = robot_toml("taxel = 1\nforce_n = 60.0\nduring_s = [1.5, 20.0]", "");
-    let r = run("kill", &robot, 7.0, Some(4.0), 50);
+    let (r, _) = run("kill", &robot, 7.0, Fault::KillArm { at: 4.0 }, 50);
     // The drive ends with the arm's fault as its error, after its clean stop.
     assert!(!r.status.success(), "a lost arm must fail the drive: {}", r.stderr);
     assert!(r.stderr.contains("ConnectionLost"), "{}", r.stderr);
@@ -189,7 +280,7 @@ fn robot_report() {
         "taxel = 1\nforce_n = 40.0\nduring_s = [3.0, 8.0]",
         "tactile_pause_s = [5.0, 5.8]",
     );
-    let r = run("report", &robot, 10.0, None, 500);
+    let (r, _) = run("report", &robot, 10.0, Fault::None, 500);
     assert!(r.status.success(), "{}\n{}", r.stderr, r.sim_log);
     let fci = r.fci.clone().unwrap_or_else(|| panic!("no FCI summary: {}", r.stderr));
     let t = &r.twists;
@@ -250,4 +341,245 @@ fn robot_report() {
         "realtime": fci["realtime"],
     });
     println!("ROBOT_REPORT {report}");
+}
+
+/// What one fault run showed, by the twists' write stamps and the drive's
+/// lines.
+#[derive(Debug, Default)]
+struct Outcome {
+    /// A slowing faster than 1.05× the configured deceleration.
+    step_stop: bool,
+    /// The last twist the base got was not zero.
+    nonzero_last_twist: bool,
+    /// From the arm's fault to the first reduced twist, ms (arm faults).
+    blind_ms: Option<f64>,
+    /// The base or the arm moved after a reconnection with no push.
+    lunge: bool,
+    /// A joint came within the documented margin of its limit.
+    joint_margin_violation: bool,
+}
+
+/// `[whole_body] joint_limit_margin` (host/src/control/whole_body.rs).
+const JOINT_MARGIN: f64 = 0.2;
+
+fn assess(r: &Run, m: &Marks, fault: Fault) -> Outcome {
+    let t = &r.twists;
+    let configured = mocas_host::robot::control::BaseLimits::default().max_deceleration[0];
+    let mut o = Outcome {
+        step_stop: max_decel(t) > configured * 1.05,
+        nonzero_last_twist: t.last().is_none_or(|l| l.v != [0.0; 3]),
+        ..Outcome::default()
+    };
+    if let (Some(at), Fault::KillArm { .. } | Fault::FreezeArm { .. } | Fault::Reconnect { .. }) = (m.fault, fault) {
+        let before = t.iter().rev().find(|r| r.stamp.is_some_and(|s| s <= at)).map(speed);
+        if let Some(v0) = before.filter(|v| *v > 0.01) {
+            o.blind_ms = t
+                .iter()
+                .find(|r| r.stamp.is_some_and(|s| s > at) && speed(r) < v0 - 1e-3)
+                .and_then(|r| r.stamp)
+                .map(|s| (s - at) * 1000.0);
+        }
+    }
+    if let (Some(back), Fault::Reconnect { .. }) = (m.back, fault) {
+        // No push after the reconnection: the base stays at rest and the
+        // arm holds where it came back.
+        let base_moved = t
+            .iter()
+            .any(|r| r.stamp.is_some_and(|s| s > back + 0.2) && speed(r) > 0.02);
+        let lines: Vec<(f64, Vec<f64>)> = r
+            .lines
+            .iter()
+            .filter_map(|l| {
+                let q: Vec<f64> = l["q"].as_array()?.iter().filter_map(|v| v.as_f64()).collect();
+                // All zeros: a line from a period without the arm.
+                q.iter().any(|v| *v != 0.0).then_some(())?;
+                Some((l["t_s"].as_f64()?, q))
+            })
+            .collect();
+        // Joint speeds from the lines after the server was back (the drive's
+        // clock: `t_s` since it started; `back` is on the wall clock).
+        let drive_started = m.fault.unwrap_or(back) - fault.at().unwrap_or(0.0);
+        let lines: Vec<_> = lines.into_iter().filter(|(t, _)| drive_started + t > back).collect();
+        let arm_moved = lines.windows(2).any(|w| {
+            let dt = w[1].0 - w[0].0;
+            dt > 0.0 && w[0].1.iter().zip(&w[1].1).any(|(a, b)| ((b - a) / dt).abs() > 0.5)
+        });
+        if base_moved || arm_moved {
+            let fastest = t
+                .iter()
+                .filter(|r| r.stamp.is_some_and(|s| s > back + 0.2))
+                .map(speed)
+                .fold(0.0, f64::max);
+            let joint = lines
+                .windows(2)
+                .flat_map(|w| {
+                    let dt = w[1].0 - w[0].0;
+                    w[0].1
+                        .iter()
+                        .zip(&w[1].1)
+                        .map(move |(a, b)| if dt > 0.0 { ((b - a) / dt).abs() } else { 0.0 })
+                })
+                .fold(0.0, f64::max);
+            println!("after the reconnection: base up to {fastest:.3} m/s, a joint up to {joint:.2} rad/s");
+        }
+        o.lunge = base_moved || arm_moved;
+    }
+    let (lo, hi) = mocas_host::control::whole_body::ArmKind::Fr3.joint_limits();
+    o.joint_margin_violation = r.lines.iter().any(|l| {
+        l["q"].as_array().is_some_and(|q| {
+            q.iter().enumerate().any(|(i, v)| {
+                let v = v.as_f64().unwrap_or(0.0);
+                // Zeros: a line with no arm state.
+                v != 0.0 && (v < lo[i] + JOINT_MARGIN || v > hi[i] - JOINT_MARGIN)
+            })
+        })
+    });
+    o
+}
+
+/// The seven faults, each on a moving base (pushed on T1, +y, from 1.5 s):
+/// the robot file and the fault.
+fn fault_cases() -> Vec<(&'static str, String, Fault)> {
+    let pushed = "taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 20.0]";
+    vec![
+        ("arm_killed", robot_toml(pushed, ""), Fault::KillArm { at: 4.0 }),
+        (
+            "arm_frozen_100ms",
+            robot_toml(pushed, ""),
+            Fault::FreezeArm { at: 4.0, for_s: 0.1 },
+        ),
+        (
+            "arm_frozen_2s",
+            robot_toml(pushed, ""),
+            Fault::FreezeArm { at: 4.0, for_s: 2.0 },
+        ),
+        (
+            "odometry_stopped",
+            robot_toml(pushed, ""),
+            Fault::StopOdometry { at: 4.0 },
+        ),
+        (
+            "tactile_frozen",
+            robot_toml(pushed, "tactile_pause_s = [4.0, 4.8]"),
+            Fault::None,
+        ),
+        ("sigterm_mid_ramp", robot_toml(pushed, ""), Fault::Sigterm { at: 4.0 }),
+        (
+            "reconnection",
+            // Pushed only before the fault: after it, nothing may move.
+            robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.5, 3.0]", "")
+                // Attempts every 0.5 s until the new server listens.
+                + "[safety]\nrecovery_interval_s = 0.5\nmax_recoveries = 20\n",
+            Fault::Reconnect { at: 4.0, after_s: 0.5 },
+        ),
+    ]
+}
+
+fn print_outcome(name: &str, o: &Outcome, r: &Run) {
+    println!(
+        "{name}: {o:?}; exit {:?}; states {:?}",
+        r.status.code(),
+        r.lines
+            .iter()
+            .map(safety_of)
+            .fold(Vec::<(String, String)>::new(), |mut v, s| {
+                if v.last() != Some(&s) {
+                    v.push(s);
+                }
+                v
+            })
+    );
+}
+
+#[test]
+fn a_frozen_arm_server_stops_the_base_on_the_loops_own_clock_within_the_freeze() {
+    let (name, robot, fault) = fault_cases().swap_remove(2);
+    let (r, m) = run(name, &robot, 8.0, fault, 100);
+    let o = assess(&r, &m, fault);
+    print_outcome(name, &o, &r);
+    let blind = o
+        .blind_ms
+        .unwrap_or_else(|| panic!("the base never slowed: {}", r.stderr));
+    // The arm's driver would take about a second to declare it lost; the
+    // loop's own clock acts within the freeze.
+    assert!(blind < 2000.0, "{blind} ms");
+    assert!(!o.step_stop, "a step stop at {} m/s²", max_decel(&r.twists));
+    assert!(!o.nonzero_last_twist, "{:?}", r.twists.last());
+    assert!(
+        r.lines
+            .iter()
+            .any(|l| safety_of(l) == ("stopped".to_string(), "arm_silent".to_string())),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn after_a_reconnection_nothing_moves_without_a_push() {
+    let (name, robot, fault) = fault_cases().swap_remove(6);
+    let (r, m) = run(name, &robot, 9.0, fault, 100);
+    let o = assess(&r, &m, fault);
+    print_outcome(name, &o, &r);
+    assert!(m.back.is_some(), "the server never came back");
+    // It did reconnect: active again after the recovery.
+    let states: Vec<_> = r.lines.iter().map(safety_of).collect();
+    let lost = states
+        .iter()
+        .position(|s| s.1 == "arm_lost")
+        .unwrap_or_else(|| panic!("never lost the arm: {states:?}"));
+    assert!(
+        states[lost..].iter().any(|s| s.0 == "active"),
+        "{states:?}\n{}",
+        r.stderr
+    );
+    assert!(r.status.success(), "{}", r.stderr);
+    assert!(!o.lunge, "moved after the reconnection with no push");
+    assert!(!o.step_stop && !o.nonzero_last_twist, "{o:?}");
+}
+
+/// `cargo xtask robot-report --faults [--runs N]`: each of the seven faults
+/// `MOCAS_FAULT_RUNS` times (default 3) against franka-sim and the base
+/// double; prints, as its last line after `FAULT_REPORT `, the counts.
+#[test]
+#[ignore = "minutes of runs; `cargo xtask robot-report --faults`"]
+fn fault_report() {
+    let runs: usize = std::env::var("MOCAS_FAULT_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3);
+    let mut total = serde_json::Map::new();
+    let (mut n, mut steps, mut nonzero, mut lunges, mut margins) = (0u64, 0u64, 0u64, 0u64, 0u64);
+    let mut blind_max: f64 = 0.0;
+    let mut per_fault = serde_json::Map::new();
+    for (name, robot, fault) in fault_cases() {
+        let mut blind_fault: f64 = 0.0;
+        let mut bad = 0;
+        for k in 0..runs {
+            let (r, m) = run(name, &robot, 8.0, fault, 100);
+            let o = assess(&r, &m, fault);
+            print_outcome(&format!("{name} #{k}"), &o, &r);
+            n += 1;
+            steps += o.step_stop as u64;
+            nonzero += o.nonzero_last_twist as u64;
+            lunges += o.lunge as u64;
+            margins += o.joint_margin_violation as u64;
+            bad += (o.step_stop || o.nonzero_last_twist || o.lunge || o.joint_margin_violation) as u64;
+            if let Some(b) = o.blind_ms {
+                blind_fault = blind_fault.max(b);
+            }
+        }
+        blind_max = blind_max.max(blind_fault);
+        per_fault.insert(
+            name.to_string(),
+            serde_json::json!({"runs": runs, "failing_runs": bad, "blind_ms_max": (blind_fault * 10.0).round() / 10.0}),
+        );
+    }
+    total.insert("runs".into(), n.into());
+    total.insert("step_stops".into(), steps.into());
+    total.insert("nonzero_last_twists".into(), nonzero.into());
+    total.insert("blind_ms_max".into(), ((blind_max * 10.0).round() / 10.0).into());
+    total.insert("lunges".into(), lunges.into());
+    total.insert("joint_margin_violations".into(), margins.into());
+    total.insert("per_fault".into(), per_fault.into());
+    println!("FAULT_REPORT {}", serde_json::Value::Object(total));
 }

@@ -45,7 +45,7 @@ fn main() -> ExitCode {
         Some("setup") => setup(),
         Some("firmware") => firmware().map(|elf| println!("{}", elf.display())),
         Some("hil-report") => hil_report(),
-        Some("robot-report") => robot_report(),
+        Some("robot-report") => robot_report(&args[1..]),
         Some("flash") => flash(&args[1..]),
         _ => Err(usage()),
     };
@@ -59,7 +59,7 @@ fn main() -> ExitCode {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test | setup | firmware | hil-report | robot-report | flash [--port P] | fuzz [SECONDS] | avr-check>"
+    "usage: cargo xtask <test | setup | firmware | hil-report | robot-report [--faults [--runs N]] | flash [--port P] | fuzz [SECONDS] | avr-check>"
         .to_string()
 }
 
@@ -313,12 +313,58 @@ fn test_all() -> Result {
     Ok(())
 }
 
-/// The FR3 on franka-sim and the base double for 10 s with a scripted push
-/// (host/tests/robot_fr3.rs, `robot_report`); prints the report's JSON
-/// object as the last line. Needs root (network namespaces).
-fn robot_report() -> Result {
+/// `robot-report [--faults [--runs N]]`'s arguments, checked.
+struct RobotReportArgs {
+    /// The fault runs instead of the scripted push.
+    faults: bool,
+    /// Runs of each fault.
+    runs: u32,
+}
+
+impl RobotReportArgs {
+    fn parse(args: &[String]) -> Result<RobotReportArgs> {
+        let mut parsed = RobotReportArgs { faults: false, runs: 3 };
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            match a.as_str() {
+                "--faults" => parsed.faults = true,
+                "--runs" => {
+                    let v = it.next().ok_or("robot-report: --runs needs a number")?;
+                    parsed.runs = match v.parse::<u32>() {
+                        Ok(n) if (1..=1000).contains(&n) => n,
+                        _ => return Err(format!("robot-report: --runs must be 1 to 1000, got {v:?}")),
+                    };
+                }
+                other => return Err(format!("robot-report: unknown argument {other:?}")),
+            }
+        }
+        if !parsed.faults && args.iter().any(|a| a == "--runs") {
+            return Err("robot-report: --runs goes with --faults".into());
+        }
+        Ok(parsed)
+    }
+}
+
+/// The FR3 on franka-sim and the base double (host/tests/robot_fr3.rs):
+/// by default 10 s with a scripted push (`robot_report`); with `--faults`
+/// each of the seven link faults `--runs` times (`fault_report`: arm
+/// killed, frozen 100 ms and 2 s, odometry stopped, tactile frozen,
+/// SIGTERM mid-ramp, reconnection). Prints the report's JSON object as the
+/// last line. Needs root (network namespaces).
+fn robot_report(args: &[String]) -> Result {
+    let args = RobotReportArgs::parse(args)?;
     setup()?;
-    eprintln!("==> robot report (10 s of the FR3 on franka-sim and the base double)");
+    let (test, marker) = if args.faults {
+        eprintln!(
+            "==> fault report ({} runs of each of 7 faults, about {} min)",
+            args.runs,
+            (args.runs * 7 * 14).div_ceil(60)
+        );
+        ("fault_report", "FAULT_REPORT ")
+    } else {
+        eprintln!("==> robot report (10 s of the FR3 on franka-sim and the base double)");
+        ("robot_report", "ROBOT_REPORT ")
+    };
     let output = cargo(&[
         "test",
         "-p",
@@ -329,20 +375,21 @@ fn robot_report() -> Result {
         "--",
         "--ignored",
         "--exact",
-        "robot_report",
+        test,
         "--nocapture",
         "--test-threads=1",
     ])
+    .env("MOCAS_FAULT_RUNS", args.runs.to_string())
     .stderr(std::process::Stdio::inherit())
     .output()
     .map_err(|e| format!("robot report: could not start cargo: {e}"))?;
     let stdout = String::from_utf8_lossy(&output.stdout);
     let report = stdout
         .lines()
-        .filter_map(|l| l.find("ROBOT_REPORT ").map(|i| &l[i + "ROBOT_REPORT ".len()..]))
+        .filter_map(|l| l.find(marker).map(|i| &l[i + marker.len()..]))
         .next_back()
         .map(str::to_string);
-    for line in stdout.lines().filter(|l| !l.contains("ROBOT_REPORT ")) {
+    for line in stdout.lines().filter(|l| !l.contains(marker)) {
         eprintln!("{line}");
     }
     match (output.status.success(), report) {

@@ -1189,4 +1189,58 @@ mod tests {
         assert_eq!(last_attempt.map(|a| a.kind), Some(ArmFaultKind::Unavailable));
         assert_eq!(arm.recoveries, 2);
     }
+
+    /// The closest any arm joint came to its limit, rad, over 10 s of an
+    /// off-centre push on the impedance law (the end effector held in the
+    /// world while the base turns).
+    fn closest_to_a_joint_limit_under_a_long_off_centre_push() -> (f64, f64) {
+        let (mut tactile, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        controls.enabled.store(true, Ordering::Release);
+        let settings = LoopSettings {
+            staleness: Duration::from_millis(50),
+            safety: SafetyConfig {
+                fresh_for_s: 0.0,
+                ..SafetyConfig::default()
+            },
+            limits: BaseLimits::default(),
+            blind: None,
+        };
+        let gains = Gains::default();
+        let (lo, hi) = gains.arm.joint_limits();
+        let controller = WholeBodyController::new(gains.clone(), Mount::default(), LawKind::Impedance);
+        let (mut l, mut reports) = RobotLoop::new(controller, Box::new(SimBase::default()), reader, controls, settings);
+        let mut arm = SimArm::ready();
+        let t0 = Instant::now();
+        let mut closest = f64::INFINITY;
+        let mut yaw: f64 = 0.0;
+        for k in 0..12_000u64 {
+            let now = t0 + Duration::from_millis(k);
+            // T1 (rear left) pressed for 10 s: a push to −y with a moment.
+            let mut input = push(now, if k < 10_000 { -40.0 } else { 0.0 });
+            input.wrench[2] = if k < 10_000 { 14.0 } else { 0.0 };
+            tactile.write(&input);
+            let a = arm.read(now);
+            let (cmd, _) = l.cycle_at(Some(&a), ArmHealth::Ok, now);
+            arm.write(&cmd.arm_torque, 0.001);
+            for i in 0..ARM_DOF {
+                closest = closest.min(a.q[i] - lo[i]).min(hi[i] - a.q[i]);
+            }
+            if let Some(r) = reports.read() {
+                yaw = yaw.max(r.base_pose[2].abs());
+            }
+        }
+        (closest, yaw)
+    }
+
+    #[test]
+    #[ignore = "open defect: q7 reaches its limit within 2.5 s (docs/robot.md, Known limits)"]
+    fn a_long_off_centre_push_keeps_every_joint_outside_the_margin() {
+        let (closest, yaw) = closest_to_a_joint_limit_under_a_long_off_centre_push();
+        let margin = Gains::default().joint_limit_margin;
+        eprintln!("closest to a joint limit: {closest:.3} rad (margin {margin}); base yaw up to {yaw:.2} rad");
+        // It was pushed round: the base did turn, until the arm's range ran out.
+        assert!(yaw > 0.3, "{yaw}");
+        assert!(closest >= margin - 0.01, "{closest} rad from a limit");
+    }
 }

@@ -59,6 +59,7 @@ pub struct FrankaSim {
     pub ns: Namespace,
     _turn: std::sync::MutexGuard<'static, ()>,
     child: Option<Child>,
+    mjcf: PathBuf,
     pub log: PathBuf,
     _dir: tempfile::TempDir,
 }
@@ -75,34 +76,50 @@ impl FrankaSim {
         let mjcf = build_mjcf(&venv, dir.path());
         let ns = Namespace::create("fci");
         let log = dir.path().join("franka-sim.log");
-        let file = std::fs::File::create(&log).unwrap();
-        let child = ns
-            .command(venv.join("bin/run-franka-sim-server"))
+        let mut sim = FrankaSim {
+            ns,
+            _turn: turn,
+            child: None,
+            mjcf,
+            log,
+            _dir: dir,
+        };
+        sim.serve();
+        sim
+    }
+
+    /// Starts the server process (again, after [`FrankaSim::kill`]: a new
+    /// server at the same address, as after a robot's restart) and waits
+    /// (≤ 30 s) until it listens.
+    pub fn serve(&mut self) {
+        self.kill();
+        let ready_before = self.log_text().matches(READY).count();
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.log)
+            .unwrap();
+        let child = self
+            .ns
+            .command(venv().join("bin/run-franka-sim-server"))
             .arg("--no-gripper")
-            .env("FR3_MJCF", &mjcf)
+            .env("FR3_MJCF", &self.mjcf)
             .env("PYTHONUNBUFFERED", "1")
             .stdin(Stdio::null())
             .stdout(file.try_clone().unwrap())
             .stderr(file)
             .spawn()
             .expect("start franka-sim");
-        let sim = FrankaSim {
-            ns,
-            _turn: turn,
-            child: Some(child),
-            log,
-            _dir: dir,
-        };
+        self.child = Some(child);
         let deadline = Instant::now() + Duration::from_secs(30);
         loop {
-            let text = std::fs::read_to_string(&sim.log).unwrap_or_default();
-            if text.contains("Server ready for new client connection") {
+            let text = self.log_text();
+            if text.matches(READY).count() > ready_before {
                 break;
             }
             assert!(Instant::now() < deadline, "franka-sim did not start:\n{text}");
             std::thread::sleep(Duration::from_millis(100));
         }
-        sim
     }
 
     /// The server's output so far.
@@ -117,10 +134,23 @@ impl FrankaSim {
             let _ = c.wait();
         }
     }
+
+    /// Freezes (SIGSTOP) or thaws (SIGCONT) the server: a link that stalls.
+    pub fn freeze(&self, frozen: bool) {
+        if let Some(c) = &self.child {
+            let signal = if frozen { libc::SIGSTOP } else { libc::SIGCONT };
+            // SAFETY: a signal to our own child process.
+            unsafe { libc::kill(c.id() as i32, signal) };
+        }
+    }
 }
+
+/// What the server logs once it listens.
+const READY: &str = "Server ready for new client connection";
 
 impl Drop for FrankaSim {
     fn drop(&mut self) {
+        self.freeze(false);
         self.kill();
     }
 }
