@@ -10,6 +10,12 @@
 //! - `hil-report`: build both firmware builds, run 10 s of each in simavr
 //!   and print rate, CPU, latency, RAM and USB figures (last line: one JSON
 //!   object).
+//! - `robot-report [--faults [--runs N]]`: the FR3 on franka-sim and the
+//!   base double, a scripted push (default) or every link fault N times
+//!   (last line: one JSON object).
+//! - `ros2-report`: the ROS 2 streams' rate, missing samples and stamp gaps
+//!   at a listener, quiet and loaded, real time off and on (last line: one
+//!   JSON object).
 //! - `flash [--port P]`: build the firmware and flash it with `mocas flash`.
 //! - `firmware`: build the Touch Board firmware (ELF and Intel HEX) in both
 //!   transports, USART1 (`mocas-touchboard-usart.elf`) and USB (the default,
@@ -46,6 +52,7 @@ fn main() -> ExitCode {
         Some("firmware") => firmware().map(|elf| println!("{}", elf.display())),
         Some("hil-report") => hil_report(),
         Some("robot-report") => robot_report(&args[1..]),
+        Some("ros2-report") => ros2_report(),
         Some("flash") => flash(&args[1..]),
         _ => Err(usage()),
     };
@@ -59,7 +66,7 @@ fn main() -> ExitCode {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test | setup | firmware | hil-report | robot-report [--faults [--runs N]] | flash [--port P] | fuzz [SECONDS] | avr-check>"
+    "usage: cargo xtask <test | setup | firmware | hil-report | robot-report [--faults [--runs N]] | ros2-report | flash [--port P] | fuzz [SECONDS] | avr-check>"
         .to_string()
 }
 
@@ -365,12 +372,24 @@ fn robot_report(args: &[String]) -> Result {
         eprintln!("==> robot report (10 s of the FR3 on franka-sim and the base double)");
         ("robot_report", "ROBOT_REPORT ")
     };
-    let output = cargo(&[
+    report_from_test(
+        "robot_fr3",
+        test,
+        marker,
+        &[("MOCAS_FAULT_RUNS", args.runs.to_string())],
+    )
+}
+
+/// Runs the ignored test `test` of host/tests/`file`.rs and prints the
+/// JSON after `marker` in its output as the last line (the rest of its
+/// output goes to stderr).
+fn report_from_test(file: &str, test: &str, marker: &str, env: &[(&str, String)]) -> Result {
+    let mut command = cargo(&[
         "test",
         "-p",
         "mocas-host",
         "--test",
-        "robot_fr3",
+        file,
         "--locked",
         "--",
         "--ignored",
@@ -378,11 +397,14 @@ fn robot_report(args: &[String]) -> Result {
         test,
         "--nocapture",
         "--test-threads=1",
-    ])
-    .env("MOCAS_FAULT_RUNS", args.runs.to_string())
-    .stderr(std::process::Stdio::inherit())
-    .output()
-    .map_err(|e| format!("robot report: could not start cargo: {e}"))?;
+    ]);
+    for (k, v) in env {
+        command.env(k, v);
+    }
+    let output = command
+        .stderr(std::process::Stdio::inherit())
+        .output()
+        .map_err(|e| format!("{test}: could not start cargo: {e}"))?;
     let stdout = String::from_utf8_lossy(&output.stdout);
     let report = stdout
         .lines()
@@ -397,8 +419,18 @@ fn robot_report(args: &[String]) -> Result {
             println!("{report}");
             Ok(())
         }
-        (_, _) => Err(format!("robot report failed ({})", output.status)),
+        (_, _) => Err(format!("{test} failed ({})", output.status)),
     }
+}
+
+/// The ROS 2 streams' figures at a listener in a network namespace
+/// (host/tests/ros2.rs, `ros2_report`): rate, missing samples and the
+/// longest stamp gap, quiet and with both cores busy, with and without
+/// `realtime_priority`. Prints the JSON object as the last line. Needs root.
+fn ros2_report() -> Result {
+    setup()?;
+    eprintln!("==> ROS 2 report (4 runs of 7 s: quiet and busy, real time off and on)");
+    report_from_test("ros2", "ros2_report", "ROS2_REPORT ", &[])
 }
 
 fn avr_check() -> Result {

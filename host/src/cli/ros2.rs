@@ -98,6 +98,7 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     let mut layout = None;
     let mut last_diag = None;
     let (mut last_stamp, mut stamp_gaps, mut stamps_back) = (None, 0u64, 0u64);
+    let mut max_gap_s: f64 = 0.0;
     // Samples missing between received ones, by their stamps (1 ms apart),
     // and the stamps of the first and the last.
     let (mut missing, mut first_stamp) = (0u64, None::<f64>);
@@ -115,6 +116,7 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
             let stamp = f64::from(w.header.stamp.sec) + f64::from(w.header.stamp.nanosec) * 1e-9;
             if let Some(previous) = last_stamp {
                 let step: f64 = stamp - previous;
+                max_gap_s = max_gap_s.max(step);
                 if step < 0.0 {
                     stamps_back += 1;
                 } else if step > 0.0015 {
@@ -180,6 +182,7 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
         "wrench_messages": nw,
         "wrench_rate_hz": wrench_rate,
         "wrench_stamp_gaps": stamp_gaps,
+        "max_wrench_gap_ms": max_gap_s * 1000.0,
         "wrench_missing": missing,
         "wrench_stamp_rate_hz": stamp_rate,
         "realtime_threads": realtime.as_ref().map(|r| r.raised + r.kept),
