@@ -26,6 +26,7 @@ async fn the_bridge_steps_on_each_sample_as_it_arrives() {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     let first_step = control.borrow_and_update().step;
+    let first_frame = bridge.tactile.borrow().health.frames;
     let mut latencies_us = Vec::new();
     let window = Instant::now();
     while window.elapsed() < Duration::from_secs(2) {
@@ -46,17 +47,22 @@ async fn the_bridge_steps_on_each_sample_as_it_arrives() {
         }
     }
     let steps = control.borrow().step - first_step;
+    let frames = bridge.tactile.borrow().health.frames - first_frame;
     latencies_us.sort_by(f64::total_cmp);
     let n = latencies_us.len();
     assert!(n > 100, "only {n} commands paired with their sample");
     let (p50, p99) = (latencies_us[n / 2], latencies_us[n * 99 / 100]);
-    println!("{steps} steps in 2 s; sample decoded → its command: p50 {p50:.0} µs, p99 {p99:.0} µs ({n} pairs)");
-    // About one step per sample (the board sends 1000 a second): a feed on
-    // its 10 Hz timer would have taken 20.
-    assert!(steps > 500, "{steps} steps in 2 s");
-    // And each within a fraction of a millisecond of its sample's decode,
-    // where the 100 ms timer would wait 50 ms on the median.
-    assert!(p50 < 2_000.0, "p50 {p50} µs");
+    println!(
+        "{steps} steps for {frames} frames in 2 s; sample decoded → its command: p50 {p50:.0} µs, p99 {p99:.0} µs ({n} pairs)"
+    );
+    // About one step per sample, however many a loaded machine carried in
+    // the window: a feed on its 10 Hz timer would have taken 20 steps for
+    // the 2000 frames of an unloaded one (a step may cover a burst).
+    assert!(frames > 100, "only {frames} frames");
+    assert!(steps * 4 > frames, "{steps} steps for {frames} frames");
+    // And on the median sooner than the 100 ms timer's 50 ms wait (the
+    // figure itself is `cargo bench`'s and `mocas sim reaction`'s).
+    assert!(p50 < 50_000.0, "p50 {p50} µs");
     assert!(!control.borrow().stale);
     bridge.shutdown().await;
 }

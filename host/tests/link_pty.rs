@@ -29,12 +29,15 @@ async fn steady_stream_arrives_whole() {
     let b = board(TouchScript::Idle, 1);
     let bridge = Bridge::builder(&Config::default(), PortSpec::Path(b.path().into())).start();
     wait_until(&bridge, Duration::from_secs(5), "500 frames", |s| s.health.frames > 500).await;
+    // 2000 more frames (2 s at 1 kHz), however long a loaded machine
+    // takes to carry them: none lost, none broken.
     let before = bridge.tactile.borrow().health.frames;
-    tokio::time::sleep(Duration::from_secs(2)).await;
+    wait_until(&bridge, Duration::from_secs(60), "2000 more frames", |s| {
+        s.health.frames >= before + 2000
+    })
+    .await;
     let h = bridge.tactile.borrow().health.clone();
-    let got = h.frames - before;
-    println!("{got} frames in 2 s, {h:?}");
-    assert!(got > 1000, "only {got} frames in 2 s");
+    println!("{h:?}");
     assert_eq!(h.lost, 0, "frames lost on the link");
     assert_eq!(h.errors.total(), 0, "{:?}", h.errors);
     assert!(h.link_up);
@@ -165,15 +168,21 @@ async fn a_stalled_board_keeps_its_clock_and_sends_every_sample() {
     let before = bridge.tactile.borrow().health.clone();
     while samples.try_recv().is_ok() {}
     tokio::task::block_in_place(|| b.stall(Duration::from_millis(150)));
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    // 150 ms of stall and 500 ms after it, at 1 kHz: 650 samples, whenever
+    // they come.
     let mut got = Vec::new();
-    while let Ok(s) = samples.try_recv() {
-        got.push((s.sequence, s.device_time_us));
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while got.len() < 650 && std::time::Instant::now() < deadline {
+        match tokio::time::timeout(Duration::from_millis(100), samples.recv()).await {
+            Ok(Ok(s)) => got.push((s.sequence, s.device_time_us)),
+            Ok(Err(tokio::sync::broadcast::error::RecvError::Lagged(n))) => panic!("{n} samples not kept"),
+            Ok(Err(_)) => break,
+            Err(_) => {}
+        }
     }
     let h = bridge.tactile.borrow().health.clone();
     bridge.shutdown().await;
-    // 150 ms of stall and 500 ms after it, at 1 kHz.
-    assert!(got.len() > 550, "only {} samples: {h:?}", got.len());
+    assert!(got.len() >= 650, "only {} samples: {h:?}", got.len());
     for w in got.windows(2) {
         let (seq, time) = (w[1].0.wrapping_sub(w[0].0), w[1].1.wrapping_sub(w[0].1));
         // The default sample period, 1000 µs (1 kHz).

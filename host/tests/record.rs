@@ -25,8 +25,25 @@ async fn record_read_back_and_replay() {
         .controller(controller)
         .recorder(recorder)
         .start();
-    // Long enough for the demo's push on T1 (0.5–2.0 s).
-    tokio::time::sleep(Duration::from_millis(1800)).await;
+    // Until the demo's push on T1 (0.5–2.0 s) has been felt and 1,100
+    // frames recorded, however long a loaded machine takes.
+    let mut tactile = bridge.tactile.clone();
+    let felt = tokio::time::timeout(Duration::from_secs(60), async {
+        loop {
+            {
+                let s = tactile.borrow_and_update();
+                let pushed = s.sample.as_ref().is_some_and(|x| x.forces_n[0] > 20.0);
+                if pushed && s.health.frames > 1100 {
+                    return;
+                }
+            }
+            if tactile.changed().await.is_err() {
+                return;
+            }
+        }
+    })
+    .await;
+    assert!(felt.is_ok(), "the push on T1 never reached the bridge");
     bridge.shutdown().await;
     drop(board);
 
