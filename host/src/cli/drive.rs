@@ -174,7 +174,7 @@ impl Drive {
                 config.ros2.domain_id,
                 config.ros2.networks
             );
-            let context = mocas_host::output::ros2::context(&config.ros2).map_err(anyhow::Error::msg)?;
+            let context = mocas_host::output::ros2::context(&config.ros2)?;
             if publish_cover {
                 super::ros2::start_on(context.clone(), config, &mut bridge);
             }

@@ -12,7 +12,7 @@ pub fn start(on: bool, config: &Config, bridge: &mut Bridge) -> Result<()> {
     if !on {
         return Ok(());
     }
-    let context = mocas_host::output::ros2::context(&config.ros2).map_err(anyhow::Error::msg)?;
+    let context = mocas_host::output::ros2::context(&config.ros2)?;
     start_on(context, config, bridge);
     // The bridge's threads and the participant's exist now; those started
     // later inherit the policy.
@@ -67,7 +67,7 @@ pub async fn listen(config: Option<&Path>, duration: f64) -> Result<()> {
     let realtime = mocas_host::realtime::apply_fifo_priority(config.realtime_priority, "ROS 2 listener");
     let spinner = node.spinner().map_err(|e| anyhow!("ROS 2 spinner: {e}"))?;
     tokio::spawn(spinner.spin());
-    let topics = ros2::Topics::create(&node, &config).map_err(anyhow::Error::msg)?;
+    let topics = ros2::Topics::create(&node, &config)?;
     // A deep reader queue (a second of samples): this process may be
     // descheduled for tens of milliseconds on a loaded machine, and a
     // keep-last reader would then lose what arrived meanwhile.

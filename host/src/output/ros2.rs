@@ -301,9 +301,67 @@ fn diagnostics(h: &Health, counts: PublishCounts) -> DiagnosticArray {
     }
 }
 
+/// What creating a DDS entity said.
+pub type CreateError = ros2_client::CreateError;
+
+/// Why a ROS 2 participant, node or entity could not be made: the one
+/// error of the bridge's and the base's ROS 2 sides.
+#[derive(Debug, thiserror::Error)]
+pub enum Ros2Error {
+    /// A topic, service or node name ROS 2 does not accept.
+    #[error("ROS 2 name {name}: {error}")]
+    Name {
+        /// The name as configured.
+        name: String,
+        /// What ROS 2's name rules say.
+        error: String,
+    },
+    /// The DDS participant could not be made.
+    #[error("DDS participant: {0}")]
+    Participant(String),
+    /// The ROS 2 context or node could not be made.
+    #[error("ROS 2 node: {0}")]
+    Node(String),
+    /// The node's spinner could not be started.
+    #[error("ROS 2 spinner: {0}")]
+    Spinner(CreateError),
+    /// A topic could not be created.
+    #[error("ROS 2 topic {topic}: {error}")]
+    Topic {
+        /// The topic as configured.
+        topic: String,
+        /// Why.
+        error: CreateError,
+    },
+    /// A publisher could not be created.
+    #[error("ROS 2 publisher on {topic}: {error}")]
+    Publisher {
+        /// The topic as configured.
+        topic: String,
+        /// Why.
+        error: CreateError,
+    },
+    /// A subscription could not be created.
+    #[error("ROS 2 subscription to {topic}: {error}")]
+    Subscription {
+        /// The topic as configured.
+        topic: String,
+        /// Why.
+        error: CreateError,
+    },
+    /// The enable service could not be created.
+    #[error("ROS 2 service {service}: {error}")]
+    Service {
+        /// The service as configured.
+        service: String,
+        /// Why.
+        error: CreateError,
+    },
+}
+
 /// A topic or service name: absolute (`/a/b`) as given, relative under
 /// `namespace`.
-pub fn name(name: &str, namespace: &str) -> Result<Name, String> {
+pub fn name(name: &str, namespace: &str) -> Result<Name, Ros2Error> {
     let (ns, base) = if let Some(rest) = name.strip_prefix('/') {
         match rest.rsplit_once('/') {
             Some((ns, base)) => (format!("/{ns}"), base.to_string()),
@@ -312,14 +370,17 @@ pub fn name(name: &str, namespace: &str) -> Result<Name, String> {
     } else {
         (namespace.to_string(), name.to_string())
     };
-    Name::new(&ns, &base).map_err(|e| format!("ROS 2 name {name}: {e}"))
+    Name::new(&ns, &base).map_err(|e| Ros2Error::Name {
+        name: name.to_string(),
+        error: e.to_string(),
+    })
 }
 
 /// The process's DDS participant as a ROS 2 context, loopback unless
 /// configured otherwise. One is enough for every node of a process (the
 /// cover's publisher and the base's side of `drive` share it): each
 /// participant costs its own discovery traffic and sockets.
-pub fn context(config: &Ros2Config) -> Result<Context, String> {
+pub fn context(config: &Ros2Config) -> Result<Context, Ros2Error> {
     let mut builder = DomainParticipantBuilder::new(config.domain_id);
     // 0.0.0.0 asks for every interface: RustDDS's own default. Anything
     // else is the one address every socket binds to (the patched RustDDS
@@ -327,23 +388,26 @@ pub fn context(config: &Ros2Config) -> Result<Context, String> {
     if !config.networks.iter().all(|a| a.is_unspecified()) {
         builder = builder.with_only_networks(config.networks.clone());
     }
-    let participant = builder.build().map_err(|e| format!("DDS participant: {e}"))?;
-    Context::from_domain_participant(participant).map_err(|e| format!("ROS 2 context: {e}"))
+    let participant = builder.build().map_err(|e| Ros2Error::Participant(e.to_string()))?;
+    Context::from_domain_participant(participant).map_err(|e| Ros2Error::Node(format!("context: {e}")))
 }
 
 /// A node named `[ros2] node` + `name_suffix` on `context`.
-pub fn node_on(context: &Context, config: &Ros2Config, name_suffix: &str) -> Result<ros2_client::Node, String> {
+pub fn node_on(context: &Context, config: &Ros2Config, name_suffix: &str) -> Result<ros2_client::Node, Ros2Error> {
+    let node_name = format!("{}{name_suffix}", config.node);
     context
         .new_node(
-            NodeName::new(&config.namespace, &format!("{}{name_suffix}", config.node))
-                .map_err(|e| format!("node name: {e}"))?,
+            NodeName::new(&config.namespace, &node_name).map_err(|e| Ros2Error::Name {
+                name: node_name.clone(),
+                error: e.to_string(),
+            })?,
             NodeOptions::new().enable_rosout(false),
         )
-        .map_err(|e| format!("ROS 2 node: {e}"))
+        .map_err(|e| Ros2Error::Node(e.to_string()))
 }
 
 /// A context of its own and one node on it.
-pub fn node(config: &Ros2Config, name_suffix: &str) -> Result<(Context, ros2_client::Node), String> {
+pub fn node(config: &Ros2Config, name_suffix: &str) -> Result<(Context, ros2_client::Node), Ros2Error> {
     let context = context(config)?;
     let node = node_on(&context, config, name_suffix)?;
     Ok((context, node))
@@ -366,14 +430,17 @@ pub struct Topics {
 
 impl Topics {
     /// Creates (or finds) the topics on `node`.
-    pub fn create(node: &ros2_client::Node, config: &Ros2Config) -> Result<Topics, String> {
+    pub fn create(node: &ros2_client::Node, config: &Ros2Config) -> Result<Topics, Ros2Error> {
         let topic = |name: &str, package: &str, ty: &str, qos: &QosProfile| {
             node.create_topic(
                 &self::name(name, &config.namespace)?,
                 MessageTypeName::new(package, ty),
                 qos,
             )
-            .map_err(|e| format!("ROS 2 topic {name}: {e}"))
+            .map_err(|error| Ros2Error::Topic {
+                topic: name.to_string(),
+                error,
+            })
         };
         Ok(Topics {
             wrench: topic(
@@ -429,7 +496,7 @@ pub async fn publish(
     tactile: watch::Receiver<TactileState>,
     samples: broadcast::Receiver<TactileSample>,
     robot: watch::Receiver<Option<RobotSnapshot>>,
-) -> Result<(), String> {
+) -> Result<(), Ros2Error> {
     publish_on(context(&config)?, config, tactile, samples, robot).await
 }
 
@@ -440,26 +507,30 @@ pub async fn publish_on(
     mut tactile: watch::Receiver<TactileState>,
     mut samples: broadcast::Receiver<TactileSample>,
     robot: watch::Receiver<Option<RobotSnapshot>>,
-) -> Result<(), String> {
+) -> Result<(), Ros2Error> {
     let mut node = node_on(&context, &config, "")?;
-    let spinner = node.spinner().map_err(|e| format!("ROS 2 spinner: {e}"))?;
+    let spinner = node.spinner().map_err(Ros2Error::Spinner)?;
     tokio::spawn(spinner.spin());
     let topics = Topics::create(&node, &config)?;
+    let on = |topic: &str| {
+        let topic = topic.to_string();
+        move |error| Ros2Error::Publisher { topic, error }
+    };
     let wrench = node
         .create_publisher::<WrenchStamped>(&topics.wrench, None)
-        .map_err(|e| e.to_string())?;
+        .map_err(on(&config.wrench_topic))?;
     let forces = node
         .create_publisher::<Float32MultiArray>(&topics.forces, None)
-        .map_err(|e| e.to_string())?;
+        .map_err(on(&config.forces_topic))?;
     let diag = node
         .create_publisher::<DiagnosticArray>(&topics.diagnostics, None)
-        .map_err(|e| e.to_string())?;
+        .map_err(on(&config.diagnostics_topic))?;
     let joints = node
         .create_publisher::<JointState>(&topics.joint_states, None)
-        .map_err(|e| e.to_string())?;
+        .map_err(on(&config.joint_states_topic))?;
     let tf = node
         .create_publisher::<TFMessage>(&topics.tf, None)
-        .map_err(|e| e.to_string())?;
+        .map_err(on(&config.tf_topic))?;
     let layout = forces_layout();
     let mut counts = PublishCounts::default();
     let mut diag_tick = tokio::time::interval(Duration::from_secs(1));

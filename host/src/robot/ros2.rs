@@ -19,7 +19,7 @@ use super::driver::LoopControls;
 use super::seqlock::{self, get_f64, put_f64, SeqReader, SeqWriter, Words};
 use super::{instant_to_ns, ns_to_instant, BaseInterface, BaseState};
 use crate::output::ros2::{Header, Ros2Config, Time, Vector3};
-use ros2_client::{MessageTypeName, Name, QosProfile, ServiceMapping, ServiceTypeName};
+use ros2_client::{MessageTypeName, QosProfile, ServiceMapping, ServiceTypeName};
 use serde::de::{SeqAccess, Visitor};
 use serde::ser::SerializeTuple;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -461,59 +461,7 @@ fn twist_msg(t: &[f64; 3]) -> Twist {
     }
 }
 
-/// What creating one of the base's DDS entities said.
-pub type CreateError = ros2_client::CreateError;
-
-/// Why the base's ROS 2 side could not start.
-#[derive(Debug, thiserror::Error)]
-pub enum Ros2Error {
-    /// A topic or service name ROS 2 does not accept (the message names it).
-    #[error("{0}")]
-    Name(String),
-    /// The node could not be made (the message says why).
-    #[error("{0}")]
-    Node(String),
-    /// The node's spinner could not be started.
-    #[error("ROS 2 spinner: {0}")]
-    Spinner(CreateError),
-    /// A topic could not be created.
-    #[error("ROS 2 topic {topic}: {error}")]
-    Topic {
-        /// The topic as configured.
-        topic: String,
-        /// Why.
-        error: CreateError,
-    },
-    /// A publisher could not be created.
-    #[error("ROS 2 publisher on {topic}: {error}")]
-    Publisher {
-        /// The topic as configured.
-        topic: String,
-        /// Why.
-        error: CreateError,
-    },
-    /// A subscription could not be created.
-    #[error("ROS 2 subscription to {topic}: {error}")]
-    Subscription {
-        /// The topic as configured.
-        topic: String,
-        /// Why.
-        error: CreateError,
-    },
-    /// The enable service could not be created.
-    #[error("ROS 2 service {service}: {error}")]
-    Service {
-        /// The service as configured.
-        service: String,
-        /// Why.
-        error: CreateError,
-    },
-}
-
-/// A topic or service name (relative names go under the namespace).
-pub fn name(name: &str, namespace: &str) -> Result<Name, Ros2Error> {
-    crate::output::ros2::name(name, namespace).map_err(Ros2Error::Name)
-}
+pub use crate::output::ros2::{name, CreateError, Ros2Error};
 
 /// The QoS of the twist and odometry: ROS 2's default (reliable, keep
 /// last 10), what the driver's subscriber and publisher use.
@@ -531,7 +479,7 @@ pub async fn run(
     controls: Arc<LoopControls>,
     done: Arc<std::sync::atomic::AtomicBool>,
 ) -> Result<(), Ros2Error> {
-    let mut node = crate::output::ros2::node_on(&context, &ros2, "_base").map_err(Ros2Error::Node)?;
+    let mut node = crate::output::ros2::node_on(&context, &ros2, "_base")?;
     let spinner = node.spinner().map_err(Ros2Error::Spinner)?;
     tokio::spawn(spinner.spin());
     let ns = ros2.namespace.clone();
