@@ -15,7 +15,7 @@ mod franka_sim;
 #[path = "support/base_double.rs"]
 mod base_double;
 
-use base_double::{max_decel, speed, write_config, DoubleSpec, Drive, Received};
+use base_double::{max_decel, speed, write_config, Base, DoubleSpec, Drive, Received};
 use franka_sim::FrankaSim;
 use std::time::Duration;
 
@@ -104,6 +104,7 @@ fn run(tag: &str, robot: &str, drive_s: f64, fault: Fault, rate: u32) -> (Run, M
     let robot_toml = dir.path().join("robot.toml");
     std::fs::write(&robot_toml, robot).unwrap();
     let spec = DoubleSpec {
+        base: Base::InHouse,
         config: config.clone(),
         stamped: true,
         duration_s: drive_s + 4.0,
@@ -115,7 +116,7 @@ fn run(tag: &str, robot: &str, drive_s: f64, fault: Fault, rate: u32) -> (Run, M
         out: dir.path().join("twists.jsonl"),
         enable_at_s: None,
     };
-    let mut double = spec.spawn(sim.ns.command(std::env::current_exe().unwrap()));
+    let mut double = spec.spawn(|p| sim.ns.command(p));
     std::thread::sleep(Duration::from_millis(300));
     let args: Vec<String> = [
         "--enable",

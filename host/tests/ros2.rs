@@ -11,6 +11,9 @@ mod netns;
 
 use netns::{one_at_a_time, Namespace};
 
+#[path = "support/python.rs"]
+mod python;
+
 #[test]
 fn topics_reach_a_second_process() {
     // One at a time: each starts a publisher and a listener, and the load
@@ -98,6 +101,131 @@ fn topics_reach_a_second_process() {
     for e in &chain {
         assert!(edges.contains(&e.as_str()), "{e} not on /tf: {edges:?}");
     }
+}
+
+/// `mocas run --ros2` with `[ros2] reliability = reliability` and a stock
+/// ROS 2 subscriber (host/tests/support/rclpy_subscriber.py: rclpy on
+/// rmw_fastrtps_cpp) with `qos` (`sensor` or `default`) for the streams,
+/// in a namespace; the subscriber's report.
+fn stock_subscriber(tag: &str, domain: u16, reliability: &str, qos: &str) -> serde_json::Value {
+    let _serial = one_at_a_time();
+    let ns = Namespace::create(tag);
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("ros2.toml");
+    std::fs::write(
+        &config,
+        format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\nreliability = \"{reliability}\"\n"),
+    )
+    .unwrap();
+    let mocas = env!("CARGO_BIN_EXE_mocas");
+    let python = python::ros2_python(mocas);
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/rclpy_subscriber.py");
+    let mut publisher = ns
+        .command(mocas)
+        .args(["run", "--ros2", "--duration", "10", "--json", "--rate", "1", "--config"])
+        .arg(&config)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = ns
+        .command(&python)
+        .arg(&script)
+        .args(["6", qos])
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+        .output()
+        .unwrap();
+    let _ = publisher.kill();
+    let _ = publisher.wait();
+    assert!(
+        out.status.success(),
+        "the rclpy subscriber failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim())
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)))
+}
+
+/// rclpy with the sensor-data profile (and a history of 1000, as
+/// docs/integration.md advises) sees every topic with the documented type,
+/// frame, labels and stamps.
+#[test]
+fn a_stock_ros2_subscriber_receives_every_topic_as_documented() {
+    let r = stock_subscriber("stock", 49, "best_effort", "sensor");
+    println!("{r}");
+    let types = &r["types"];
+    for (topic, ty) in [
+        ("/mocas/wrench", "geometry_msgs/msg/WrenchStamped"),
+        ("/mocas/taxel_forces", "std_msgs/msg/Float32MultiArray"),
+        ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+        ("/mocas/joint_states", "sensor_msgs/msg/JointState"),
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+    ] {
+        assert_eq!(types[topic], serde_json::json!([ty]), "{topic}: {types}");
+    }
+    // The 1 kHz streams arrive as streams, in order, stamped with a time
+    // of this machine's clock (age ≥ 0 within a clock tick; a second at
+    // most even on a loaded machine).
+    let wrench = &r["wrench"];
+    assert!(wrench["count"].as_u64().unwrap() > 100, "{r}");
+    assert_eq!(wrench["frame_ids"], serde_json::json!(["base_link"]), "{r}");
+    assert_eq!(wrench["stamps_back"], 0, "{r}");
+    assert!(wrench["min_age_s"].as_f64().unwrap() > -0.002, "{r}");
+    assert!(wrench["max_age_s"].as_f64().unwrap() < 1.0, "{r}");
+    assert!(r["forces_count"].as_u64().unwrap() > 100, "{r}");
+    assert_eq!(
+        r["forces_labels"],
+        serde_json::json!(["taxels:T1,T2,T3,T4,T5,T6,T7,T8,T9,T10,T11"]),
+        "{r}"
+    );
+    assert_eq!(r["forces_sizes"], serde_json::json!([11]), "{r}");
+    // The demo script pushes one taxel after another (40–50 N): the
+    // forces and the wrench they make arrive.
+    assert!(r["forces_max"].as_f64().unwrap() > 20.0, "{r}");
+    assert!(r["wrench_max_planar_n"].as_f64().unwrap() > 20.0, "{r}");
+    // Diagnostics at 1 Hz, with the counters docs/integration.md names.
+    assert!(r["diagnostics_count"].as_u64().unwrap() >= 3, "{r}");
+    for key in ["ros2_published", "ros2_dropped", "ros2_publish_errors"] {
+        assert!(json_has(&r["diagnostics_keys"], key), "{key}: {r}");
+    }
+    // The arm: franka_description's joint names, stamped, in the ready pose.
+    let joints = &r["joints"];
+    assert!(joints["count"].as_u64().unwrap() >= 100, "{r}");
+    assert_eq!(joints["stamps_back"], 0, "{r}");
+    let names: Vec<String> = (1..=7).map(|i| format!("panda_joint{i}")).collect();
+    assert_eq!(r["joint_names"], serde_json::json!(names), "{r}");
+    let q: Vec<f64> = r["joint_position"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    for (q, ready) in q.iter().zip(mocas_host::model::panda::Q_READY) {
+        assert!((q - ready).abs() < 1e-6, "{r}");
+    }
+}
+
+fn json_has(list: &serde_json::Value, item: &str) -> bool {
+    list.as_array().is_some_and(|l| l.iter().any(|v| v == item))
+}
+
+/// `reliability = "reliable"` reaches a subscriber that keeps rclpy's
+/// default QoS; with the default best-effort streams such a subscriber
+/// matches nothing, as docs/integration.md warns.
+#[test]
+fn reliable_streams_reach_a_stock_subscriber_with_default_qos() {
+    let reliable = stock_subscriber("reliable", 50, "reliable", "default");
+    println!("{reliable}");
+    assert!(reliable["wrench"]["count"].as_u64().unwrap() > 100, "{reliable}");
+    assert!(reliable["forces_count"].as_u64().unwrap() > 100, "{reliable}");
+    assert_eq!(reliable["wrench"]["stamps_back"], 0, "{reliable}");
+    let best_effort = stock_subscriber("besteffort", 51, "best_effort", "default");
+    println!("{best_effort}");
+    assert_eq!(best_effort["wrench"]["count"], 0, "{best_effort}");
+    assert_eq!(best_effort["forces_count"], 0, "{best_effort}");
+    // The reliable topics still reach it.
+    assert!(best_effort["diagnostics_count"].as_u64().unwrap() >= 3, "{best_effort}");
 }
 
 /// `mocas run --ros2` and `mocas ros2-listen` in a namespace for 6 s of

@@ -29,9 +29,23 @@ pub struct Received {
     pub v: [f64; 3],
 }
 
+/// Which base the drive talks to.
+#[derive(Clone, Debug, Default)]
+pub enum Base {
+    /// This test binary re-run as the double (ros2-client on RustDDS, as
+    /// the drive itself).
+    #[default]
+    InHouse,
+    /// host/tests/support/rclpy_base.py run by this Python: stock ROS 2,
+    /// rclpy on rmw_fastrtps_cpp, the stack a SUMMIT-XL's driver runs on.
+    Rclpy(PathBuf),
+}
+
 /// What the double does.
 #[derive(Clone, Debug)]
 pub struct DoubleSpec {
+    /// Which double.
+    pub base: Base,
     /// The mocas configuration whose `[ros2]` it joins.
     pub config: PathBuf,
     /// Subscribe to `TwistStamped` rather than `Twist`.
@@ -65,6 +79,7 @@ impl DoubleSpec {
         let number = |i: usize| -> f64 { parts[i].parse().unwrap_or_else(|e| panic!("{VAR} part {i}: {e}")) };
         let enable_at = number(5);
         DoubleSpec {
+            base: Base::InHouse,
             config: PathBuf::from(parts[0]),
             stamped: parts[1] == "stamped",
             duration_s: number(2),
@@ -74,15 +89,39 @@ impl DoubleSpec {
         }
     }
 
-    /// Starts the double: `command` is this test binary as run in the
-    /// namespace (`ns.command(std::env::current_exe())`).
-    pub fn spawn(&self, mut command: Command) -> Child {
-        command
-            .args(["--exact", "base_double_process", "--nocapture", "--test-threads=1"])
-            .env(VAR, self.encode())
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("cannot start the base double")
+    /// Starts the double; `in_namespace` makes the command that runs a
+    /// program in the test's namespace (`|p| ns.command(p)`).
+    pub fn spawn(&self, in_namespace: impl FnOnce(&Path) -> Command) -> Child {
+        match &self.base {
+            Base::InHouse => in_namespace(&std::env::current_exe().unwrap())
+                .args(["--exact", "base_double_process", "--nocapture", "--test-threads=1"])
+                .env(VAR, self.encode())
+                .stdout(Stdio::null())
+                .spawn()
+                .expect("cannot start the base double"),
+            Base::Rclpy(python) => {
+                let ros2 = mocas_host::config::Config::load(&self.config).unwrap().ros2;
+                let base = mocas_host::robot::ros2::Ros2BaseConfig::default();
+                let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/rclpy_base.py");
+                in_namespace(python)
+                    .arg(script)
+                    .args([
+                        base.twist_topic,
+                        base.odometry_topic,
+                        format!("{}/{}", ros2.namespace.trim_end_matches('/'), base.enable_service),
+                        (if self.stamped { "stamped" } else { "plain" }).to_string(),
+                        self.duration_s.to_string(),
+                        self.odometry_for_s.to_string(),
+                        self.out.display().to_string(),
+                        self.enable_at_s.unwrap_or(-1.0).to_string(),
+                    ])
+                    .env("ROS_DOMAIN_ID", ros2.domain_id.to_string())
+                    .env("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+                    .stdout(Stdio::null())
+                    .spawn()
+                    .expect("cannot start the rclpy base")
+            }
+        }
     }
 
     /// The twists it received, once it has ended.
