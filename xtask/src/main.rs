@@ -84,11 +84,20 @@ fn target_dir() -> PathBuf {
         .unwrap_or_else(|| root().join("target"))
 }
 
+/// Every step run so far and how long it took, s: printed at the end of
+/// `cargo xtask test`, so a contributor sees where the time goes.
+static STEP_TIMES: std::sync::Mutex<Vec<(String, f64)>> = std::sync::Mutex::new(Vec::new());
+
 fn step(name: &str, command: &mut Command) -> Result {
     eprintln!("==> {name}");
     let started = Instant::now();
     let status = command.status().map_err(|e| format!("{name}: could not start: {e}"))?;
-    eprintln!("    {name}: {:.1} s", started.elapsed().as_secs_f64());
+    let seconds = started.elapsed().as_secs_f64();
+    eprintln!("    {name}: {seconds:.1} s");
+    STEP_TIMES
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push((name.to_string(), seconds));
     if status.success() {
         Ok(())
     } else {
@@ -354,8 +363,20 @@ fn test_all() -> Result {
     )?;
     step("doc tests", &mut cargo(&["test", "--workspace", "--doc", "--locked"]))?;
     fuzz(30)?;
+    print_step_times();
     eprintln!("==> all checks passed");
     Ok(())
+}
+
+/// The time of each step, longest first, and the total.
+fn print_step_times() {
+    let mut times = STEP_TIMES.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    let total: f64 = times.iter().map(|(_, s)| s).sum();
+    times.sort_by(|a, b| b.1.total_cmp(&a.1));
+    eprintln!("==> time of each step ({total:.0} s in all)");
+    for (name, seconds) in times {
+        eprintln!("{seconds:8.1} s  {name}");
+    }
 }
 
 /// `robot-report [--faults [--runs N]]`'s arguments, checked.
