@@ -20,7 +20,7 @@ static TRIM_CARRY: Mutex<Cell<i16>> = Mutex::new(Cell::new(0));
 pub fn steer(delay_us: u16, trim_256ths_us: i16) {
     interrupt::free(|cs| {
         if delay_us > 0 {
-            crate::hal::clock::delay_next_tick(delay_us.saturating_mul(2));
+            clock::delay_next_tick(delay_us.saturating_mul(2));
         }
         TRIM.borrow(cs).set(trim_256ths_us.saturating_mul(2));
     });
@@ -29,7 +29,7 @@ pub fn steer(delay_us: u16, trim_256ths_us: i16) {
 /// Timer counts to add to the next 1 ms compare interval: the trim's whole
 /// counts, its fraction carried (from the timer interrupt).
 #[inline(always)]
-pub fn period_adjust() -> i16 {
+fn period_adjust() -> i16 {
     interrupt::free(|cs| {
         let carry = TRIM_CARRY.borrow(cs);
         let sum = carry.get().wrapping_add(TRIM.borrow(cs).get());
@@ -84,9 +84,18 @@ pub fn take_due() -> u8 {
     })
 }
 
-/// From the 1 ms timer interrupt.
+// Timer 1's compare A, every millisecond: the next tick one period later
+// (steered by the phase lock), the TWI timeout, then this tick's burst.
+#[avr_device::interrupt(atmega32u4)]
+fn TIMER1_COMPA() {
+    clock::next_tick_after_this(period_adjust());
+    twi::on_millisecond();
+    on_millisecond();
+}
+
+/// This millisecond's sample time, if it is one: starts the burst read.
 #[inline(always)]
-pub fn on_millisecond() {
+fn on_millisecond() {
     let left = COUNTDOWN.get();
     if left > 1 {
         COUNTDOWN.set(left - 1);

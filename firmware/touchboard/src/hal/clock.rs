@@ -2,9 +2,9 @@
 //!
 //! Prescaler 8 at 16 MHz: 2 counts a microsecond, overflow every 32.768 ms.
 //! `micros()` wraps every 2³² µs (71.6 minutes), like the protocol's
-//! timestamp. Compare A fires every millisecond and drives the TWI timeout
-//! and the sample schedule (`schedule.rs`), so the rate is exact without
-//! drift.
+//! timestamp. Compare A fires every millisecond; its interrupt belongs to
+//! the sample schedule (`schedule.rs`), which re-arms it here, so the rate
+//! is exact without drift.
 
 use crate::hal::regs::{self, write_reg};
 use avr_device::interrupt::{self, Mutex};
@@ -45,25 +45,24 @@ pub fn micros() -> u32 {
 pub fn delay_next_tick(counts: u16) {
     let tc = regs::tc1();
     let next = tc.ocr1a().read().bits().wrapping_add(counts);
-    // Safety: any 16-bit value is a valid compare value.
     // Any 16-bit value is a valid compare value.
     write_reg!(tc.ocr1a(), next);
 }
 
-#[avr_device::interrupt(atmega32u4)]
-fn TIMER1_COMPA() {
+/// Sets the next compare-A interrupt one millisecond after the one being
+/// served, plus `adjust` timer counts (the phase lock's trim). Called from
+/// that interrupt (`schedule.rs`, which owns the tick).
+#[inline(always)]
+pub fn next_tick_after_this(adjust: i16) {
     let tc = regs::tc1();
-    // One millisecond, steered by the phase lock (`schedule::steer`).
     let next = tc
         .ocr1a()
         .read()
         .bits()
         .wrapping_add(TICKS_PER_MS)
-        .wrapping_add(crate::schedule::period_adjust() as u16);
+        .wrapping_add(adjust as u16);
     // Any 16-bit value is a valid compare value.
     write_reg!(tc.ocr1a(), next);
-    crate::hal::twi::on_millisecond();
-    crate::schedule::on_millisecond();
 }
 
 #[avr_device::interrupt(atmega32u4)]
