@@ -28,6 +28,10 @@ use std::process::{Command, ExitCode};
 use std::time::Instant;
 
 const FUZZ_TARGETS: [&str; 3] = ["deframe", "decode", "roundtrip"];
+/// Seconds per fuzz target in `cargo xtask test` and, by default, in
+/// `cargo xtask fuzz`.
+const FUZZ_SECONDS_IN_TEST: u32 = 10;
+const FUZZ_SECONDS: u32 = 120;
 /// The AVR builds use the nightly already on the machine (it has `avr-none`);
 /// no other nightly can be fetched, so none is pinned.
 const NIGHTLY: &str = "+nightly";
@@ -41,7 +45,7 @@ fn main() -> ExitCode {
         Some("test") => test_all(),
         Some("fuzz") => {
             let seconds = match args.get(1).map(|s| s.parse::<u32>()) {
-                None => Ok(30),
+                None => Ok(FUZZ_SECONDS),
                 Some(Ok(s)) => Ok(s),
                 Some(Err(_)) => Err(format!("fuzz: seconds must be a whole number, got {:?}", args[1])),
             };
@@ -362,7 +366,9 @@ fn test_all() -> Result {
             .env("MOCAS_FIRMWARE_ELF", &usart_elf),
     )?;
     step("doc tests", &mut cargo(&["test", "--workspace", "--doc", "--locked"]))?;
-    fuzz(30)?;
+    // A short run of each target on its seed corpus: a crash the seeds
+    // lead to shows here; `cargo xtask fuzz` searches longer.
+    fuzz(FUZZ_SECONDS_IN_TEST)?;
     print_step_times();
     eprintln!("==> all checks passed");
     Ok(())
@@ -482,13 +488,15 @@ fn report_from_test(file: &str, test: &str, marker: &str, env: &[(&str, String)]
     }
 }
 
-/// The ROS 2 streams' figures at a listener in a network namespace
-/// (host/tests/ros2.rs, `ros2_report`): rate, missing samples and the
-/// longest stamp gap, quiet and with both cores busy, with and without
-/// `realtime_priority`. Prints the JSON object as the last line. Needs root.
+/// The ROS 2 streams' figures in a network namespace (host/tests/ros2.rs,
+/// `ros2_report`): rate, missing samples and the longest stamp gap at
+/// `mocas ros2-listen`, quiet and with both cores busy, with and without
+/// `realtime_priority`, and at a stock rclpy subscriber (quiet, busy, busy
+/// with both sides real time). Prints the JSON object as the last line.
+/// Needs root.
 fn ros2_report() -> Result {
     setup()?;
-    eprintln!("==> ROS 2 report (4 runs of 7 s: quiet and busy, real time off and on)");
+    eprintln!("==> ROS 2 report (7 runs of 6-7 s: ros2-listen and rclpy, quiet and busy, real time off and on)");
     report_from_test("ros2", "ros2_report", "ROS2_REPORT ", &[])
 }
 
