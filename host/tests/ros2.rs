@@ -108,15 +108,33 @@ fn topics_reach_a_second_process() {
 /// rmw_fastrtps_cpp) with `qos` (`sensor` or `default`) for the streams,
 /// in a namespace; the subscriber's report.
 fn stock_subscriber(tag: &str, domain: u16, reliability: &str, qos: &str) -> serde_json::Value {
+    stock_subscriber_under(tag, domain, reliability, qos, false, 0)
+}
+
+/// The same with busy threads at normal priority on every core if `busy`,
+/// and the publisher at `[ros2] realtime_priority = realtime` and the
+/// subscriber under `chrt -f realtime` when it is not 0.
+fn stock_subscriber_under(
+    tag: &str,
+    domain: u16,
+    reliability: &str,
+    qos: &str,
+    busy: bool,
+    realtime: u8,
+) -> serde_json::Value {
     let _serial = one_at_a_time();
     let ns = Namespace::create(tag);
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("ros2.toml");
     std::fs::write(
         &config,
-        format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\nreliability = \"{reliability}\"\n"),
+        format!(
+            "[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\nreliability = \"{reliability}\"\n\
+             realtime_priority = {realtime}\n"
+        ),
     )
     .unwrap();
+    let _busy = busy.then(Busy::start);
     let mocas = env!("CARGO_BIN_EXE_mocas");
     let python = python::ros2_python(mocas);
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/rclpy_subscriber.py");
@@ -128,8 +146,14 @@ fn stock_subscriber(tag: &str, domain: u16, reliability: &str, qos: &str) -> ser
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let out = ns
-        .command(&python)
+    let mut subscriber = if realtime > 0 {
+        let mut c = ns.command("chrt");
+        c.args(["-f", &realtime.to_string()]).arg(&python);
+        c
+    } else {
+        ns.command(&python)
+    };
+    let out = subscriber
         .arg(&script)
         .args(["6", qos])
         .env("ROS_DOMAIN_ID", domain.to_string())
@@ -228,6 +252,40 @@ fn reliable_streams_reach_a_stock_subscriber_with_default_qos() {
     assert!(best_effort["diagnostics_count"].as_u64().unwrap() >= 3, "{best_effort}");
 }
 
+/// A busy thread at normal priority on every core, until dropped.
+struct Busy {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Busy {
+    fn start() -> Busy {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+        let threads = (0..cores)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    let mut x = 0u64;
+                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                    }
+                })
+            })
+            .collect();
+        Busy { stop, threads }
+    }
+}
+
+impl Drop for Busy {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
 /// `mocas run --ros2` and `mocas ros2-listen` in a namespace for 6 s of
 /// listening, with busy threads at normal priority on every core if
 /// `busy`, and both processes at `[ros2] realtime_priority = realtime`;
@@ -244,19 +302,7 @@ fn listen(tag: &str, domain: u16, busy: bool, realtime: u8) -> serde_json::Value
         format!("[ros2]\ndomain_id = {domain}\nnetworks = [\"127.0.0.1\"]\nrealtime_priority = {realtime}\n"),
     )
     .unwrap();
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
-    let busy: Vec<_> = (0..if busy { cores } else { 0 })
-        .map(|_| {
-            let stop = stop.clone();
-            std::thread::spawn(move || {
-                let mut x = 0u64;
-                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
-                }
-            })
-        })
-        .collect();
+    let _busy = busy.then(Busy::start);
     let mocas = env!("CARGO_BIN_EXE_mocas");
     let mut publisher = ns
         .command(mocas)
@@ -275,10 +321,6 @@ fn listen(tag: &str, domain: u16, busy: bool, realtime: u8) -> serde_json::Value
         .output()
         .unwrap();
     let _ = publisher.wait();
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    for t in busy {
-        t.join().unwrap();
-    }
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).unwrap()
 }
@@ -337,6 +379,37 @@ fn ros2_report() {
                 "ros2_dropped": r["diagnostic_values"]["ros2_dropped"],
                 "realtime_threads": r["realtime_threads"],
                 "realtime_refused": r["realtime_refused"],
+            }),
+        );
+    }
+    // The same at a stock subscriber: rclpy on rmw_fastrtps_cpp with the
+    // sensor-data profile and a history of 1000.
+    for (i, (name, busy, realtime)) in [
+        ("stock_quiet", false, 0),
+        ("stock_busy", true, 0),
+        ("stock_busy_realtime", true, 40),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let r = stock_subscriber_under(
+            &format!("srep{i}"),
+            70 + i as u16,
+            "best_effort",
+            "sensor",
+            busy,
+            realtime,
+        );
+        let w = &r["wrench"];
+        all.insert(
+            name.into(),
+            serde_json::json!({
+                "wrench_rate_hz": w["rate_hz"],
+                "wrench_messages": w["count"],
+                "wrench_missing": w["missing"],
+                "wrench_stamps_back": w["stamps_back"],
+                "max_stamp_gap_ms": w["max_stamp_gap_ms"],
+                "max_age_ms": w["max_age_s"].as_f64().map(|s| s * 1000.0),
             }),
         );
     }

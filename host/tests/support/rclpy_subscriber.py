@@ -44,6 +44,9 @@ class Stream:
         # Receive time minus stamp, s: how old a sample was when it arrived.
         self.max_age_s = None
         self.min_age_s = None
+        self.max_gap_s = 0.0
+        self.first_at = None
+        self.last_at = None
 
     def stamped(self, header):
         self.count += 1
@@ -51,19 +54,33 @@ class Stream:
         t = stamp_s(header)
         if self.first_stamp is None:
             self.first_stamp = t
-        if self.last_stamp is not None and t < self.last_stamp:
-            self.stamps_back += 1
+        if self.last_stamp is not None:
+            if t < self.last_stamp:
+                self.stamps_back += 1
+            self.max_gap_s = max(self.max_gap_s, t - self.last_stamp)
         self.last_stamp = t
+        now = time.monotonic()
+        if self.first_at is None:
+            self.first_at = now
+        self.last_at = now
         age = time.time() - t
         self.max_age_s = age if self.max_age_s is None else max(self.max_age_s, age)
         self.min_age_s = age if self.min_age_s is None else min(self.min_age_s, age)
 
-    def report(self):
+    def report(self, period_s=None):
+        span = (self.last_stamp - self.first_stamp) if self.count else 0.0
+        received_for = (self.last_at - self.first_at) if self.count else 0.0
+        missing = None
+        if period_s is not None and self.count:
+            missing = max(0, round(span / period_s) + 1 - self.count)
         return {
             "count": self.count,
+            "rate_hz": (self.count - 1) / received_for if received_for > 0 else 0.0,
+            "missing": missing,
+            "max_stamp_gap_ms": self.max_gap_s * 1000.0,
             "frame_ids": sorted(self.frame_ids),
             "stamps_back": self.stamps_back,
-            "stamp_span_s": (self.last_stamp - self.first_stamp) if self.count else 0.0,
+            "stamp_span_s": span,
             "max_age_s": self.max_age_s,
             "min_age_s": self.min_age_s,
         }
@@ -134,7 +151,9 @@ def main():
     types = {name: sorted(t) for name, t in node.get_topic_names_and_types() if name.startswith(("/mocas", "/diagnostics", "/tf"))}
     report = {
         "qos": streams_qos,
-        "wrench": wrench.report(),
+        # The board samples at 1 kHz: a stamp gap of more than 1 ms is
+        # samples that did not arrive.
+        "wrench": wrench.report(period_s=0.001),
         "wrench_max_planar_n": wrench_max_planar[0],
         "forces_count": forces_count[0],
         "forces_labels": sorted(forces_labels),
