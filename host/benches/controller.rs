@@ -5,7 +5,7 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use mocas_host::control::whole_body::{CartesianImpedance, FollowMe, Gains, Target};
-use mocas_host::model::dynamics::ArmDynamics;
+use mocas_host::model::arm::ArmModel;
 use mocas_host::model::kinematics::Kinematics;
 use mocas_host::model::panda::Q_READY;
 use mocas_host::model::whole_body::{BodyState, Mount, WholeBody};
@@ -41,7 +41,7 @@ fn random_states() -> Vec<[ArmVector; 3]> {
 }
 
 fn model(c: &mut Criterion) {
-    let d = ArmDynamics::default();
+    let d = ArmModel::panda();
     let s = state();
     let qdd = ArmVector::from_element(0.2);
     c.bench_function("panda_crba", |b| b.iter(|| d.mass_matrix(black_box(&s.arm))));
@@ -49,7 +49,7 @@ fn model(c: &mut Criterion) {
         b.iter(|| d.rnea(black_box(&s.arm), &s.arm_velocity, &qdd))
     });
     c.bench_function("panda_jacobian", |b| {
-        b.iter(|| Kinematics::new(black_box(&s.arm)).jacobian())
+        b.iter(|| Kinematics::new(&d, black_box(&s.arm)).jacobian())
     });
     let random = random_states();
     let mut k = 0;
@@ -66,7 +66,7 @@ fn model(c: &mut Criterion) {
     c.bench_function("panda_jacobian_random", |b| {
         b.iter_batched(
             &mut next,
-            |[q, _, _]| Kinematics::new(&q).jacobian(),
+            |[q, _, _]| Kinematics::new(&d, &q).jacobian(),
             BatchSize::SmallInput,
         )
     });
@@ -82,7 +82,7 @@ fn model(c: &mut Criterion) {
             imp.step(&s, &terms, &taxel, 0.001)
         })
     });
-    let mut fm = FollowMe::new(gains, Target::at(&Kinematics::new(&s.arm).tcp), s.arm);
+    let mut fm = FollowMe::new(gains, Target::at(&Kinematics::new(&d, &s.arm).tcp), s.arm);
     let tau_ext = ArmVector::from_element(0.5);
     c.bench_function("follow_me_step_with_model_10dof", |b| {
         b.iter(|| {

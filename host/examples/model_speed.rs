@@ -1,16 +1,18 @@
-//! Time per call of mocas's Panda CRBA, RNEA and TCP Jacobian, measured the
+//! Time per call of mocas's arm CRBA, RNEA and TCP Jacobian, measured the
 //! way host/benches/pinocchio/panda_bench.cpp measures Pinocchio's: the same
 //! joint states (host/benches/pinocchio/configs.txt: the ready pose, then 64
 //! random states), batches of 20,000 calls cycling over a set, the median,
 //! minimum and maximum ns per call over the batches.
 //!
-//! cargo run --release -p mocas-host --example model_speed [REPETITIONS [ALGO]]
+//! cargo run --release -p mocas-host --example model_speed [--arm panda|fr3] [REPETITIONS [ALGO]]
 //!
-//! ALGO (crba, rnea or jacobian) times that one alone.
+//! The arm's model is read from its shipped description (host/robots/, the
+//! default tip and end effector, as `mocas drive` reads it); the Panda by
+//! default. ALGO (crba, rnea or jacobian) times that one alone.
 //! Output, one line per figure: `mocas ALGO SET median_ns min_ns max_ns`.
 //! host/benches/pinocchio/compare.py runs it side by side with Pinocchio.
 
-use mocas_host::model::dynamics::ArmDynamics;
+use mocas_host::model::arm::ArmModel;
 use mocas_host::model::kinematics::Kinematics;
 use mocas_host::model::ArmVector;
 use std::hint::black_box;
@@ -79,7 +81,22 @@ fn time_it<R>(algo: &str, set: &str, states: &[State], reps: usize, mut f: impl 
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let d = match args.first().map(String::as_str) {
+        Some("--arm") => {
+            let arm = match args.get(1).map(String::as_str) {
+                Some("panda") => ArmModel::panda(),
+                Some("fr3") => ArmModel::fr3(),
+                _ => {
+                    eprintln!("usage: model_speed [--arm panda|fr3] [REPETITIONS [crba|rnea|jacobian]]");
+                    return ExitCode::from(2);
+                }
+            };
+            args.drain(..2);
+            arm
+        }
+        _ => ArmModel::panda(),
+    };
     let reps = match args.first().map(|s| s.parse::<usize>()) {
         None => 15,
         Some(Ok(n)) if n > 0 => n,
@@ -101,7 +118,6 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let d = ArmDynamics::default();
     let (ready, random) = all.split_at(1);
     eprintln!(
         "mocas: M00 {:.12}, g1 {:.12} at ready",
@@ -116,7 +132,7 @@ fn main() -> ExitCode {
             time_it("rnea", name, set, reps, |s| d.rnea(&s.q, &s.v, &s.a));
         }
         if wanted("jacobian") {
-            time_it("jacobian", name, set, reps, |s| Kinematics::new(&s.q).jacobian());
+            time_it("jacobian", name, set, reps, |s| Kinematics::new(&d, &s.q).jacobian());
         }
     }
     ExitCode::SUCCESS

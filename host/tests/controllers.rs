@@ -3,7 +3,7 @@
 use mocas_host::control::whole_body::{
     ee_wrench_from_joint_torques, ee_wrench_on_base, weighted_solution, SINGULAR_THRESHOLD,
 };
-use mocas_host::model::panda::{Q_MAX, Q_MIN};
+use mocas_host::model::arm::ArmModel;
 use mocas_host::model::whole_body::{BodyState, BodyVector, Mount, WholeBody};
 use mocas_host::model::{ArmVector, DOF};
 use nalgebra::{Vector3, Vector6};
@@ -18,7 +18,11 @@ fn state() -> impl Strategy<Value = BodyState> {
         .prop_map(|(u, b, v)| BodyState {
             base: Vector3::new(b[0], b[1], b[2]),
             base_velocity: Vector3::zeros(),
-            arm: ArmVector::from_fn(|i, _| Q_MIN[i] + u[i] * (Q_MAX[i] - Q_MIN[i])),
+            arm: {
+                let panda = ArmModel::shipped_panda();
+                let (lo, hi) = (panda.q_min(), panda.q_max());
+                ArmVector::from_fn(|i, _| lo[i] + u[i] * (hi[i] - lo[i]))
+            },
             arm_velocity: ArmVector::from_column_slice(&v),
         })
 }

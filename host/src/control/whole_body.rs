@@ -14,7 +14,8 @@
 
 use super::admittance::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
-use crate::model::panda::{Q_MAX, Q_MIN, TAU_MAX, TAU_RATE_MAX};
+use crate::model::arm::ArmModel;
+use crate::model::panda::TAU_RATE_MAX;
 use crate::model::spatial::Pose;
 use crate::model::whole_body::{BodyJacobian, BodyMatrix, BodyState, BodyTerms, BodyVector};
 use crate::model::{ArmMatrix, ArmVector, ARM_DOF, BASE_DOF, DOF};
@@ -156,22 +157,22 @@ pub enum ArmKind {
     Fr3,
 }
 
-/// FR3 joint position limits (rad): Franka Robotics, "Robot and interface
-/// specifications", FR3 joint space limits `q_min`/`q_max`
-/// (frankaemika.github.io/docs/control_parameters.html). franka-sim's URDF
-/// carries slightly wider mechanical ranges (e.g. ±2.7501 on joint 1).
-pub const FR3_Q_MIN: [f64; ARM_DOF] = [-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159];
-/// FR3 joint position limits (rad), same source.
-pub const FR3_Q_MAX: [f64; ARM_DOF] = [2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159];
-
 impl ArmKind {
-    /// Its joint position limits `(q_min, q_max)`: the Panda's from the
-    /// same Franka page, "Limits for Panda" (`model::panda::Q_MIN/Q_MAX`).
-    pub fn joint_limits(self) -> (&'static [f64; ARM_DOF], &'static [f64; ARM_DOF]) {
+    /// Its shipped model ([`ArmModel::shipped_panda`],
+    /// [`ArmModel::shipped_fr3`]).
+    pub fn model(self) -> &'static ArmModel {
         match self {
-            ArmKind::Panda => (&Q_MIN, &Q_MAX),
-            ArmKind::Fr3 => (&FR3_Q_MIN, &FR3_Q_MAX),
+            ArmKind::Panda => ArmModel::shipped_panda(),
+            ArmKind::Fr3 => ArmModel::shipped_fr3(),
         }
+    }
+
+    /// Its joint position limits `(q_min, q_max)`, from its description
+    /// (the FR3's are franka_description's `<limit>`s, a few mrad wider
+    /// than Franka's published `q_min`/`q_max`).
+    pub fn joint_limits(self) -> ([f64; ARM_DOF], [f64; ARM_DOF]) {
+        let m = self.model();
+        (m.q_min(), m.q_max())
     }
 }
 
@@ -183,7 +184,7 @@ impl ArmKind {
 pub fn joint_limit_torque(
     q: &ArmVector,
     qd: &ArmVector,
-    limits: (&[f64; ARM_DOF], &[f64; ARM_DOF]),
+    limits: ([f64; ARM_DOF], [f64; ARM_DOF]),
     margin: f64,
     stiffness: f64,
 ) -> ArmVector {
@@ -304,28 +305,30 @@ pub fn pose_error(target: &Target, pose: &Pose) -> Vector6<f64> {
     Vector6::new(p.x, p.y, p.z, o.x, o.y, o.z)
 }
 
-/// Torque saturation and the 1000 N·m/s rate limit of the Panda.
+/// Torque saturation at the arm's limits and Franka's 1000 N·m/s rate
+/// limit.
 #[derive(Clone, Debug)]
 pub struct TorqueLimiter {
     last: ArmVector,
-}
-
-impl Default for TorqueLimiter {
-    fn default() -> Self {
-        TorqueLimiter {
-            last: ArmVector::zeros(),
-        }
-    }
+    tau_max: [f64; ARM_DOF],
 }
 
 impl TorqueLimiter {
+    /// Saturating at `tau_max` (N·m), starting from zero torque.
+    pub fn new(tau_max: [f64; ARM_DOF]) -> Self {
+        TorqueLimiter {
+            last: ArmVector::zeros(),
+            tau_max,
+        }
+    }
+
     /// Limits `tau` given the control period `dt`.
     pub fn limit(&mut self, tau: ArmVector, dt: f64) -> ArmVector {
         let step = TAU_RATE_MAX * dt;
         let mut out = ArmVector::zeros();
         for i in 0..ARM_DOF {
             let t = tau[i].clamp(self.last[i] - step, self.last[i] + step);
-            out[i] = t.clamp(-TAU_MAX[i], TAU_MAX[i]);
+            out[i] = t.clamp(-self.tau_max[i], self.tau_max[i]);
         }
         self.last = out;
         out
@@ -419,12 +422,13 @@ impl CartesianImpedance {
     /// Holding `target` with the arm near `posture`.
     pub fn new(gains: Gains, target: Target, posture: ArmVector) -> Self {
         let admittance = BaseAdmittance::new(gains.base.clone());
+        let limiter = TorqueLimiter::new(gains.arm.model().tau_max());
         CartesianImpedance {
             gains,
             target,
             posture,
             admittance,
-            limiter: TorqueLimiter::default(),
+            limiter,
             heading: None,
         }
     }
@@ -664,12 +668,13 @@ impl FollowMe {
     /// Holding `target` (arm base frame).
     pub fn new(gains: Gains, target: Target, posture: ArmVector) -> Self {
         let admittance = BaseAdmittance::new(gains.base.clone());
+        let limiter = TorqueLimiter::new(gains.arm.model().tau_max());
         FollowMe {
             gains,
             target,
             posture,
             admittance,
-            limiter: TorqueLimiter::default(),
+            limiter,
         }
     }
 
@@ -685,7 +690,7 @@ impl FollowMe {
         dt: f64,
     ) -> BodyCommand {
         let ja = &terms.arm_jacobian;
-        let kin_tcp = crate::model::kinematics::Kinematics::new(&state.arm).tcp;
+        let kin_tcp = terms.arm_tcp;
         let twist = ja * state.arm_velocity;
         let error = pose_error(&self.target, &kin_tcp);
         let force = task_force(&self.gains, &self.target, &error, &twist);
@@ -812,7 +817,8 @@ mod tests {
         assert!(joint_limit_torque(&q, &v, limits, margin, 40.0)[0] < t[0]);
         v[0] = -0.5;
         assert_eq!(joint_limit_torque(&q, &v, limits, margin, 40.0)[0], t[0]);
-        // Joint 6's lower limit of the FR3 (0.5445), pushed up.
+        // Joint 6's lower limit of the FR3 (0.54092 in its description),
+        // pushed up.
         let mut q = mid;
         q[5] = limits.0[5] + 0.1;
         assert!(joint_limit_torque(&q, &zero, limits, margin, 40.0)[5] > 0.0);
@@ -828,7 +834,7 @@ mod tests {
         // Joint 7 near its Panda upper limit; posture = current pose, so the
         // only null-space torque is the limit avoidance.
         let mut state = BodyState::ready();
-        state.arm[6] = Q_MAX[6] - 0.05;
+        state.arm[6] = ArmKind::Panda.joint_limits().1[6] - 0.05;
         let model = model();
         let terms = model.terms(&state);
         let gains = Gains::default();

@@ -1,58 +1,45 @@
-//! Panda dynamics: inverse dynamics by RNEA, the mass matrix by CRBA, and
-//! the terms built from them. Gravity points along −z of the arm base
+//! The arm's dynamics: inverse dynamics by RNEA, the mass matrix by CRBA,
+//! and the terms built from them. Gravity points along −z of the arm base
 //! (mounted upright), 9.81 m/s².
 //!
 //! Both algorithms are Featherstone's ("Rigid Body Dynamics Algorithms",
-//! 2008, ch. 5 and 6) written for this arm: each body's inertia is kept as
-//! its ten parameters about the link origin (mass, first
-//! moment, rotational inertia), every joint turns about its own z axis, and
-//! the rotations between neighbouring frames are applied as the few products
-//! they need, with each joint's sine and cosine computed
-//! once per call. No allocation, no 6×6 matrices.
+//! 2008, ch. 5 and 6) written for a chain of joints that each turn about
+//! their own z axis: each body's inertia is kept as its ten parameters
+//! about the joint frame's origin (mass, first moment, rotational inertia),
+//! and the rotations between neighbouring frames are applied as the few
+//! products they need ([`super::joint`]), with each joint's sine and cosine
+//! computed once per call. No allocation, no 6×6 matrices.
 
-use super::joint::{add, cross, each_joint, scale, sub, BodyInertia, JointFrames};
-use super::panda::{inertials, Inertial};
+use super::arm::ArmModel;
+use super::joint::{add, cross, each_joint, scale, sub, JointFrames};
 use super::{ArmMatrix, ArmVector, ARM_DOF};
 
 /// Standard gravity, m/s².
 pub const GRAVITY: f64 = 9.81;
 
-/// The arm's rigid-body model.
-#[derive(Clone, Debug)]
-pub struct ArmDynamics {
-    inertials: [Inertial; ARM_DOF],
-    bodies: [BodyInertia; ARM_DOF],
-}
-
-impl Default for ArmDynamics {
-    fn default() -> Self {
-        ArmDynamics::new(inertials())
-    }
-}
-
-impl ArmDynamics {
-    /// From link inertials (link frames).
-    pub fn new(inertials: [Inertial; ARM_DOF]) -> Self {
-        let bodies = inertials.map(|l| BodyInertia::new(l.mass, &l.com, &l.inertia));
-        ArmDynamics { inertials, bodies }
+impl ArmModel {
+    /// The joint frames at `q`, for the `_at` passes to share.
+    #[inline(always)]
+    pub fn frames(&self, q: &ArmVector) -> JointFrames<'_> {
+        JointFrames::new(self, q)
     }
 
-    /// The link inertials.
-    pub fn inertials(&self) -> &[Inertial; ARM_DOF] {
-        &self.inertials
+    /// Forward kinematics at `q`.
+    pub fn kinematics(&self, q: &ArmVector) -> super::kinematics::Kinematics {
+        super::kinematics::Kinematics::new(self, q)
     }
 
     /// Recursive Newton–Euler: the torques for `q̈` at `(q, q̇)` under
     /// gravity, `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)`.
     pub fn rnea(&self, q: &ArmVector, qd: &ArmVector, qdd: &ArmVector) -> ArmVector {
-        self.rnea_at(&JointFrames::new(q), qd, qdd, GRAVITY)
+        self.rnea_at(&JointFrames::new(self, q), qd, qdd, GRAVITY)
     }
 
     /// RNEA at the configuration of `frames` under `gravity` (m/s², along
     /// −z): `M q̈ + C q̇ + g` with [`GRAVITY`]; `C q̇` with 0 and `q̈ = 0`.
     #[inline]
     pub fn rnea_at(&self, frames: &JointFrames, qd: &ArmVector, qdd: &ArmVector, gravity: f64) -> ArmVector {
-        let x = &frames.0;
+        let x = &frames.x;
         let mut forces = [[0.0; 3]; ARM_DOF];
         let mut moments = [[0.0; 3]; ARM_DOF];
         // Link 0 (fixed): gravity as an upward acceleration of the base.
@@ -94,13 +81,13 @@ impl ArmDynamics {
 
     /// Composite rigid body algorithm: the joint-space mass matrix.
     pub fn mass_matrix(&self, q: &ArmVector) -> ArmMatrix {
-        self.mass_matrix_at(&JointFrames::new(q))
+        self.mass_matrix_at(&JointFrames::new(self, q))
     }
 
     /// The mass matrix at the configuration of `frames`.
     #[inline]
     pub fn mass_matrix_at(&self, frames: &JointFrames) -> ArmMatrix {
-        let x = &frames.0;
+        let x = &frames.x;
         // Composite inertias, each about its own link origin.
         let mut ic = self.bodies;
         each_joint!(i in [6 5 4 3 2 1] {
@@ -136,7 +123,7 @@ impl ArmDynamics {
 
     /// Coriolis and centrifugal torques C(q, q̇) q̇.
     pub fn coriolis(&self, q: &ArmVector, qd: &ArmVector) -> ArmVector {
-        self.rnea_at(&JointFrames::new(q), qd, &ArmVector::zeros(), 0.0)
+        self.rnea_at(&JointFrames::new(self, q), qd, &ArmVector::zeros(), 0.0)
     }
 
     /// Forward dynamics: q̈ for the torques `tau` (gravity acting).
@@ -155,10 +142,10 @@ impl ArmDynamics {
 
     /// Potential energy Σ m g z_com (arm base frame).
     pub fn potential_energy(&self, q: &ArmVector) -> f64 {
-        let k = super::kinematics::Kinematics::new(q);
+        let k = self.kinematics(q);
         k.links
             .iter()
-            .zip(&self.inertials)
+            .zip(self.inertials())
             .map(|(pose, l)| l.mass * GRAVITY * pose.apply(&l.com).z)
             .sum()
     }

@@ -1,77 +1,117 @@
-//! One Panda joint frame at a given angle, with the operations the model's
-//! passes need written out for its structure.
+//! One joint frame of the arm at a given angle, with the operations the
+//! model's passes need written out for its structure.
 //!
-//! Every Panda joint is revolute about the z axis of its own frame, and each
-//! frame sits in its parent as `Rx(α) · Tx(a) · Rz(q) · Tz(d)` (modified DH,
-//! [`super::panda::DH`]) with α ∈ {0, −π/2, +π/2}. So a rotation between
-//! neighbouring frames is a turn about z (four products) followed by a
-//! signed swap of two axes (no product at all), and the offset has at most
-//! two non-zero coordinates. `JointFrame` holds the joint's sine and cosine
+//! Every joint of the model turns about the z axis of its own frame, and
+//! each frame sits in its parent as a fixed frame change `(E, p)` followed
+//! by `Rz(q)` ([`JointShape`], built from the description by
+//! [`super::urdf`]). On the Franka arms `E` is a turn of 0 or ±π/2 about x,
+//! so a rotation between neighbouring frames is a turn about z (four
+//! products) followed by a signed swap of two axes (no product at all), and
+//! the offset has at most two non-zero coordinates; other descriptions get
+//! the general rotation. `JointFrame` holds the joint's sine and cosine
 //! (computed once, by [`sin_cos`]) and applies these rotations to vectors
 //! and symmetric inertia tensors without forming a matrix.
 
-use super::panda::{DhRow, DH};
+use super::arm::ArmModel;
 use super::{ArmVector, ARM_DOF};
 use nalgebra::{Matrix3, Vector3};
 
-/// The fixed twist α of a joint frame about its parent's x axis.
+/// The fixed rotation `E` of a joint frame in its parent (before the
+/// joint's own turn).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) enum Twist {
-    /// α = 0.
+pub(crate) enum Turn {
+    /// E = 1, with the offset's y zero.
     Zero,
-    /// α = −π/2: parent (x, y, z) = child-side (x, z, −y).
+    /// E = Rx(−π/2): parent (x, y, z) = child-side (x, z, −y); offset's z zero.
     MinusQuarter,
-    /// α = +π/2: parent (x, y, z) = child-side (x, −z, y).
+    /// E = Rx(+π/2): parent (x, y, z) = child-side (x, −z, y); offset's z zero.
     PlusQuarter,
-    /// Any other α: its cosine and sine.
-    General(f64, f64),
+    /// Any other rotation, by rows (`parent = E · child`).
+    General([[f64; 3]; 3]),
 }
 
-impl Twist {
-    /// The twist of a DH row; ±π/2 and 0 are recognised exactly as the
-    /// table writes them.
-    pub(crate) fn of(alpha: f64) -> Twist {
-        if alpha == 0.0 {
-            Twist::Zero
-        } else if alpha == -std::f64::consts::FRAC_PI_2 {
-            Twist::MinusQuarter
-        } else if alpha == std::f64::consts::FRAC_PI_2 {
-            Twist::PlusQuarter
-        } else {
-            let (s, c) = alpha.sin_cos();
-            Twist::General(c, s)
+/// Entries this close to 0 or ±1 are taken as exact when a fixed frame
+/// change is recognised as an axis swap (descriptions print π/2 to 16
+/// digits, which leaves cosines of 1e−16).
+const SNAP: f64 = 1e-12;
+
+fn snapped(x: f64) -> f64 {
+    for t in [0.0, 1.0, -1.0] {
+        if (x - t).abs() < SNAP {
+            return t;
         }
     }
+    x
+}
 
-    /// `Rx(α) · u`.
+/// The fixed part of one joint's frame in its parent's: `parent ← child`
+/// is `(E, p) · Rz(q)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct JointShape {
+    pub turn: Turn,
+    /// The joint frame's origin in the parent.
+    pub p: [f64; 3],
+}
+
+impl JointShape {
+    /// From the fixed rotation (child → parent) and origin; rotations
+    /// within [`SNAP`] of 1 or Rx(±π/2) become the exact swaps.
+    pub(crate) fn new(rotation: &Matrix3<f64>, origin: &Vector3<f64>) -> JointShape {
+        let r = rotation.map(snapped);
+        let p = [snapped(origin.x), snapped(origin.y), snapped(origin.z)];
+        let is = |m: [f64; 9]| r == Matrix3::from_row_slice(&m);
+        let turn = if is([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]) && p[1] == 0.0 {
+            Turn::Zero
+        } else if is([1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0]) && p[2] == 0.0 {
+            Turn::MinusQuarter
+        } else if is([1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]) && p[2] == 0.0 {
+            Turn::PlusQuarter
+        } else {
+            let row = |i: usize| [r[(i, 0)], r[(i, 1)], r[(i, 2)]];
+            Turn::General([row(0), row(1), row(2)])
+        };
+        JointShape { turn, p }
+    }
+
+    /// The fixed rotation as a matrix.
+    pub(crate) fn rotation(&self) -> Matrix3<f64> {
+        let x = self.turn.rotate([1.0, 0.0, 0.0]);
+        let y = self.turn.rotate([0.0, 1.0, 0.0]);
+        let z = self.turn.rotate([0.0, 0.0, 1.0]);
+        Matrix3::new(x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2])
+    }
+}
+
+impl Turn {
+    /// `E · u`.
     #[inline(always)]
     fn rotate(self, u: [f64; 3]) -> [f64; 3] {
         match self {
-            Twist::Zero => u,
-            Twist::MinusQuarter => [u[0], u[2], -u[1]],
-            Twist::PlusQuarter => [u[0], -u[2], u[1]],
-            Twist::General(c, s) => [u[0], c * u[1] - s * u[2], s * u[1] + c * u[2]],
+            Turn::Zero => u,
+            Turn::MinusQuarter => [u[0], u[2], -u[1]],
+            Turn::PlusQuarter => [u[0], -u[2], u[1]],
+            Turn::General(m) => [dot(m[0], u), dot(m[1], u), dot(m[2], u)],
         }
     }
 
-    /// `Rx(α)ᵀ · u`.
+    /// `Eᵀ · u`.
     #[inline(always)]
     fn unrotate(self, u: [f64; 3]) -> [f64; 3] {
         match self {
-            Twist::Zero => u,
-            Twist::MinusQuarter => [u[0], -u[2], u[1]],
-            Twist::PlusQuarter => [u[0], u[2], -u[1]],
-            Twist::General(c, s) => [u[0], c * u[1] + s * u[2], -s * u[1] + c * u[2]],
+            Turn::Zero => u,
+            Turn::MinusQuarter => [u[0], -u[2], u[1]],
+            Turn::PlusQuarter => [u[0], u[2], -u[1]],
+            Turn::General(m) => add(scale(u[0], m[0]), add(scale(u[1], m[1]), scale(u[2], m[2]))),
         }
     }
 
-    /// `Rx(α) · I · Rx(α)ᵀ` for a symmetric `I`.
+    /// `E · I · Eᵀ` for a symmetric `I`.
     #[inline(always)]
     fn rotate_sym(self, i: Sym3) -> Sym3 {
         match self {
-            Twist::Zero => i,
+            Turn::Zero => i,
             // Rows/columns (0, 1, 2) of the result are (0, 2, −1) of `i`.
-            Twist::MinusQuarter => Sym3 {
+            Turn::MinusQuarter => Sym3 {
                 xx: i.xx,
                 yy: i.zz,
                 zz: i.yy,
@@ -80,7 +120,7 @@ impl Twist {
                 yz: -i.yz,
             },
             // Rows/columns (0, 1, 2) of the result are (0, −2, 1) of `i`.
-            Twist::PlusQuarter => Sym3 {
+            Turn::PlusQuarter => Sym3 {
                 xx: i.xx,
                 yy: i.zz,
                 zz: i.yy,
@@ -88,8 +128,10 @@ impl Twist {
                 xz: i.xy,
                 yz: -i.yz,
             },
-            Twist::General(c, s) => {
-                let r = Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c);
+            Turn::General(m) => {
+                let r = Matrix3::new(
+                    m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+                );
                 Sym3::from_matrix(&(r * i.to_matrix() * r.transpose()))
             }
         }
@@ -238,37 +280,21 @@ impl BodyInertia {
 
 /// A joint's frame in its parent's at angle `q`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct JointFrame {
+pub(crate) struct JointFrame<'a> {
     /// cos q.
     pub c: f64,
     /// sin q.
     pub s: f64,
-    /// The fixed twist α.
-    pub twist: Twist,
-    /// The frame's origin in the parent: `(a, −sin α · d, cos α · d)`,
-    /// so `(a, 0, d)`, `(a, d, 0)` or `(a, −d, 0)` for α = 0, −π/2, +π/2.
-    pub p: [f64; 3],
+    /// The fixed part.
+    pub shape: &'a JointShape,
 }
 
-impl JointFrame {
-    /// The frame of `row` at angle `q`.
+impl<'a> JointFrame<'a> {
+    /// The frame of `shape` at angle `q`.
     #[inline(always)]
-    pub(crate) fn new(row: &DhRow, q: f64) -> JointFrame {
+    pub(crate) fn new(shape: &'a JointShape, q: f64) -> JointFrame<'a> {
         let (s, c) = sin_cos(q);
-        JointFrame::with_sin_cos(row, s, c)
-    }
-
-    /// The frame of `row` at an angle whose sine and cosine are `s`, `c`.
-    #[inline(always)]
-    pub(crate) fn with_sin_cos(row: &DhRow, s: f64, c: f64) -> JointFrame {
-        let twist = Twist::of(row.alpha);
-        let p = match twist {
-            Twist::Zero => [row.a, 0.0, row.d],
-            Twist::MinusQuarter => [row.a, row.d, 0.0],
-            Twist::PlusQuarter => [row.a, -row.d, 0.0],
-            Twist::General(ca, sa) => [row.a, -sa * row.d, ca * row.d],
-        };
-        JointFrame { c, s, twist, p }
+        JointFrame { c, s, shape }
     }
 
     /// `Rz(q) · v`.
@@ -286,25 +312,25 @@ impl JointFrame {
     /// A vector in child coordinates, turned into parent axes: `R · v`.
     #[inline(always)]
     pub(crate) fn parent_axes(&self, v: [f64; 3]) -> [f64; 3] {
-        self.twist.rotate(self.rz(v))
+        self.shape.turn.rotate(self.rz(v))
     }
 
     /// A vector in parent coordinates, turned into child axes: `Rᵀ · v`.
     #[inline(always)]
     pub(crate) fn child_axes(&self, v: [f64; 3]) -> [f64; 3] {
-        self.rz_t(self.twist.unrotate(v))
+        self.rz_t(self.shape.turn.unrotate(v))
     }
 
-    /// `p × v`, skipping the coordinate of `p` its twist makes zero.
+    /// `p × v`, skipping the coordinate of `p` its turn says is zero.
     #[inline(always)]
     pub(crate) fn p_cross(&self, v: [f64; 3]) -> [f64; 3] {
-        let p = self.p;
-        match self.twist {
+        let p = self.shape.p;
+        match self.shape.turn {
             // p = (a, 0, d).
-            Twist::Zero => [-p[2] * v[1], p[2] * v[0] - p[0] * v[2], p[0] * v[1]],
+            Turn::Zero => [-p[2] * v[1], p[2] * v[0] - p[0] * v[2], p[0] * v[1]],
             // p = (a, ±d, 0).
-            Twist::MinusQuarter | Twist::PlusQuarter => [p[1] * v[2], -p[0] * v[2], p[0] * v[1] - p[1] * v[0]],
-            Twist::General(..) => cross(p, v),
+            Turn::MinusQuarter | Turn::PlusQuarter => [p[1] * v[2], -p[0] * v[2], p[0] * v[1] - p[1] * v[0]],
+            Turn::General(..) => cross(p, v),
         }
     }
 
@@ -338,16 +364,16 @@ impl JointFrame {
     /// `R_parent · R`, both as columns.
     #[inline(always)]
     pub(crate) fn compose(&self, r: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-        // R_parent · Rx(α): a signed swap of columns 1 and 2.
-        let (x, y, z) = match self.twist {
-            Twist::Zero => (r[0], r[1], r[2]),
-            Twist::MinusQuarter => (r[0], scale(-1.0, r[2]), r[1]),
-            Twist::PlusQuarter => (r[0], r[2], scale(-1.0, r[1])),
-            Twist::General(c, s) => (
-                r[0],
-                add(scale(c, r[1]), scale(s, r[2])),
-                add(scale(-s, r[1]), scale(c, r[2])),
-            ),
+        // R_parent · E: for Rx(±π/2) a signed swap of columns 1 and 2.
+        let (x, y, z) = match self.shape.turn {
+            Turn::Zero => (r[0], r[1], r[2]),
+            Turn::MinusQuarter => (r[0], scale(-1.0, r[2]), r[1]),
+            Turn::PlusQuarter => (r[0], r[2], scale(-1.0, r[1])),
+            // Column j of R·E is Σₖ E[k][j] rₖ.
+            Turn::General(e) => {
+                let col = |j: usize| add(scale(e[0][j], r[0]), add(scale(e[1][j], r[1]), scale(e[2][j], r[2])));
+                (col(0), col(1), col(2))
+            }
         };
         // · Rz(q).
         let (c, s) = (self.c, self.s);
@@ -360,9 +386,9 @@ impl JointFrame {
     /// with `h' = R h` (then `h'` becomes `R h + m p`).
     #[inline(always)]
     pub(crate) fn inertia_to_parent(&self, b: &BodyInertia) -> BodyInertia {
-        let i = self.twist.rotate_sym(b.i.rotate_z(self.c, self.s));
+        let i = self.shape.turn.rotate_sym(b.i.rotate_z(self.c, self.s));
         let h = self.parent_axes(b.h);
-        let p = self.p;
+        let p = self.shape.p;
         let m = b.m;
         let ph = dot(p, h);
         let pp = dot(p, p);
@@ -436,8 +462,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::panda::DH;
-    use crate::model::spatial::{rot_x, rot_z, spatial_inertia};
+    use crate::model::spatial::{rot_x, rot_z, rpy, spatial_inertia};
 
     #[test]
     fn sin_cos_matches_the_standard_library() {
@@ -458,16 +483,25 @@ mod tests {
 
     #[test]
     fn frame_operations_match_the_matrices() {
-        let rows = [
-            DH[0],
-            DH[1],
-            DH[2],
-            DhRow {
-                a: 0.1,
-                d: 0.2,
-                alpha: 0.7,
-            },
+        // The three kinds of a Franka arm's joints, then two general ones.
+        let cases = [
+            (rot_x(0.0), Vector3::new(0.0, 0.0, 0.333)),
+            (rot_x(-std::f64::consts::FRAC_PI_2), Vector3::new(-0.0825, 0.384, 0.0)),
+            (rot_x(std::f64::consts::FRAC_PI_2), Vector3::new(0.0, -0.316, 0.0)),
+            (rot_x(0.7), Vector3::new(0.1, -0.2 * 0.7f64.sin(), 0.2 * 0.7f64.cos())),
+            (rpy(&[0.3, -1.1, 2.0]), Vector3::new(0.05, 0.1, -0.2)),
         ];
+        let kinds: Vec<_> = cases.iter().map(|(r, o)| JointShape::new(r, o).turn).collect();
+        assert!(matches!(
+            kinds[..],
+            [
+                Turn::Zero,
+                Turn::MinusQuarter,
+                Turn::PlusQuarter,
+                Turn::General(_),
+                Turn::General(_)
+            ]
+        ));
         let inertia = spatial_inertia(
             1.3,
             &Vector3::new(0.1, -0.2, 0.05),
@@ -478,14 +512,14 @@ mod tests {
             &Vector3::new(0.1, -0.2, 0.05),
             &Matrix3::new(0.02, 0.001, -0.002, 0.001, 0.03, 0.004, -0.002, 0.004, 0.01),
         );
-        for row in rows {
+        for (fixed, origin) in cases {
+            let shape = JointShape::new(&fixed, &origin);
             for q in [0.0, 0.4, -2.1] {
-                let f = JointFrame::new(&row, q);
-                let r = rot_x(row.alpha) * rot_z(q);
-                let origin = Vector3::new(row.a, 0.0, 0.0) + rot_x(row.alpha) * Vector3::new(0.0, 0.0, row.d);
+                let f = JointFrame::new(&shape, q);
+                let r = fixed * rot_z(q);
                 assert!((f.rotation() - r).abs().max() < 1e-15);
                 for k in 0..3 {
-                    assert!((f.p[k] - origin[k]).abs() < 1e-15);
+                    assert!((f.shape.p[k] - origin[k]).abs() < 1e-15);
                 }
                 let v = Vector3::new(0.3, -0.7, 1.1);
                 let up = f.parent_axes([v.x, v.y, v.z]);
@@ -505,15 +539,15 @@ mod tests {
                             .i
                             .to_matrix()),
                 );
-                assert!((got6 - expected).abs().max() < 1e-13, "{row:?} {q}");
+                assert!((got6 - expected).abs().max() < 1e-13, "{shape:?} {q}");
             }
         }
     }
 }
 
-/// Runs `$body` once for each listed joint index, written out: with the
-/// index a literal, each joint's twist is a constant and its matches and
-/// zero offsets fold away at compile time.
+/// Runs `$body` once for each listed joint index, written out: each joint
+/// gets its own copy of the code, so each of its matches on the joint's
+/// turn is a branch of its own that the processor predicts every time.
 macro_rules! each_joint {
     ($i:ident in [$($n:literal)*] $body:block) => {
         $( { let $i: usize = $n; $body } )*
@@ -521,22 +555,31 @@ macro_rules! each_joint {
 }
 pub(crate) use each_joint;
 
-/// The seven joint frames at one arm configuration: each joint's sine and
-/// cosine computed once, for every pass at that configuration to share
-/// ([`ArmDynamics::mass_matrix_at`](super::dynamics::ArmDynamics::mass_matrix_at),
-/// [`ArmDynamics::rnea_at`](super::dynamics::ArmDynamics::rnea_at),
+/// The seven joint frames of a model at one arm configuration: each
+/// joint's sine and cosine computed once, for every pass at that
+/// configuration to share
+/// ([`ArmModel::mass_matrix_at`], [`ArmModel::rnea_at`],
 /// [`Kinematics::at`](super::kinematics::Kinematics::at)).
 #[derive(Clone, Copy, Debug)]
-pub struct JointFrames(pub(crate) [JointFrame; ARM_DOF]);
+pub struct JointFrames<'a> {
+    pub(crate) x: [JointFrame<'a>; ARM_DOF],
+    pub(crate) model: &'a ArmModel,
+}
 
-impl JointFrames {
-    /// The frames at `q`.
+impl<'a> JointFrames<'a> {
+    /// The frames of `model` at `q`.
     #[inline(always)]
-    pub fn new(q: &ArmVector) -> Self {
-        let mut x = [JointFrame::with_sin_cos(&DH[0], 0.0, 1.0); ARM_DOF];
-        each_joint!(i in [0 1 2 3 4 5 6] {
-            x[i] = JointFrame::new(&DH[i], q[i]);
-        });
-        JointFrames(x)
+    pub fn new(model: &'a ArmModel, q: &ArmVector) -> Self {
+        let s = &model.shapes;
+        let x = [
+            JointFrame::new(&s[0], q[0]),
+            JointFrame::new(&s[1], q[1]),
+            JointFrame::new(&s[2], q[2]),
+            JointFrame::new(&s[3], q[3]),
+            JointFrame::new(&s[4], q[4]),
+            JointFrame::new(&s[5], q[5]),
+            JointFrame::new(&s[6], q[6]),
+        ];
+        JointFrames { x, model }
     }
 }

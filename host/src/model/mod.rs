@@ -1,16 +1,23 @@
-//! The MOCA robot: a Franka Emika Panda on a 3-DoF omnidirectional base.
+//! The MOCA robot: a Franka arm (Panda or FR3) on a 3-DoF omnidirectional
+//! base.
 //!
-//! - [`panda`]: the arm's published kinematic and inertial parameters;
+//! - [`urdf`]: the arm's model read from its description (URDF);
+//! - [`arm`]: that model as the loop uses it, its end effector, and the
+//!   shipped descriptions of both arms (`host/robots/`);
+//! - [`panda`]: what the descriptions do not hold (the ready pose, the
+//!   torque rate limit);
 //! - [`kinematics`]: forward kinematics and the geometric Jacobian;
 //! - [`dynamics`]: mass matrix (CRBA) and inverse dynamics (RNEA);
 //! - [`whole_body`]: the 10-DoF model the controllers use: base virtual
 //!   mass, the arm, and the 6×10 whole-body Jacobian.
 
+pub mod arm;
 pub mod dynamics;
 pub mod joint;
 pub mod kinematics;
 pub mod panda;
 pub mod spatial;
+pub mod urdf;
 pub mod whole_body;
 
 /// Arm joints.

@@ -2,8 +2,8 @@
 //! as the paper's virtual mass (eq. 3: `M = diag(M_v, M_A(q_A))`) and the
 //! 6×10 Jacobian of the TCP in the world frame.
 
-use super::dynamics::{ArmDynamics, GRAVITY};
-use super::joint::JointFrames;
+use super::arm::ArmModel;
+use super::dynamics::GRAVITY;
 use super::kinematics::Kinematics;
 use super::spatial::{rot_z, Pose};
 use super::{ArmJacobian, ArmVector, ARM_DOF, BASE_DOF, DOF};
@@ -99,6 +99,8 @@ pub struct BodyTerms {
     pub arm_jacobian: ArmJacobian,
     /// TCP pose in the world.
     pub tcp: Pose,
+    /// TCP pose in the arm base frame.
+    pub arm_tcp: Pose,
     /// Arm base pose in the world.
     pub arm_base: Pose,
     /// Arm gravity torques.
@@ -111,7 +113,7 @@ pub struct BodyTerms {
 #[derive(Clone, Debug)]
 pub struct WholeBody {
     /// The arm.
-    pub arm: ArmDynamics,
+    pub arm: ArmModel,
     /// Where it is mounted.
     pub mount: Mount,
     /// The base's virtual mass `M_v` (kg, kg, kg·m²).
@@ -119,13 +121,15 @@ pub struct WholeBody {
 }
 
 impl WholeBody {
-    /// The model with the given mount and base virtual mass.
+    /// The model with the Panda ([`ArmModel::panda`]), the given mount
+    /// and base virtual mass.
     pub fn new(mount: Mount, base_mass: Vector3<f64>) -> Self {
-        WholeBody {
-            arm: ArmDynamics::default(),
-            mount,
-            base_mass,
-        }
+        WholeBody::with_arm(ArmModel::panda(), mount, base_mass)
+    }
+
+    /// The model with `arm`, the given mount and base virtual mass.
+    pub fn with_arm(arm: ArmModel, mount: Mount, base_mass: Vector3<f64>) -> Self {
+        WholeBody { arm, mount, base_mass }
     }
 
     /// The arm base in the world for a base pose.
@@ -143,13 +147,14 @@ impl WholeBody {
 
     /// The TCP pose in the world.
     pub fn tcp(&self, state: &BodyState) -> Pose {
-        self.arm_base(&state.base).then(&Kinematics::new(&state.arm).tcp)
+        self.arm_base(&state.base)
+            .then(&Kinematics::new(&self.arm, &state.arm).tcp)
     }
 
     /// Mass matrix, Jacobians, gravity and Coriolis terms at `state`.
     pub fn terms(&self, state: &BodyState) -> BodyTerms {
         // One sine and cosine per joint for all four passes.
-        let frames = JointFrames::new(&state.arm);
+        let frames = self.arm.frames(&state.arm);
         let kin = Kinematics::at(&frames);
         let arm_jacobian = kin.jacobian();
         let arm_base = self.arm_base(&state.base);
@@ -193,6 +198,7 @@ impl WholeBody {
             jacobian,
             arm_jacobian,
             tcp,
+            arm_tcp: kin.tcp,
             arm_base,
             gravity: self
                 .arm

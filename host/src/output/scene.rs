@@ -10,8 +10,7 @@
 //! `panda_joint7` as in franka_description and franka_ros2's
 //! `/joint_states`.
 
-use crate::model::kinematics::{joint_pose, tcp_in_link7};
-use crate::model::panda::DH;
+use crate::model::arm::ArmModel;
 use crate::model::spatial::{rot_z, Pose as ModelPose};
 use crate::model::whole_body::Mount;
 use crate::model::ARM_DOF;
@@ -107,8 +106,8 @@ fn transform(parent: &'static str, child: &'static str, pose: &ModelPose) -> Tra
 
 /// The robot's frames: `odom` → `base_link` (the base's pose; the origin
 /// while no robot is known), and with a robot `base_link` → `panda_link0`
-/// (the mount), each link in the one before it (the joint's DH transform at
-/// its angle) and `panda_link7` → `panda_hand_tcp`.
+/// (the mount), each link in the one before it (the Panda's description at
+/// the joint's angle) and `panda_link7` → `panda_hand_tcp`.
 pub fn robot_frames(robot: Option<&RobotSnapshot>) -> Vec<Transform> {
     let base = robot.map_or([0.0; 3], |r| r.base_pose);
     let odom_base = ModelPose {
@@ -122,12 +121,13 @@ pub fn robot_frames(robot: Option<&RobotSnapshot>) -> Vec<Transform> {
             origin: nalgebra::Vector3::new(r.mount.x_m, r.mount.y_m, r.mount.z_m),
         };
         out.push(transform(BASE_FRAME, ARM_BASE_FRAME, &mount));
+        let arm = ArmModel::shipped_panda();
         let mut parent = ARM_BASE_FRAME;
         for (i, &child) in LINK_FRAMES.iter().enumerate() {
-            out.push(transform(parent, child, &joint_pose(&DH[i], r.q[i])));
+            out.push(transform(parent, child, &arm.link_in_parent(i + 1, r.q[i])));
             parent = child;
         }
-        out.push(transform(parent, TCP_FRAME, &tcp_in_link7()));
+        out.push(transform(parent, TCP_FRAME, &arm.tcp_in_link7_frame()));
     }
     out
 }

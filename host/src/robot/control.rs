@@ -82,7 +82,7 @@ impl WholeBodyController {
                     )),
                     LawKind::FollowMe => WholeBodyLaw::FollowMe(FollowMe::new(
                         self.gains.clone(),
-                        Target::at(&Kinematics::new(&body.arm).tcp),
+                        Target::at(&Kinematics::new(&self.model.arm, &body.arm).tcp),
                         body.arm,
                     )),
                 };

@@ -610,7 +610,7 @@ mod tests {
         use crate::robot::control::{LawKind, WholeBodyController};
         use crate::robot::{BaseState, RobotState};
         let q = crate::model::panda::Q_READY;
-        let jacobian = crate::model::kinematics::Kinematics::new(&q.into()).jacobian();
+        let jacobian = crate::model::arm::ArmModel::panda().kinematics(&q.into()).jacobian();
         let pull = nalgebra::Vector6::new(0.0, 20.0, 0.0, 0.0, 0.0, 0.0);
         let felt_by_franka = -(jacobian.transpose() * pull);
         let state = franka::RobotState {

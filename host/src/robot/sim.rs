@@ -5,7 +5,6 @@
 //! moves its robot with the same two functions.
 
 use super::{ArmState, BaseInterface, BaseState, PolledArm};
-use crate::model::panda::{QD_MAX, Q_MAX, Q_MIN};
 use crate::model::whole_body::{Mount, WholeBody};
 use crate::model::{ArmVector, ARM_DOF};
 use nalgebra::{Vector3, Vector6};
@@ -27,24 +26,25 @@ pub fn integrate_arm(
     dt: f64,
 ) {
     let h = dt / SUBSTEPS as f64;
+    let (q_min, q_max, qd_max) = (model.arm.q_min(), model.arm.q_max(), model.arm.qd_max());
     for _ in 0..SUBSTEPS {
         let m = model.arm.mass_matrix(q);
-        let jt_f = crate::model::kinematics::Kinematics::new(q).jacobian().transpose() * wrench_arm;
+        let jt_f = model.arm.kinematics(q).jacobian().transpose() * wrench_arm;
         let bias = model.arm.coriolis(q, qd);
         let qdd = m
             .cholesky()
             .map(|c| c.solve(&(torque + jt_f - bias)))
             .unwrap_or_else(ArmVector::zeros);
         *qd += qdd * h;
-        // The Panda's velocity limits, and its position limits as hard
-        // stops.
+        // The arm's velocity limits, and its position limits as hard
+        // stops (from its description).
         for i in 0..crate::model::ARM_DOF {
-            qd[i] = qd[i].clamp(-QD_MAX[i], QD_MAX[i]);
+            qd[i] = qd[i].clamp(-qd_max[i], qd_max[i]);
         }
         *q += *qd * h;
         for i in 0..crate::model::ARM_DOF {
-            if q[i] < Q_MIN[i] || q[i] > Q_MAX[i] {
-                q[i] = q[i].clamp(Q_MIN[i], Q_MAX[i]);
+            if q[i] < q_min[i] || q[i] > q_max[i] {
+                q[i] = q[i].clamp(q_min[i], q_max[i]);
                 qd[i] = 0.0;
             }
         }
@@ -99,10 +99,7 @@ impl PolledArm for SimArm {
         let tau_ext = if self.tcp_wrench == Vector6::zeros() {
             ArmVector::zeros()
         } else {
-            crate::model::kinematics::Kinematics::new(&self.q)
-                .jacobian()
-                .transpose()
-                * self.tcp_wrench
+            self.model.arm.kinematics(&self.q).jacobian().transpose() * self.tcp_wrench
         };
         let mut s = ArmState::at_rest(self.q.into(), now);
         s.dq = self.qd.into();

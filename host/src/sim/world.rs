@@ -194,7 +194,7 @@ impl World {
         let state = BodyState::ready();
         let posture = state.arm;
         let controller = if law == LawKind::FollowMe {
-            let tcp = crate::model::kinematics::Kinematics::new(&state.arm).tcp;
+            let tcp = model.arm.kinematics(&state.arm).tcp;
             WholeBodyLaw::FollowMe(FollowMe::new(gains, Target::at(&tcp), posture))
         } else {
             WholeBodyLaw::Impedance(CartesianImpedance::new(gains, Target::at(&model.tcp(&state)), posture))
