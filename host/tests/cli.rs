@@ -242,3 +242,60 @@ fn flash_without_a_board_fails_fast_and_says_why() {
         started.elapsed()
     );
 }
+
+#[test]
+fn model_reports_the_configured_arm() {
+    let dir = tempfile::tempdir().unwrap();
+    let robot = dir.path().join("robot.toml");
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = mocas().arg("model").args(args).arg("--json").output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    // No robot: the simulated arm, the Panda.
+    let panda = json(&[]);
+    assert_eq!(panda["tip"], "panda_link8");
+    assert_eq!(panda["joints"][0]["name"], "panda_joint1");
+    assert!((panda["link_masses_kg"][0].as_f64().unwrap() - 4.970684).abs() < 1e-9);
+    // [arm] protocol = "fr3": the FR3's description.
+    std::fs::write(&robot, "[arm]\naddress = \"127.0.0.1\"\nprotocol = \"fr3\"\n").unwrap();
+    let fr3 = json(&["--robot", robot.to_str().unwrap(), "--q", "0,0,0,-1.5,0,1.5,0"]);
+    assert!(fr3["urdf"].as_str().unwrap().contains("fr3.urdf"), "{}", fr3["urdf"]);
+    assert_eq!(fr3["tip"], "link8");
+    assert_eq!(fr3["joints"][3]["upper"], -0.1458);
+    assert_eq!(fr3["joints"][6]["torque_limit"], 12.0);
+    assert!((fr3["link_masses_kg"][0].as_f64().unwrap() - 2.9274653454).abs() < 1e-9);
+    assert_eq!(fr3["mass_matrix"].as_array().unwrap().len(), 7);
+    assert_eq!(fr3["gravity_nm"].as_array().unwrap().len(), 7);
+    assert_eq!(fr3["tcp_pose"]["rotation"].as_array().unwrap().len(), 3);
+    // A tip the description lacks: the file, the element, the name.
+    std::fs::write(
+        &robot,
+        "[arm]\naddress = \"127.0.0.1\"\nprotocol = \"fr3\"\ntip = \"fr3_hand_tcp\"\n",
+    )
+    .unwrap();
+    let out = mocas()
+        .args(["model", "--robot", robot.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("fr3.urdf") && err.contains("no <link> named \"fr3_hand_tcp\""),
+        "{err}"
+    );
+    // Another description, relative to robot.toml.
+    std::fs::write(dir.path().join("mine.urdf"), mocas_host::model::arm::FR3_URDF).unwrap();
+    std::fs::write(
+        &robot,
+        "[arm]\naddress = \"127.0.0.1\"\nprotocol = \"panda\"\nurdf = \"mine.urdf\"\ntip = \"link7\"\n[arm.end_effector]\nmass_kg = 0.0\n",
+    )
+    .unwrap();
+    let mine = json(&["--robot", robot.to_str().unwrap()]);
+    assert!(
+        mine["urdf"].as_str().unwrap().ends_with("mine.urdf"),
+        "{}",
+        mine["urdf"]
+    );
+    assert_eq!(mine["tip"], "link7");
+}

@@ -195,7 +195,17 @@ impl Drive {
             if let Some(arm) = &robot.arm {
                 gains.arm = arm.arm_kind();
             }
-            let controller = WholeBodyController::new(gains, robot.mount.mount(), robot.controller.law.kind());
+            // The arm's model from its description ([arm] urdf, or the
+            // shipped one of [arm] protocol); checked when robot.toml loaded.
+            let arm_model = robot.arm_model()?;
+            eprintln!(
+                "model: {} from {} to {}",
+                arm_model.source(),
+                arm_model.base_name(),
+                arm_model.tip_name()
+            );
+            let controller =
+                WholeBodyController::with_arm(gains, arm_model, robot.mount.mount(), robot.controller.law.kind());
             let settings = LoopSettings {
                 staleness: Duration::from_secs_f64(config.controller.staleness_ms / 1000.0),
                 safety: robot.safety.clone(),

@@ -11,6 +11,7 @@ pub mod flash;
 pub mod foxglove;
 pub mod generate;
 pub mod info;
+pub mod model;
 pub mod monitor;
 pub mod rebaseline;
 pub mod record;
@@ -147,6 +148,10 @@ pub enum Cmd {
     /// Drive a robot (robot.toml): the whole-body controller on the arm and
     /// the base, with the safety state machine; in hold until enabled.
     Drive(drive::DriveArgs),
+    /// The arm's model as `drive` builds it from its description (URDF):
+    /// joints, limits, link masses, and at one pose the mass matrix,
+    /// gravity torques and TCP pose.
+    Model(model::ModelArgs),
     /// Subscribe to the bridge's ROS 2 topics and report what arrives (one
     /// JSON object at the end): a check that needs no ROS installation.
     #[command(name = "ros2-listen")]

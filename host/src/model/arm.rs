@@ -70,9 +70,10 @@ pub fn combine(parts: &[Inertial]) -> Inertial {
 ///
 /// Whatever the description has beyond the tip frame is left out of the
 /// model: this replaces it. The default is the Franka Hand with its
-/// fingers closed.
+/// fingers closed; in a configuration table the fields left out are those
+/// of no tool (0), so a table describes one tool whole.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields, default = "EndEffector::none")]
 pub struct EndEffector {
     /// kg; 0 for no tool.
     pub mass_kg: f64,

@@ -8,6 +8,16 @@
 //! protocol = "fr3"      # or "panda"
 //! realtime = "auto"     # or "enforce", "off"
 //! priority = 80         # SCHED_FIFO of the arm thread
+//! urdf = "my_arm.urdf"  # the arm's description (default: the shipped
+//!                       # one of `protocol`, host/robots/); relative to
+//!                       # this file
+//! tip = "link8"         # the frame the end effector sits on
+//! [arm.end_effector]    # Desk's end-effector settings (default: Franka Hand)
+//! mass_kg = 0.76
+//! com_m = [0.0, 0.0, 0.05]
+//! inertia_kgm2 = [0.002, 0.002, 0.0017, 0.0, 0.0, 0.0]
+//! tcp_xyz_m = [0.0, 0.0, 0.1034]
+//! tcp_rpy_rad = [0.0, 0.0, -0.7853981633974483]
 //! [mount]               # the arm base in the base frame
 //! x_m = 0.2
 //! y_m = 0.0
@@ -27,6 +37,8 @@ use super::franka::{FciConfig, FciProtocol, RealtimeMode};
 use super::ros2::Ros2BaseConfig;
 use super::safety::SafetyConfig;
 use crate::config::ConfigError;
+use crate::model::arm::{ArmModel, EndEffector, FR3_URDF, PANDA_URDF};
+use crate::model::urdf::UrdfError;
 use crate::model::whole_body::Mount;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -64,6 +76,20 @@ pub struct ArmConfig {
     /// off). libfranka's default: 100.
     #[serde(default = "default_cutoff")]
     pub cutoff_frequency_hz: f64,
+    /// The arm's description (URDF); `None`: the shipped one of
+    /// `protocol`. A relative path is relative to robot.toml.
+    #[serde(default)]
+    pub urdf: Option<PathBuf>,
+    /// The base link (`None`: the description's root link).
+    #[serde(default)]
+    pub base_link: Option<String>,
+    /// The frame the end effector sits on (`None`: the flange of the
+    /// shipped description, `panda_link8` or `link8`).
+    #[serde(default)]
+    pub tip: Option<String>,
+    /// What is mounted on the tip (default: the Franka Hand).
+    #[serde(default)]
+    pub end_effector: EndEffector,
 }
 
 fn default_priority() -> i32 {
@@ -95,7 +121,27 @@ impl ArmConfig {
         }
     }
 
-    /// Which arm model's joint limits the controller keeps clear of.
+    /// The arm's model: its description (`urdf`, or the shipped one of
+    /// `protocol`) from `base_link` to `tip`, with the end effector.
+    pub fn model(&self) -> Result<ArmModel, UrdfError> {
+        let tip = self.tip.as_deref().unwrap_or(match self.protocol {
+            ArmProtocol::Fr3 => "link8",
+            ArmProtocol::Panda => "panda_link8",
+        });
+        let base = self.base_link.as_deref();
+        match &self.urdf {
+            Some(path) => ArmModel::from_urdf_file(path, base, tip, self.end_effector),
+            None => {
+                let (text, name) = match self.protocol {
+                    ArmProtocol::Fr3 => (FR3_URDF, "robots/fr3.urdf (shipped)"),
+                    ArmProtocol::Panda => (PANDA_URDF, "robots/panda.urdf (shipped)"),
+                };
+                ArmModel::from_urdf_str(text, name, base, tip, self.end_effector)
+            }
+        }
+    }
+
+    /// Which shipped arm's joint limits the controller keeps clear of.
     pub fn arm_kind(&self) -> crate::control::whole_body::ArmKind {
         match self.protocol {
             ArmProtocol::Fr3 => crate::control::whole_body::ArmKind::Fr3,
@@ -256,6 +302,15 @@ impl Check<'_> {
 }
 
 impl RobotConfig {
+    /// The arm's model: [`ArmConfig::model`], or with no `[arm]` (the
+    /// simulated arm) the shipped Panda.
+    pub fn arm_model(&self) -> Result<ArmModel, UrdfError> {
+        match &self.arm {
+            Some(arm) => arm.model(),
+            None => Ok(ArmModel::panda()),
+        }
+    }
+
     /// Reads and checks a file.
     pub fn load(path: &Path) -> Result<RobotConfig, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
@@ -268,17 +323,27 @@ impl RobotConfig {
 
     /// Parses and checks TOML text; `file` names it in errors.
     pub fn from_toml_str(text: &str, file: &Path) -> Result<RobotConfig, ConfigError> {
-        let c: RobotConfig = toml::from_str(text).map_err(|e| ConfigError {
+        let mut c: RobotConfig = toml::from_str(text).map_err(|e| ConfigError {
             file: PathBuf::from(file),
             key: String::new(),
             problem: e.message().to_string(),
         })?;
+        if let Some(urdf) = c.arm.as_mut().and_then(|a| a.urdf.as_mut()) {
+            if urdf.is_relative() {
+                *urdf = file.parent().unwrap_or(Path::new("")).join(&*urdf);
+            }
+        }
         c.check(file)?;
         Ok(c)
     }
 
     fn check(&self, file: &Path) -> Result<(), ConfigError> {
         let k = Check { file };
+        if let Some(arm) = &self.arm {
+            // The description is read here, so a broken one stops the load
+            // with its own file and element named.
+            arm.model().map_err(|e| k.fail("arm", e.to_string()))?;
+        }
         let m = &self.mount;
         // A mobile manipulator's arm sits on its base: within 2 m.
         k.range("mount.x_m", m.x_m, -2.0, 2.0, "m")?;

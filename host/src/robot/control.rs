@@ -8,6 +8,7 @@
 use super::{RobotCommand, RobotState};
 pub use crate::control::whole_body::LawKind;
 use crate::control::whole_body::{CartesianImpedance, FollowMe, Gains, Target, WholeBodyLaw};
+use crate::model::arm::ArmModel;
 use crate::model::kinematics::Kinematics;
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
@@ -25,9 +26,16 @@ pub struct WholeBodyController {
 }
 
 impl WholeBodyController {
-    /// `kind` with `gains`, the arm mounted at `mount` on the base.
+    /// `kind` with `gains`, the arm mounted at `mount` on the base; the
+    /// arm's model is the shipped one of `gains.arm`.
     pub fn new(gains: Gains, mount: Mount, kind: LawKind) -> Self {
-        let model = WholeBody::new(mount, Vector3::from(gains.base.mass));
+        let arm = gains.arm.model().clone();
+        WholeBodyController::with_arm(gains, arm, mount, kind)
+    }
+
+    /// As [`WholeBodyController::new`] with the arm's model `arm`.
+    pub fn with_arm(gains: Gains, arm: ArmModel, mount: Mount, kind: LawKind) -> Self {
+        let model = WholeBody::with_arm(arm, mount, Vector3::from(gains.base.mass));
         WholeBodyController {
             model,
             gains,
