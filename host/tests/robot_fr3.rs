@@ -190,7 +190,9 @@ fn run(tag: &str, robot: &str, drive_s: f64, fault: Fault, rate: u32) -> (Run, M
 
 fn robot_toml(push: &str, extra: &str) -> String {
     format!(
-        "[arm]\naddress = \"127.0.0.1\"\nprotocol = \"fr3\"\n[base]\nstamped = true\n\
+        // The FR3's shipped description; franka-sim's plant has no hand,
+        // so neither has the model (an end effector of no mass).
+        "[arm]\naddress = \"127.0.0.1\"\nprotocol = \"fr3\"\n[arm.end_effector]\nmass_kg = 0.0\n[base]\nstamped = true\n\
          [controller]\nlaw = \"follow-me\"\n[simulation]\n{extra}\n[simulation.push]\n{push}\n"
     )
 }

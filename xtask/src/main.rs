@@ -159,6 +159,16 @@ const PYTHON_ROS2: [&str; 7] = [
     "ros-jazzy-std-srvs==5.3.6",
 ];
 
+/// Pinocchio's wheel and the headers its C++ needs (host/benches/pinocchio/,
+/// host/tests/fixtures/gen_arm_fixtures.py), in TARGET/venv-pin: the
+/// reference the arm model is checked against and timed beside.
+const PYTHON_PIN: [&str; 4] = [
+    "pin==4.1.0",
+    "example-robot-data==6.0.0",
+    "cmeel-eigen",
+    "cmeel-urdfdom-headers",
+];
+
 fn have(program: &str, arg: &str) -> bool {
     Command::new(program)
         .arg(arg)
@@ -202,7 +212,7 @@ fn is_root() -> bool {
 /// Installs what a fresh machine lacks: Debian packages, the nightly's
 /// rust-src, the Python MCAP reader (in TARGET/venv), franka-sim (in
 /// TARGET/venv-franka), ROS 2 Jazzy's rclpy (in TARGET/venv-ros2),
-/// cargo-fuzz. Needs root for the packages.
+/// Pinocchio (in TARGET/venv-pin), cargo-fuzz. Needs root for the packages.
 fn setup() -> Result {
     let tools = [
         "avr-gcc",
@@ -294,6 +304,25 @@ fn setup() -> Result {
                 .args(PYTHON_ROS2),
         )?;
     }
+    let venv = target_dir().join("venv-pin");
+    let python = venv.join("bin/python");
+    if !have_all(
+        &python.to_string_lossy(),
+        &["-c", "import pinocchio, example_robot_data"],
+    ) {
+        if !python.exists() {
+            step(
+                "Python venv for Pinocchio",
+                Command::new("python3").args(["-m", "venv"]).arg(&venv),
+            )?;
+        }
+        step(
+            &PYTHON_PIN.join(" "),
+            Command::new(&python)
+                .args(["-m", "pip", "install", "-q"])
+                .args(PYTHON_PIN),
+        )?;
+    }
     if !have("cargo-fuzz", "--version") {
         step(
             "cargo-fuzz",
@@ -362,6 +391,11 @@ fn test_all() -> Result {
             .env("MOCAS_FIRMWARE_ELF", &usart_elf),
     )?;
     step("doc tests", &mut cargo(&["test", "--workspace", "--doc", "--locked"]))?;
+    step(
+        "arm model fixtures against Pinocchio now (host/tests/model.rs compares the model with them)",
+        Command::new(target_dir().join("venv-pin/bin/python"))
+            .arg(root().join("host/tests/fixtures/check_arm_fixtures.py")),
+    )?;
     fuzz(30)?;
     print_step_times();
     eprintln!("==> all checks passed");
