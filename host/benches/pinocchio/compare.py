@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""mocas's Panda model against Pinocchio's C++, side by side.
+"""mocas's arm models against Pinocchio's C++, side by side, on both arms.
 
-    python3 host/benches/pinocchio/compare.py [--rounds N] [--reps R]
+    python3 host/benches/pinocchio/compare.py [--rounds N] [--reps R] [--arm panda|fr3]
 
 Builds host/examples/model_speed.rs (cargo, --release) and the two builds of
-panda_bench.cpp (run.sh), then runs them in turn, N rounds, the order
+arm_bench.cpp (run.sh), then for each arm (both unless --arm) runs them in
+turn on the same description file (host/robots/), N rounds, the order
 swapped every round (mocas, Pinocchio; Pinocchio, mocas; ...). Each run
 prints, per algorithm and joint-state set, the median ns per call over its R
 batches of 20,000 calls; this script prints, per figure, the median of those
@@ -51,21 +52,32 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5, help="runs of each program (default 5)")
     ap.add_argument("--reps", type=int, default=15, help="timed batches per figure and run (default 15)")
+    ap.add_argument("--arm", choices=["panda", "fr3"], help="one arm only (default both)")
     args = ap.parse_args()
     if args.rounds < 1 or args.reps < 1:
         sys.exit("--rounds and --reps must be positive")
 
     target = os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target"))
     run(["cargo", "build", "--release", "-q", "-p", "mocas-host", "--example", "model_speed"])
-    mocas = [os.path.join(target, "release", "examples", "model_speed"), str(args.reps)]
-    pinocchio = ["sh", os.path.join(HERE, "run.sh"), str(args.reps)]
     run(["sh", os.path.join(HERE, "run.sh"), "--build"])
+    for arm in [args.arm] if args.arm else ["panda", "fr3"]:
+        mocas = [os.path.join(target, "release", "examples", "model_speed"), "--arm", arm, str(args.reps)]
+        pinocchio = ["sh", os.path.join(HERE, "run.sh"), "--arm", arm, str(args.reps)]
+        figures = {}
+        for r in range(args.rounds):
+            for cmd in (mocas, pinocchio) if r % 2 == 0 else (pinocchio, mocas):
+                parse(run(cmd), figures)
+        print("%s (host/robots/%s.urdf, to the TCP of the Franka Hand)" % (arm, arm))
+        print()
+        table(figures)
+        print()
+    print(
+        "median over %d runs of each program, in turn (order swapped every round), of each run's "
+        "median over %d batches of 20,000 calls; [min-max] over the runs" % (args.rounds, args.reps)
+    )
 
-    figures = {}
-    for r in range(args.rounds):
-        for cmd in (mocas, pinocchio) if r % 2 == 0 else (pinocchio, mocas):
-            parse(run(cmd), figures)
 
+def table(figures):
     def cell(impl, algo, s):
         v = figures.get((impl, algo, s))
         if not v:
@@ -81,11 +93,6 @@ def main():
             pins = [m for (m, _), (impl, _) in zip(cells, IMPLS) if impl != "mocas" and m is not None]
             ratio = "%.2f" % (cells[0][0] / min(pins)) if cells[0][0] is not None and pins else "-"
             print("| %s | %s | %s | %s |" % (aname, sname, " | ".join(c for _, c in cells), ratio))
-    print()
-    print(
-        "median over %d runs of each program, in turn (order swapped every round), of each run's "
-        "median over %d batches of 20,000 calls; [min-max] over the runs" % (args.rounds, args.reps)
-    )
 
 
 if __name__ == "__main__":

@@ -1,8 +1,9 @@
 #!/bin/sh
-# Builds panda_bench.cpp against the Pinocchio of the `pin` wheel and runs it.
+# Builds arm_bench.cpp against the Pinocchio of the `pin` wheel and runs it
+# on an arm's shipped description (host/robots/; default the Panda).
 #
-#   host/benches/pinocchio/run.sh [REPETITIONS [ALGO]]
-#   host/benches/pinocchio/run.sh --build   (build only; prints the URDF path)
+#   host/benches/pinocchio/run.sh [--arm panda|fr3] [REPETITIONS [ALGO]]
+#   host/benches/pinocchio/run.sh --build   (build only)
 #
 # The wheel lives in a virtual environment (default $CARGO_TARGET_DIR/venv-pin,
 # or target/venv-pin; set PIN_VENV to use another), made on first use with
@@ -31,7 +32,16 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 site=$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
 prefix=$site/cmeel.prefix
-urdf=$prefix/share/example-robot-data/robots/panda_description/urdf/panda.urdf
+arm=panda
+if [ "${1:-}" = --arm ]; then
+    arm=${2:-}
+    shift 2 || true
+fi
+case $arm in
+    panda | fr3) ;;
+    *) echo "usage: run.sh [--arm panda|fr3] [REPETITIONS [crba|rnea|jacobian]] | --build" >&2; exit 2 ;;
+esac
+urdf=$root/host/robots/$arm.urdf
 out=$target/pinocchio-bench
 mkdir -p "$out"
 common="-std=c++17 -O3 -DNDEBUG -I$prefix/include -I$prefix/include/eigen3 -I$prefix/include/urdfdom_headers -I$prefix/include/urdfdom
@@ -39,17 +49,16 @@ common="-std=c++17 -O3 -DNDEBUG -I$prefix/include -I$prefix/include/eigen3 -I$pr
   -DPINOCCHIO_WITH_URDFDOM -DPINOCCHIO_URDFDOM_HEADERS_MAJOR_VERSION=3
   -DPINOCCHIO_URDFDOM_HEADERS_MINOR_VERSION=0 -DPINOCCHIO_URDFDOM_HEADERS_PATCH_VERSION=0"
 libs="-L$prefix/lib -Wl,-rpath,$prefix/lib -lpinocchio_parsers -lpinocchio_default -lurdfdom_model -lboost_filesystem -lboost_serialization"
-src=$here/panda_bench.cpp
-if [ ! -x "$out/panda_bench_lib" ] || [ "$src" -nt "$out/panda_bench_lib" ]; then
+src=$here/arm_bench.cpp
+if [ ! -x "$out/arm_bench_lib" ] || [ "$src" -nt "$out/arm_bench_lib" ]; then
     # shellcheck disable=SC2086
-    g++ $common -DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION "$src" -o "$out/panda_bench_lib" $libs
+    g++ $common -DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION "$src" -o "$out/arm_bench_lib" $libs
 fi
-if [ ! -x "$out/panda_bench_hdr" ] || [ "$src" -nt "$out/panda_bench_hdr" ]; then
+if [ ! -x "$out/arm_bench_hdr" ] || [ "$src" -nt "$out/arm_bench_hdr" ]; then
     # shellcheck disable=SC2086
-    g++ $common "$src" -o "$out/panda_bench_hdr" $libs
+    g++ $common "$src" -o "$out/arm_bench_hdr" $libs
 fi
 if [ "${1:-}" = --build ]; then
-    echo "$urdf"
     exit 0
 fi
 reps=${1:-15}
@@ -60,5 +69,5 @@ case ${2:-} in
     '' | crba | rnea | jacobian) ;;
     *) echo "usage: run.sh [REPETITIONS [crba|rnea|jacobian]] | --build" >&2; exit 2 ;;
 esac
-"$out/panda_bench_lib" "$urdf" "$here/configs.txt" "$reps" ${2:+"$2"} | sed 's/^pinocchio /pinocchio-lib /'
-"$out/panda_bench_hdr" "$urdf" "$here/configs.txt" "$reps" ${2:+"$2"} | sed 's/^pinocchio /pinocchio-hdr /'
+"$out/arm_bench_lib" "$arm" "$urdf" "$here/configs.txt" "$reps" ${2:+"$2"} | sed 's/^pinocchio /pinocchio-lib /'
+"$out/arm_bench_hdr" "$arm" "$urdf" "$here/configs.txt" "$reps" ${2:+"$2"} | sed 's/^pinocchio /pinocchio-hdr /'

@@ -14,7 +14,7 @@
 
 use super::admittance::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
-use crate::model::arm::ArmModel;
+use crate::model::arm::{ArmModel, JointLimits};
 use crate::model::panda::TAU_RATE_MAX;
 use crate::model::spatial::Pose;
 use crate::model::whole_body::{BodyJacobian, BodyMatrix, BodyState, BodyTerms, BodyVector};
@@ -415,6 +415,7 @@ pub struct CartesianImpedance {
     pub posture: ArmVector,
     admittance: BaseAdmittance,
     limiter: TorqueLimiter,
+    limits: [JointLimits; ARM_DOF],
     heading: Option<f64>,
 }
 
@@ -422,15 +423,24 @@ impl CartesianImpedance {
     /// Holding `target` with the arm near `posture`.
     pub fn new(gains: Gains, target: Target, posture: ArmVector) -> Self {
         let admittance = BaseAdmittance::new(gains.base.clone());
-        let limiter = TorqueLimiter::new(gains.arm.model().tau_max());
+        let arm = gains.arm.model();
         CartesianImpedance {
             gains,
             target,
             posture,
             admittance,
-            limiter,
+            limiter: TorqueLimiter::new(arm.tau_max()),
+            limits: *arm.limits(),
             heading: None,
         }
+    }
+
+    /// The same, keeping clear of `arm`'s joint and torque limits instead
+    /// of those of the shipped model of `gains.arm`.
+    pub fn for_arm(mut self, arm: &ArmModel) -> Self {
+        self.limiter = TorqueLimiter::new(arm.tau_max());
+        self.limits = *arm.limits();
+        self
     }
 
     /// One step: `taxel_wrench` is the cover's (Fx, Fy, Mz) in the base frame.
@@ -449,7 +459,7 @@ impl CartesianImpedance {
             self.gains.heading_stiffness,
         );
         tau0.fixed_rows_mut::<BASE_DOF>(0).copy_from(&base0);
-        let posture = posture_torque(&self.gains, &self.posture, state);
+        let posture = posture_torque(&self.gains, &self.limits, &self.posture, state);
         tau0.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&posture);
         let solution = weighted_solution(
             &terms.mass_inv,
@@ -504,7 +514,7 @@ impl CartesianImpedance {
         let error = pose_error(&self.target, &terms.tcp);
         let force = task_force(&self.gains, &self.target, &error, &twist);
         let ja: SMatrix<f64, 6, ARM_DOF> = terms.jacobian.fixed_columns::<ARM_DOF>(BASE_DOF).into_owned();
-        let tau_arm = arm_impedance(&self.gains, &self.posture, state, terms, &ja, &force);
+        let tau_arm = arm_impedance(&self.gains, &self.limits, &self.posture, state, terms, &ja, &force);
         let mut tau_c = BodyVector::zeros();
         tau_c.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&tau_arm);
         BodyCommand {
@@ -589,12 +599,12 @@ fn task_force(gains: &Gains, target: &Target, error: &Vector6<f64>, twist: &Vect
 
 /// The arm's posture task: a spring and damper to `posture`, plus the
 /// joint-limit avoidance.
-fn posture_torque(gains: &Gains, posture: &ArmVector, state: &BodyState) -> ArmVector {
+fn posture_torque(gains: &Gains, limits: &[JointLimits; ARM_DOF], posture: &ArmVector, state: &BodyState) -> ArmVector {
     (posture - state.arm) * gains.nullspace_stiffness - state.arm_velocity * gains.nullspace_damping()
         + joint_limit_torque(
             &state.arm,
             &state.arm_velocity,
-            gains.arm.joint_limits(),
+            (limits.map(|l| l.lower), limits.map(|l| l.upper)),
             gains.joint_limit_margin,
             gains.joint_limit_stiffness,
         )
@@ -606,6 +616,7 @@ fn posture_torque(gains: &Gains, posture: &ArmVector, state: &BodyState) -> ArmV
 /// the Coriolis term.
 fn arm_impedance(
     gains: &Gains,
+    limits: &[JointLimits; ARM_DOF],
     posture: &ArmVector,
     state: &BodyState,
     terms: &BodyTerms,
@@ -618,7 +629,7 @@ fn arm_impedance(
         .into_owned();
     let lambda = damped_inverse(&(ja * m_inv * ja.transpose()), SINGULAR_THRESHOLD).unwrap_or_else(Matrix6::zeros);
     let n = ArmMatrix::identity() - ja.transpose() * lambda * ja * m_inv;
-    ja.transpose() * force + n * posture_torque(gains, posture, state)
+    ja.transpose() * force + n * posture_torque(gains, limits, posture, state)
 }
 
 /// The planar wrench about the base origin of an end-effector wrench
@@ -662,20 +673,30 @@ pub struct FollowMe {
     pub posture: ArmVector,
     admittance: BaseAdmittance,
     limiter: TorqueLimiter,
+    limits: [JointLimits; ARM_DOF],
 }
 
 impl FollowMe {
     /// Holding `target` (arm base frame).
     pub fn new(gains: Gains, target: Target, posture: ArmVector) -> Self {
         let admittance = BaseAdmittance::new(gains.base.clone());
-        let limiter = TorqueLimiter::new(gains.arm.model().tau_max());
+        let arm = gains.arm.model();
         FollowMe {
             gains,
             target,
             posture,
             admittance,
-            limiter,
+            limiter: TorqueLimiter::new(arm.tau_max()),
+            limits: *arm.limits(),
         }
+    }
+
+    /// The same, keeping clear of `arm`'s joint and torque limits instead
+    /// of those of the shipped model of `gains.arm`.
+    pub fn for_arm(mut self, arm: &ArmModel) -> Self {
+        self.limiter = TorqueLimiter::new(arm.tau_max());
+        self.limits = *arm.limits();
+        self
     }
 
     /// One step. `tau_ext` is the arm's external joint torque estimate
@@ -694,7 +715,8 @@ impl FollowMe {
         let twist = ja * state.arm_velocity;
         let error = pose_error(&self.target, &kin_tcp);
         let force = task_force(&self.gains, &self.target, &error, &twist);
-        let tau_arm = arm_impedance(&self.gains, &self.posture, state, terms, ja, &force) + terms.coriolis;
+        let tau_arm =
+            arm_impedance(&self.gains, &self.limits, &self.posture, state, terms, ja, &force) + terms.coriolis;
 
         let ee = ee_wrench_from_joint_torques(ja, tau_ext);
         let tau_v_ext = taxel_wrench + ee_wrench_on_base(&ee, &kin_tcp.origin, mount.2, (mount.0, mount.1));
@@ -793,6 +815,41 @@ mod tests {
         let terms = model().terms(&state);
         let sol = weighted_solution(&terms.mass_inv, &terms.jacobian, 4.0, 1.0, &force, &tau0).unwrap();
         assert!(sol.tau_c.abs().max() < 100.0, "{}", sol.tau_c);
+    }
+
+    #[test]
+    fn a_described_arms_limits_reach_the_laws() {
+        // The FR3's description with joint 1's upper limit at 0.1 rad: at
+        // the ready pose (q1 = 0) joint 1 is inside the 0.2 rad margin.
+        let text = crate::model::arm::FR3_URDF.replacen("upper=\"2.75010\"", "upper=\"0.1\"", 1);
+        let arm = ArmModel::from_urdf_str(&text, "fr3.urdf", None, "link8", Default::default()).unwrap();
+        assert_eq!(arm.q_max()[0], 0.1);
+        let model = WholeBody::with_arm(arm.clone(), Mount::default(), Vector3::new(20.0, 20.0, 5.0));
+        let state = BodyState::ready();
+        let terms = model.terms(&state);
+        let gains = Gains {
+            arm: ArmKind::Fr3,
+            ..Gains::default()
+        };
+        let target = Target::at(&terms.tcp);
+        let zero = Vector3::zeros();
+        let shipped =
+            CartesianImpedance::new(gains.clone(), target.clone(), state.arm).step(&state, &terms, &zero, 0.001);
+        let described = CartesianImpedance::new(gains.clone(), target.clone(), state.arm)
+            .for_arm(&arm)
+            .step(&state, &terms, &zero, 0.001);
+        assert!(shipped.arm_torque.abs().max() < 1e-6, "{}", shipped.arm_torque);
+        assert!(described.arm_torque.abs().max() > 1e-3, "{}", described.arm_torque);
+        let arm_target = Target::at(&terms.arm_tcp);
+        let tau_ext = ArmVector::zeros();
+        let follow = |law: FollowMe| {
+            let mut law = law;
+            law.step(&state, &terms, &zero, &tau_ext, (0.2, 0.0, 0.0), 0.001)
+                .arm_torque
+        };
+        let shipped = follow(FollowMe::new(gains.clone(), arm_target.clone(), state.arm));
+        let described = follow(FollowMe::new(gains, arm_target, state.arm).for_arm(&arm));
+        assert!((described - shipped).abs().max() > 1e-3, "{described} vs {shipped}");
     }
 
     #[test]

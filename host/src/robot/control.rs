@@ -83,16 +83,18 @@ impl WholeBodyController {
             Some(law) => law,
             None => {
                 let law = match self.kind {
-                    LawKind::Impedance => WholeBodyLaw::Impedance(CartesianImpedance::new(
-                        self.gains.clone(),
-                        Target::at(&self.model.tcp(&body)),
-                        body.arm,
-                    )),
-                    LawKind::FollowMe => WholeBodyLaw::FollowMe(FollowMe::new(
-                        self.gains.clone(),
-                        Target::at(&Kinematics::new(&self.model.arm, &body.arm).tcp),
-                        body.arm,
-                    )),
+                    LawKind::Impedance => WholeBodyLaw::Impedance(
+                        CartesianImpedance::new(self.gains.clone(), Target::at(&self.model.tcp(&body)), body.arm)
+                            .for_arm(&self.model.arm),
+                    ),
+                    LawKind::FollowMe => WholeBodyLaw::FollowMe(
+                        FollowMe::new(
+                            self.gains.clone(),
+                            Target::at(&Kinematics::new(&self.model.arm, &body.arm).tcp),
+                            body.arm,
+                        )
+                        .for_arm(&self.model.arm),
+                    ),
                 };
                 self.law.insert(law)
             }

@@ -1,13 +1,19 @@
-// Pinocchio's C++ on the same Panda model and the same joint states as
+// Pinocchio's C++ on the same arm model and the same joint states as
 // mocas's model benchmark (host/examples/model_speed.rs), printing the time
 // per call of CRBA, RNEA and the TCP frame Jacobian.
 //
-// Model: example-robot-data's panda.urdf with both finger joints locked at 0
-// (pinocchio::buildReducedModel), so the hand and fingers are rigidly part of
-// link 7: exactly the 7-joint model of host/tests/fixtures/gen_panda_fixtures.py
-// that mocas's model is tested against. Frame: panda_hand_tcp.
+// Models, read from mocas's shipped descriptions (host/robots/), the same
+// as host/tests/fixtures/gen_arm_fixtures.py builds them for the tests:
+// - panda: panda.urdf with both finger joints locked at 0
+//   (pinocchio::buildReducedModel), so the hand and fingers are rigidly part
+//   of link 7; frame panda_hand_tcp;
+// - fr3: fr3.urdf with the Franka Hand appended to joint 7 at link8 (hand
+//   0.73 kg and two 0.015 kg fingers, turned -45 deg about the flange's z);
+//   frame "tcp", 0.1034 m out.
+// Both equal mocas's default model of that arm (to the flange, with the
+// Franka Hand as end effector).
 //
-// Usage: panda_bench URDF CONFIGS [REPETITIONS [ALGO]]
+// Usage: arm_bench panda|fr3 URDF CONFIGS [REPETITIONS [ALGO]]
 // (ALGO: crba, rnea or jacobian times that one alone.)
 // Output, one line per figure: `pinocchio ALGO SET median_ns min_ns max_ns`
 // (ns per call over REPETITIONS timed batches). Built and run by run.sh.
@@ -96,11 +102,52 @@ static void time_it(const char* algo, const char* set, const std::vector<State>&
               ns.back());
 }
 
+static pin::Model panda(const char* urdf, std::string& tcp) {
+  pin::Model full;
+  pin::urdf::buildModel(urdf, full);
+  std::vector<pin::JointIndex> locked{full.getJointId("panda_finger_joint1"),
+                                      full.getJointId("panda_finger_joint2")};
+  tcp = "panda_hand_tcp";
+  return pin::buildReducedModel(full, locked, pin::neutral(full));
+}
+
+static pin::Model fr3(const char* urdf, std::string& tcp) {
+  pin::Model model;
+  pin::urdf::buildModel(urdf, model);
+  const pin::JointIndex j7 = model.getJointId("joint7");
+  const pin::SE3 flange = model.frames[model.getFrameId("link8")].placement;
+  const pin::SE3 hand_frame =
+      flange * pin::SE3(Eigen::AngleAxisd(-M_PI / 4, Eigen::Vector3d::UnitZ()).toRotationMatrix(),
+                        Eigen::Vector3d::Zero());
+  const pin::Inertia hand(0.73, Eigen::Vector3d(-0.01, 0.0, 0.03),
+                          Eigen::Vector3d(0.001, 0.0025, 0.0017).asDiagonal());
+  const pin::Inertia finger(0.015, Eigen::Vector3d::Zero(),
+                            Eigen::Vector3d(2.375e-06, 2.375e-06, 7.5e-07).asDiagonal());
+  model.appendBodyToJoint(j7, hand, hand_frame);
+  const pin::SE3 at_fingers =
+      hand_frame * pin::SE3(Eigen::Matrix3d::Identity(), Eigen::Vector3d(0.0, 0.0, 0.0584));
+  model.appendBodyToJoint(j7, finger, at_fingers);
+  model.appendBodyToJoint(j7, finger, at_fingers);
+  const pin::SE3 tcp_pose =
+      hand_frame * pin::SE3(Eigen::Matrix3d::Identity(), Eigen::Vector3d(0.0, 0.0, 0.1034));
+  model.addFrame(pin::Frame("tcp", j7, 0, tcp_pose, pin::OP_FRAME));
+  tcp = "tcp";
+  return model;
+}
+
 int main(int argc, char** argv) {
-  if (argc < 3 || argc > 5) {
-    std::fprintf(stderr, "usage: %s URDF CONFIGS [REPETITIONS [crba|rnea|jacobian]]\n", argv[0]);
+  if (argc < 4 || argc > 6) {
+    std::fprintf(stderr, "usage: %s panda|fr3 URDF CONFIGS [REPETITIONS [crba|rnea|jacobian]]\n",
+                 argv[0]);
     return 2;
   }
+  const std::string arm = argv[1];
+  if (arm != "panda" && arm != "fr3") {
+    std::fprintf(stderr, "the arm must be panda or fr3\n");
+    return 2;
+  }
+  argv += 1;
+  argc -= 1;
   const int reps = argc > 3 ? std::atoi(argv[3]) : 15;
   if (reps < 1) {
     std::fprintf(stderr, "REPETITIONS must be a positive integer\n");
@@ -112,17 +159,14 @@ int main(int argc, char** argv) {
     return 2;
   }
   auto wanted = [&](const char* algo) { return only.empty() || only == algo; };
-  pin::Model full;
-  pin::urdf::buildModel(argv[1], full);
-  std::vector<pin::JointIndex> locked{full.getJointId("panda_finger_joint1"),
-                                      full.getJointId("panda_finger_joint2")};
-  pin::Model model = pin::buildReducedModel(full, locked, pin::neutral(full));
-  if (model.nq != 7 || model.nv != 7 || !model.existFrame("panda_hand_tcp")) {
+  std::string tcp_name;
+  pin::Model model = arm == "panda" ? panda(argv[1], tcp_name) : fr3(argv[1], tcp_name);
+  if (model.nq != 7 || model.nv != 7 || !model.existFrame(tcp_name)) {
     std::fprintf(stderr, "unexpected model: nq %d nv %d\n", model.nq, model.nv);
     return 1;
   }
   pin::Data data(model);
-  const pin::FrameIndex tcp = model.getFrameId("panda_hand_tcp");
+  const pin::FrameIndex tcp = model.getFrameId(tcp_name);
   const std::vector<State> all = read_states(argv[2]);
   const std::vector<State> ready(all.begin(), all.begin() + 1);
   const std::vector<State> random(all.begin() + 1, all.end());
