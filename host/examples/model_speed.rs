@@ -1,5 +1,5 @@
 //! Time per call of mocas's arm CRBA, RNEA and TCP Jacobian, measured the
-//! way host/benches/pinocchio/panda_bench.cpp measures Pinocchio's: the same
+//! way host/benches/pinocchio/arm_bench.cpp measures Pinocchio's: the same
 //! joint states (host/benches/pinocchio/configs.txt: the ready pose, then 64
 //! random states), batches of 20,000 calls cycling over a set, the median,
 //! minimum and maximum ns per call over the batches.

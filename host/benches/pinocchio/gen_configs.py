@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
 """Writes configs.txt: the joint states both model benchmarks (the Rust one,
-host/examples/model_speed.rs, and Pinocchio's, panda_bench.cpp) cycle over.
+host/examples/model_speed.rs, and Pinocchio's, arm_bench.cpp) cycle over,
+for both arms.
 
 Line 1 is Franka's ready pose; then 64 configurations drawn uniformly inside
-the joint limits (host/src/model/panda.rs, the same as the URDF's), with
+the Panda's joint limits (host/robots/panda.urdf; the FR3's differ by a few
+hundredths of a radian except joint 6's lower limit, and the timings do not
+depend on where the states lie), with
 velocities in [-1, 1] rad/s and accelerations in [-2, 2] rad/s^2. Each line
 holds 21 numbers: q (7), v (7), a (7), printed so they read back exactly.
 Standard library only; the committed file is what the benchmarks read.
