@@ -833,9 +833,8 @@ mod tests {
         };
         let target = Target::at(&terms.tcp);
         let zero = Vector3::zeros();
-        let shipped =
-            CartesianImpedance::new(gains.clone(), target.clone(), state.arm).step(&state, &terms, &zero, 0.001);
-        let described = CartesianImpedance::new(gains.clone(), target.clone(), state.arm)
+        let shipped = CartesianImpedance::new(gains.clone(), target, state.arm).step(&state, &terms, &zero, 0.001);
+        let described = CartesianImpedance::new(gains.clone(), target, state.arm)
             .for_arm(&arm)
             .step(&state, &terms, &zero, 0.001);
         assert!(shipped.arm_torque.abs().max() < 1e-6, "{}", shipped.arm_torque);
@@ -847,7 +846,7 @@ mod tests {
             law.step(&state, &terms, &zero, &tau_ext, (0.2, 0.0, 0.0), 0.001)
                 .arm_torque
         };
-        let shipped = follow(FollowMe::new(gains.clone(), arm_target.clone(), state.arm));
+        let shipped = follow(FollowMe::new(gains.clone(), arm_target, state.arm));
         let described = follow(FollowMe::new(gains, arm_target, state.arm).for_arm(&arm));
         assert!((described - shipped).abs().max() > 1e-3, "{described} vs {shipped}");
     }
