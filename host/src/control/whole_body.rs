@@ -14,7 +14,8 @@
 
 use super::admittance::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
-use crate::model::panda::{Q_MAX, Q_MIN, TAU_MAX, TAU_RATE_MAX};
+use crate::model::arm::{ArmModel, JointLimits};
+use crate::model::panda::TAU_RATE_MAX;
 use crate::model::spatial::Pose;
 use crate::model::whole_body::{BodyJacobian, BodyMatrix, BodyState, BodyTerms, BodyVector};
 use crate::model::{ArmMatrix, ArmVector, ARM_DOF, BASE_DOF, DOF};
@@ -156,22 +157,22 @@ pub enum ArmKind {
     Fr3,
 }
 
-/// FR3 joint position limits (rad): Franka Robotics, "Robot and interface
-/// specifications", FR3 joint space limits `q_min`/`q_max`
-/// (frankaemika.github.io/docs/control_parameters.html). franka-sim's URDF
-/// carries slightly wider mechanical ranges (e.g. ±2.7501 on joint 1).
-pub const FR3_Q_MIN: [f64; ARM_DOF] = [-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159];
-/// FR3 joint position limits (rad), same source.
-pub const FR3_Q_MAX: [f64; ARM_DOF] = [2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159];
-
 impl ArmKind {
-    /// Its joint position limits `(q_min, q_max)`: the Panda's from the
-    /// same Franka page, "Limits for Panda" (`model::panda::Q_MIN/Q_MAX`).
-    pub fn joint_limits(self) -> (&'static [f64; ARM_DOF], &'static [f64; ARM_DOF]) {
+    /// Its shipped model ([`ArmModel::shipped_panda`],
+    /// [`ArmModel::shipped_fr3`]).
+    pub fn model(self) -> &'static ArmModel {
         match self {
-            ArmKind::Panda => (&Q_MIN, &Q_MAX),
-            ArmKind::Fr3 => (&FR3_Q_MIN, &FR3_Q_MAX),
+            ArmKind::Panda => ArmModel::shipped_panda(),
+            ArmKind::Fr3 => ArmModel::shipped_fr3(),
         }
+    }
+
+    /// Its joint position limits `(q_min, q_max)`, from its description
+    /// (the FR3's are franka_description's `<limit>`s, a few mrad wider
+    /// than Franka's published `q_min`/`q_max`).
+    pub fn joint_limits(self) -> ([f64; ARM_DOF], [f64; ARM_DOF]) {
+        let m = self.model();
+        (m.q_min(), m.q_max())
     }
 }
 
@@ -183,7 +184,7 @@ impl ArmKind {
 pub fn joint_limit_torque(
     q: &ArmVector,
     qd: &ArmVector,
-    limits: (&[f64; ARM_DOF], &[f64; ARM_DOF]),
+    limits: ([f64; ARM_DOF], [f64; ARM_DOF]),
     margin: f64,
     stiffness: f64,
 ) -> ArmVector {
@@ -304,28 +305,30 @@ pub fn pose_error(target: &Target, pose: &Pose) -> Vector6<f64> {
     Vector6::new(p.x, p.y, p.z, o.x, o.y, o.z)
 }
 
-/// Torque saturation and the 1000 N·m/s rate limit of the Panda.
+/// Torque saturation at the arm's limits and Franka's 1000 N·m/s rate
+/// limit.
 #[derive(Clone, Debug)]
 pub struct TorqueLimiter {
     last: ArmVector,
-}
-
-impl Default for TorqueLimiter {
-    fn default() -> Self {
-        TorqueLimiter {
-            last: ArmVector::zeros(),
-        }
-    }
+    tau_max: [f64; ARM_DOF],
 }
 
 impl TorqueLimiter {
+    /// Saturating at `tau_max` (N·m), starting from zero torque.
+    pub fn new(tau_max: [f64; ARM_DOF]) -> Self {
+        TorqueLimiter {
+            last: ArmVector::zeros(),
+            tau_max,
+        }
+    }
+
     /// Limits `tau` given the control period `dt`.
     pub fn limit(&mut self, tau: ArmVector, dt: f64) -> ArmVector {
         let step = TAU_RATE_MAX * dt;
         let mut out = ArmVector::zeros();
         for i in 0..ARM_DOF {
             let t = tau[i].clamp(self.last[i] - step, self.last[i] + step);
-            out[i] = t.clamp(-TAU_MAX[i], TAU_MAX[i]);
+            out[i] = t.clamp(-self.tau_max[i], self.tau_max[i]);
         }
         self.last = out;
         out
@@ -412,6 +415,7 @@ pub struct CartesianImpedance {
     pub posture: ArmVector,
     admittance: BaseAdmittance,
     limiter: TorqueLimiter,
+    limits: [JointLimits; ARM_DOF],
     heading: Option<f64>,
 }
 
@@ -419,14 +423,24 @@ impl CartesianImpedance {
     /// Holding `target` with the arm near `posture`.
     pub fn new(gains: Gains, target: Target, posture: ArmVector) -> Self {
         let admittance = BaseAdmittance::new(gains.base.clone());
+        let arm = gains.arm.model();
         CartesianImpedance {
             gains,
             target,
             posture,
             admittance,
-            limiter: TorqueLimiter::default(),
+            limiter: TorqueLimiter::new(arm.tau_max()),
+            limits: *arm.limits(),
             heading: None,
         }
+    }
+
+    /// The same, keeping clear of `arm`'s joint and torque limits instead
+    /// of those of the shipped model of `gains.arm`.
+    pub fn for_arm(mut self, arm: &ArmModel) -> Self {
+        self.limiter = TorqueLimiter::new(arm.tau_max());
+        self.limits = *arm.limits();
+        self
     }
 
     /// One step: `taxel_wrench` is the cover's (Fx, Fy, Mz) in the base frame.
@@ -445,7 +459,7 @@ impl CartesianImpedance {
             self.gains.heading_stiffness,
         );
         tau0.fixed_rows_mut::<BASE_DOF>(0).copy_from(&base0);
-        let posture = posture_torque(&self.gains, &self.posture, state);
+        let posture = posture_torque(&self.gains, &self.limits, &self.posture, state);
         tau0.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&posture);
         let solution = weighted_solution(
             &terms.mass_inv,
@@ -500,7 +514,7 @@ impl CartesianImpedance {
         let error = pose_error(&self.target, &terms.tcp);
         let force = task_force(&self.gains, &self.target, &error, &twist);
         let ja: SMatrix<f64, 6, ARM_DOF> = terms.jacobian.fixed_columns::<ARM_DOF>(BASE_DOF).into_owned();
-        let tau_arm = arm_impedance(&self.gains, &self.posture, state, terms, &ja, &force);
+        let tau_arm = arm_impedance(&self.gains, &self.limits, &self.posture, state, terms, &ja, &force);
         let mut tau_c = BodyVector::zeros();
         tau_c.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&tau_arm);
         BodyCommand {
@@ -585,12 +599,12 @@ fn task_force(gains: &Gains, target: &Target, error: &Vector6<f64>, twist: &Vect
 
 /// The arm's posture task: a spring and damper to `posture`, plus the
 /// joint-limit avoidance.
-fn posture_torque(gains: &Gains, posture: &ArmVector, state: &BodyState) -> ArmVector {
+fn posture_torque(gains: &Gains, limits: &[JointLimits; ARM_DOF], posture: &ArmVector, state: &BodyState) -> ArmVector {
     (posture - state.arm) * gains.nullspace_stiffness - state.arm_velocity * gains.nullspace_damping()
         + joint_limit_torque(
             &state.arm,
             &state.arm_velocity,
-            gains.arm.joint_limits(),
+            (limits.map(|l| l.lower), limits.map(|l| l.upper)),
             gains.joint_limit_margin,
             gains.joint_limit_stiffness,
         )
@@ -602,6 +616,7 @@ fn posture_torque(gains: &Gains, posture: &ArmVector, state: &BodyState) -> ArmV
 /// the Coriolis term.
 fn arm_impedance(
     gains: &Gains,
+    limits: &[JointLimits; ARM_DOF],
     posture: &ArmVector,
     state: &BodyState,
     terms: &BodyTerms,
@@ -614,7 +629,7 @@ fn arm_impedance(
         .into_owned();
     let lambda = damped_inverse(&(ja * m_inv * ja.transpose()), SINGULAR_THRESHOLD).unwrap_or_else(Matrix6::zeros);
     let n = ArmMatrix::identity() - ja.transpose() * lambda * ja * m_inv;
-    ja.transpose() * force + n * posture_torque(gains, posture, state)
+    ja.transpose() * force + n * posture_torque(gains, limits, posture, state)
 }
 
 /// The planar wrench about the base origin of an end-effector wrench
@@ -658,19 +673,30 @@ pub struct FollowMe {
     pub posture: ArmVector,
     admittance: BaseAdmittance,
     limiter: TorqueLimiter,
+    limits: [JointLimits; ARM_DOF],
 }
 
 impl FollowMe {
     /// Holding `target` (arm base frame).
     pub fn new(gains: Gains, target: Target, posture: ArmVector) -> Self {
         let admittance = BaseAdmittance::new(gains.base.clone());
+        let arm = gains.arm.model();
         FollowMe {
             gains,
             target,
             posture,
             admittance,
-            limiter: TorqueLimiter::default(),
+            limiter: TorqueLimiter::new(arm.tau_max()),
+            limits: *arm.limits(),
         }
+    }
+
+    /// The same, keeping clear of `arm`'s joint and torque limits instead
+    /// of those of the shipped model of `gains.arm`.
+    pub fn for_arm(mut self, arm: &ArmModel) -> Self {
+        self.limiter = TorqueLimiter::new(arm.tau_max());
+        self.limits = *arm.limits();
+        self
     }
 
     /// One step. `tau_ext` is the arm's external joint torque estimate
@@ -685,11 +711,12 @@ impl FollowMe {
         dt: f64,
     ) -> BodyCommand {
         let ja = &terms.arm_jacobian;
-        let kin_tcp = crate::model::kinematics::Kinematics::new(&state.arm).tcp;
+        let kin_tcp = terms.arm_tcp;
         let twist = ja * state.arm_velocity;
         let error = pose_error(&self.target, &kin_tcp);
         let force = task_force(&self.gains, &self.target, &error, &twist);
-        let tau_arm = arm_impedance(&self.gains, &self.posture, state, terms, ja, &force) + terms.coriolis;
+        let tau_arm =
+            arm_impedance(&self.gains, &self.limits, &self.posture, state, terms, ja, &force) + terms.coriolis;
 
         let ee = ee_wrench_from_joint_torques(ja, tau_ext);
         let tau_v_ext = taxel_wrench + ee_wrench_on_base(&ee, &kin_tcp.origin, mount.2, (mount.0, mount.1));
@@ -791,6 +818,40 @@ mod tests {
     }
 
     #[test]
+    fn a_described_arms_limits_reach_the_laws() {
+        // The FR3's description with joint 1's upper limit at 0.1 rad: at
+        // the ready pose (q1 = 0) joint 1 is inside the 0.2 rad margin.
+        let text = crate::model::arm::FR3_URDF.replacen("upper=\"2.75010\"", "upper=\"0.1\"", 1);
+        let arm = ArmModel::from_urdf_str(&text, "fr3.urdf", None, "link8", Default::default()).unwrap();
+        assert_eq!(arm.q_max()[0], 0.1);
+        let model = WholeBody::with_arm(arm.clone(), Mount::default(), Vector3::new(20.0, 20.0, 5.0));
+        let state = BodyState::ready();
+        let terms = model.terms(&state);
+        let gains = Gains {
+            arm: ArmKind::Fr3,
+            ..Gains::default()
+        };
+        let target = Target::at(&terms.tcp);
+        let zero = Vector3::zeros();
+        let shipped = CartesianImpedance::new(gains.clone(), target, state.arm).step(&state, &terms, &zero, 0.001);
+        let described = CartesianImpedance::new(gains.clone(), target, state.arm)
+            .for_arm(&arm)
+            .step(&state, &terms, &zero, 0.001);
+        assert!(shipped.arm_torque.abs().max() < 1e-6, "{}", shipped.arm_torque);
+        assert!(described.arm_torque.abs().max() > 1e-3, "{}", described.arm_torque);
+        let arm_target = Target::at(&terms.arm_tcp);
+        let tau_ext = ArmVector::zeros();
+        let follow = |law: FollowMe| {
+            let mut law = law;
+            law.step(&state, &terms, &zero, &tau_ext, (0.2, 0.0, 0.0), 0.001)
+                .arm_torque
+        };
+        let shipped = follow(FollowMe::new(gains.clone(), arm_target, state.arm));
+        let described = follow(FollowMe::new(gains, arm_target, state.arm).for_arm(&arm));
+        assert!((described - shipped).abs().max() > 1e-3, "{described} vs {shipped}");
+    }
+
+    #[test]
     fn joint_limit_torque_pushes_back_inside_the_margin_only() {
         let limits = ArmKind::Fr3.joint_limits();
         let margin = 0.2;
@@ -812,7 +873,8 @@ mod tests {
         assert!(joint_limit_torque(&q, &v, limits, margin, 40.0)[0] < t[0]);
         v[0] = -0.5;
         assert_eq!(joint_limit_torque(&q, &v, limits, margin, 40.0)[0], t[0]);
-        // Joint 6's lower limit of the FR3 (0.5445), pushed up.
+        // Joint 6's lower limit of the FR3 (0.54092 in its description),
+        // pushed up.
         let mut q = mid;
         q[5] = limits.0[5] + 0.1;
         assert!(joint_limit_torque(&q, &zero, limits, margin, 40.0)[5] > 0.0);
@@ -828,7 +890,7 @@ mod tests {
         // Joint 7 near its Panda upper limit; posture = current pose, so the
         // only null-space torque is the limit avoidance.
         let mut state = BodyState::ready();
-        state.arm[6] = Q_MAX[6] - 0.05;
+        state.arm[6] = ArmKind::Panda.joint_limits().1[6] - 0.05;
         let model = model();
         let terms = model.terms(&state);
         let gains = Gains::default();
