@@ -167,8 +167,9 @@ pub struct World {
     /// The link from the board: while false no sample reaches the host and
     /// the latest one ages.
     pub link_up: bool,
-    /// A sample older than this (s) is stale: the base ramps down at its
-    /// deceleration and the arm keeps holding its target. 20 ms, the
+    /// A sample older than this (s), or flagged invalid, is stale: the
+    /// base ramps down at its deceleration and the arm keeps holding its
+    /// target. 20 ms, the
     /// bridge's default `controller.staleness_ms`.
     pub staleness_s: f64,
     /// Simulated time, s.
@@ -234,8 +235,12 @@ impl World {
         if self.tactile.step_link(&self.taxel_push, self.link_up) {
             self.last_fresh_t = self.t;
         }
-        // The sample's age when this period runs, as the feed judges it.
-        let stale = self.t - self.last_fresh_t > self.staleness_s;
+        // The sample's age when this period runs, as the feed judges it;
+        // a sample flagged invalid (an I2C error, a baseline capture, over
+        // current: the chip is saturated or failing) is stale too, as the
+        // feed and the robot loop take it (docs/host.md).
+        let invalid = self.tactile.latest().is_some_and(|s| s.invalid);
+        let stale = self.t - self.last_fresh_t > self.staleness_s || invalid;
         let sample = if stale { None } else { self.tactile.latest().cloned() };
         let (taxel_wrench, taxel_forces) = match &sample {
             Some(s) if !s.invalid => (Vector3::new(s.wrench.fx, s.wrench.fy, s.wrench.mz), s.forces_n),
