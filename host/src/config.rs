@@ -132,6 +132,7 @@ struct ConfigFile {
     ros2: crate::output::ros2::Ros2Config,
     record: crate::output::record::RecordConfig,
     cover: crate::pipeline::cover::CoverSettings,
+    simulation: crate::robot::base_model::SimulationSettings,
 }
 
 /// The validated configuration.
@@ -154,6 +155,8 @@ pub struct Config {
     pub record: crate::output::record::RecordOptions,
     /// `[cover]`: baseline tracking, taxel health, blind speed.
     pub cover: crate::pipeline::cover::CoverSettings,
+    /// `[simulation]`: the simulated robot's base response.
+    pub simulation: crate::robot::base_model::SimulationSettings,
 }
 
 impl Default for Config {
@@ -327,7 +330,9 @@ impl Config {
             other => err("record".into(), other.to_string()),
         })?;
         check.cover(&raw.cover)?;
+        raw.simulation.validate().map_err(|(k, p)| err(k, p))?;
         Ok(Config {
+            simulation: raw.simulation,
             cover: raw.cover,
             record,
             #[cfg(feature = "ros2")]

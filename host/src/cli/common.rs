@@ -64,11 +64,21 @@ pub fn open_target(port: Option<String>) -> Result<(PortSpec, Option<SimulatedBo
 /// The controller of `kind` with the configured gains.
 pub fn make_controller(kind: ControllerKind, config: &Config) -> Box<dyn Controller> {
     use mocas_host::control::admittance::BaseAdmittance;
+    use mocas_host::robot::control::BaseLimits;
     use mocas_host::robot::simulated::RobotController;
+    // The simulated robot's base answers as `[simulation.base]` says.
+    let on_base = |law| {
+        RobotController::with_base(
+            config.whole_body.clone(),
+            law,
+            BaseLimits::default(),
+            config.simulation.base.clone(),
+        )
+    };
     match kind {
         ControllerKind::Admittance => Box::new(BaseAdmittance::new(config.controller.admittance.clone())),
-        ControllerKind::FollowMe => Box::new(RobotController::new(config.whole_body.clone(), LawKind::FollowMe)),
-        ControllerKind::Impedance => Box::new(RobotController::new(config.whole_body.clone(), LawKind::Impedance)),
+        ControllerKind::FollowMe => Box::new(on_base(LawKind::FollowMe)),
+        ControllerKind::Impedance => Box::new(on_base(LawKind::Impedance)),
     }
 }
 
@@ -114,11 +124,15 @@ pub fn no_answer(link_error: Option<String>, what: &str) -> anyhow::Error {
 /// The robot the outputs draw: a simulated MOCA whose base follows the
 /// controller's command, on the default mount (`mocas drive` draws the
 /// robot it drives).
-pub fn attach_simulated_moca(bridge: &mut mocas_host::bridge::Bridge) {
+pub fn attach_simulated_moca(
+    bridge: &mut mocas_host::bridge::Bridge,
+    base: mocas_host::robot::base_model::BaseResponse,
+) {
     let moca = mocas_host::robot::sim::run_moca(
         bridge.control.clone(),
         bridge.robot_sender(),
         mocas_host::model::whole_body::Mount::default(),
+        base,
     );
     bridge.spawn("simulated MOCA", moca);
 }

@@ -192,6 +192,10 @@ pub struct SimulationConfig {
     pub tactile_pause_s: Option<[f64; 2]>,
     /// A push on one taxel instead of the demo script.
     pub push: Option<PushConfig>,
+    /// `[simulation.base]`: how a simulated base answers its twist (the
+    /// same table as the mocas configuration's; `mocas base identify`
+    /// writes it).
+    pub base: super::base_model::BaseResponse,
 }
 
 /// `[simulation.push]`: one taxel pushed with a constant force for a while.
@@ -356,6 +360,10 @@ impl RobotConfig {
             k.range("simulation.tactile_pause_s[0]", a, 0.0, 86_400.0, "s")?;
             k.range("simulation.tactile_pause_s[1]", b, a, 86_400.0, "s")?;
         }
+        self.simulation
+            .base
+            .validate()
+            .map_err(|(key, p)| k.fail(&format!("simulation.base.{key}"), p))?;
         if let Some(p) = &self.simulation.push {
             if !(1..=crate::pipeline::tactile::TAXELS as u32).contains(&p.taxel) {
                 return Err(k.fail(

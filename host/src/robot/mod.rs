@@ -19,6 +19,7 @@
 //! takes no lock and never awaits. The latest tactile input reaches it the
 //! same way ([`tactile::TactileInput`] in a seqlock, written by the bridge).
 
+pub mod base_model;
 pub mod config;
 pub mod control;
 pub mod driver;

@@ -1,9 +1,11 @@
 //! The simulated MOCA behind the seam: the Panda's forward dynamics
 //! ([`integrate_arm`]: the robot adds its own gravity, as the Panda does)
-//! and a base that tracks its twist exactly ([`integrate_base`]), with
-//! odometry that is always fresh. The experiments' world (`sim::world`)
-//! moves its robot with the same two functions.
+//! and a base that answers its twist as a real one does
+//! ([`super::base_model`]: the driver's limits, a dead time, a lag), with
+//! odometry that is always fresh and reports what the base did. The
+//! experiments' world (`sim::world`) moves its robot the same way.
 
+use super::base_model::{move_pose, BaseDynamics, BaseResponse};
 use super::{ArmState, BaseInterface, BaseState, PolledArm};
 use crate::model::panda::{QD_MAX, Q_MAX, Q_MIN};
 use crate::model::whole_body::{Mount, WholeBody};
@@ -52,12 +54,19 @@ pub fn integrate_arm(
 }
 
 /// The simulated base's motion (also `sim::world::integrate_robot`'s):
-/// ideal tracking of the base-frame
-/// velocity `v`; `velocity` becomes its world-frame value.
-pub fn integrate_base(pose: &mut Vector3<f64>, velocity: &mut Vector3<f64>, v: &Vector3<f64>, dt: f64) {
-    let (s, c) = pose.z.sin_cos();
-    *velocity = Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
-    *pose += *velocity * dt;
+/// the twist `v` (base frame) through `dynamics`; `velocity` becomes the
+/// world-frame velocity the base reached, and the pose moves by it.
+pub fn integrate_base(
+    dynamics: &mut BaseDynamics,
+    pose: &mut Vector3<f64>,
+    velocity: &mut Vector3<f64>,
+    v: &Vector3<f64>,
+    dt: f64,
+) {
+    let actual = dynamics.step(&(*v).into(), dt);
+    let mut p: [f64; 3] = (*pose).into();
+    *velocity = Vector3::from(move_pose(&mut p, &actual, dt));
+    *pose = Vector3::from(p);
 }
 
 /// The simulated Panda.
@@ -118,20 +127,34 @@ impl PolledArm for SimArm {
     }
 }
 
-/// The simulated base: ideal velocity tracking from the origin.
-#[derive(Default)]
+/// The simulated base: from the origin, under a [`BaseResponse`]
+/// (`Default`: the SUMMIT-XL STEEL's, [`BaseResponse::default`]); its
+/// odometry reports the velocity it reached.
+#[derive(Clone, Debug)]
 pub struct SimBase {
     pose: Vector3<f64>,
     velocity_world: Vector3<f64>,
-    twist: [f64; 3],
+    dynamics: BaseDynamics,
+}
+
+impl Default for SimBase {
+    fn default() -> Self {
+        SimBase::with_response([0.0; 3], BaseResponse::default())
+    }
 }
 
 impl SimBase {
     /// At `pose` (x, y, yaw).
     pub fn at(pose: [f64; 3]) -> Self {
+        SimBase::with_response(pose, BaseResponse::default())
+    }
+
+    /// At `pose`, answering as `response` says.
+    pub fn with_response(pose: [f64; 3], response: BaseResponse) -> Self {
         SimBase {
             pose: Vector3::from(pose),
-            ..SimBase::default()
+            velocity_world: Vector3::zeros(),
+            dynamics: BaseDynamics::new(response),
         }
     }
 }
@@ -140,6 +163,11 @@ impl SimBase {
     /// Pose (x, y, yaw) and world-frame velocity.
     pub fn pose_and_velocity(&self) -> (Vector3<f64>, Vector3<f64>) {
         (self.pose, self.velocity_world)
+    }
+
+    /// The base-frame velocity it has now.
+    pub fn velocity(&self) -> [f64; 3] {
+        self.dynamics.velocity()
     }
 }
 
@@ -151,15 +179,20 @@ impl BaseInterface for SimBase {
     fn read(&mut self, now: Instant) -> BaseState {
         BaseState {
             pose: self.pose.into(),
-            velocity: self.twist,
+            velocity: self.dynamics.odometry(),
             stamp: Some(now),
             valid: true,
         }
     }
 
     fn write(&mut self, twist: &[f64; 3], _now: Instant, dt: f64) {
-        self.twist = *twist;
-        integrate_base(&mut self.pose, &mut self.velocity_world, &Vector3::from(*twist), dt);
+        integrate_base(
+            &mut self.dynamics,
+            &mut self.pose,
+            &mut self.velocity_world,
+            &Vector3::from(*twist),
+            dt,
+        );
     }
 }
 
@@ -177,9 +210,10 @@ pub async fn run_moca(
     control: tokio::sync::watch::Receiver<crate::control::ControlOutput>,
     robot: std::sync::Arc<tokio::sync::watch::Sender<Option<crate::output::scene::RobotSnapshot>>>,
     mount: Mount,
+    response: BaseResponse,
 ) {
     let mut arm = SimArm::ready();
-    let mut base = SimBase::default();
+    let mut base = SimBase::with_response([0.0; 3], response);
     let mut tick = tokio::time::interval(MOCA_PERIOD);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let dt = MOCA_PERIOD.as_secs_f64();

@@ -6,6 +6,7 @@
 //! base ramps down at its deceleration (never a step) while the arm keeps
 //! holding its target.
 
+use super::base_model::BaseResponse;
 use super::control::{BaseLimits, BaseShaper, LawKind, WholeBodyController};
 use super::sim::{SimArm, SimBase};
 use super::{BaseInterface, PolledArm, RobotState};
@@ -33,10 +34,16 @@ impl RobotController {
 
     /// The same with other base limits.
     pub fn with_limits(gains: Gains, kind: LawKind, limits: BaseLimits) -> Self {
+        RobotController::with_base(gains, kind, limits, BaseResponse::default())
+    }
+
+    /// The same with other base limits on a base answering as `response`
+    /// says (`[simulation.base]`).
+    pub fn with_base(gains: Gains, kind: LawKind, limits: BaseLimits, response: BaseResponse) -> Self {
         RobotController {
             controller: WholeBodyController::new(gains, Mount::default(), kind),
             arm: SimArm::ready(),
-            base: SimBase::default(),
+            base: SimBase::with_response([0.0; 3], response),
             shaper: BaseShaper::new(limits),
             state: BodyState::ready(),
         }

@@ -1,6 +1,7 @@
 //! The simulated robot and its surroundings: the arm's forward dynamics
-//! (1 kHz control, 4 kHz integration), the base under ideal velocity
-//! tracking, external forces at the end effector and at taxels (a person's
+//! (1 kHz control, 4 kHz integration), the base answering its twist as
+//! `[simulation.base]` says (`robot::base_model`: the driver's limits, a
+//! dead time, a lag; the controller reads the velocity the base reached), external forces at the end effector and at taxels (a person's
 //! contact is computed by `sim::collision` and arrives as taxel forces), and
 //! the tactile chain — the real firmware logic
 //! with the virtual MPR121, the wire protocol and the host's decoder — so
@@ -13,6 +14,7 @@ use crate::pipeline::calibration::Calibration;
 use crate::pipeline::frames::FrameDecoder;
 use crate::pipeline::geometry::{Layout, WrenchMap};
 use crate::pipeline::tactile::{TactileSample, TAXELS};
+use crate::robot::base_model::{BaseDynamics, BaseResponse};
 use crate::robot::control::{BaseLimits, BaseShaper};
 use crate::robot::sim::{integrate_arm, integrate_base};
 use mocas_firmware::mpr121::Config as Mpr121Config;
@@ -104,10 +106,11 @@ impl TactileChain {
 /// Advances the robot by `dt` under `command`: the arm's forward dynamics
 /// with an external TCP wrench (`wrench_arm`, arm base frame) in four
 /// sub-steps, the robot adding its own gravity compensation to the commanded
-/// torques as the Panda does; the base tracking its velocity command
-/// exactly.
+/// torques as the Panda does; the base answering its velocity command
+/// through `base`.
 pub fn integrate_robot(
     model: &WholeBody,
+    base: &mut BaseDynamics,
     state: &mut BodyState,
     command: &BodyCommand,
     wrench_arm: &Vector6<f64>,
@@ -121,7 +124,13 @@ pub fn integrate_robot(
         wrench_arm,
         dt,
     );
-    integrate_base(&mut state.base, &mut state.base_velocity, &command.base_velocity, dt);
+    integrate_base(
+        base,
+        &mut state.base,
+        &mut state.base_velocity,
+        &command.base_velocity,
+        dt,
+    );
 }
 
 /// One recorded instant.
@@ -178,12 +187,19 @@ pub struct World {
     last: BodyCommand,
     last_fresh_t: f64,
     shaper: BaseShaper,
+    base: BaseDynamics,
 }
 
 impl World {
     /// MOCA in Franka's ready pose at the origin, with `controller` built
-    /// from the initial state (targets are the initial TCP pose).
+    /// from the initial state (targets are the initial TCP pose), on the
+    /// default base ([`BaseResponse::default`]).
     pub fn new(law: LawKind, gains: Gains, seed: u64) -> Self {
+        World::on_base(law, gains, seed, BaseResponse::default())
+    }
+
+    /// The same on a base answering as `response` says.
+    pub fn on_base(law: LawKind, gains: Gains, seed: u64, response: BaseResponse) -> Self {
         let model = WholeBody::new(Mount::default(), Vector3::from(gains.base.mass));
         // The SUMMIT-XL STEEL's limits (`BaseLimits::default`), the
         // controller's speed and acceleration limits where it has them.
@@ -213,6 +229,7 @@ impl World {
             tactile: TactileChain::new(seed),
             last_fresh_t: 0.0,
             shaper: BaseShaper::new(limits),
+            base: BaseDynamics::new(response).with_seed(seed),
             last: BodyCommand {
                 base_velocity: Vector3::zeros(),
                 arm_torque: ArmVector::zeros(),
@@ -290,7 +307,7 @@ impl World {
             self.shaper.reset(command.base_velocity.into());
         }
 
-        integrate_robot(&self.model, &mut self.state, &command, &wrench_arm, DT);
+        integrate_robot(&self.model, &mut self.base, &mut self.state, &command, &wrench_arm, DT);
         self.t += DT;
         self.last = command;
 
@@ -313,6 +330,16 @@ impl World {
     /// The command of the last period.
     pub fn last_command(&self) -> &BodyCommand {
         &self.last
+    }
+
+    /// How the base answers.
+    pub fn base_response(&self) -> &BaseResponse {
+        self.base.response()
+    }
+
+    /// The base-frame velocity the base has now.
+    pub fn base_velocity_actual(&self) -> [f64; 3] {
+        self.base.velocity()
     }
 
     /// The base limits the stop ramp runs at.
