@@ -290,6 +290,9 @@ impl Config {
         check.base("whole_body.base", &g.base)?;
         check.f64("whole_body.heading_stiffness", g.heading_stiffness, STIFFNESS)?;
         check.f64("whole_body.heading_margin", g.heading_margin, HEADING_MARGIN)?;
+        g.base_lag
+            .validate()
+            .map_err(|(k, p)| err(format!("whole_body.base_lag.{k}"), p))?;
         let [full, none] = g.contact_yield_n;
         check.f64("whole_body.contact_yield_n[0]", full, CONTACT_YIELD_N)?;
         check.f64("whole_body.contact_yield_n[1]", none, CONTACT_YIELD_N)?;

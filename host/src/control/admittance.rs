@@ -75,6 +75,11 @@ impl BaseAdmittance {
 }
 
 impl BaseAdmittance {
+    /// Sets the velocity (what the controller kept of it).
+    pub fn set_velocity(&mut self, velocity: [f64; 3]) {
+        self.velocity = velocity;
+    }
+
     /// Forgets the motion: the base is commanded to stand still.
     pub fn halt_motion(&mut self) {
         self.velocity = [0.0; 3];

@@ -22,6 +22,7 @@
 //! here; the whole-body ones plug in the same way) only ever see fresh data.
 
 pub mod admittance;
+pub mod base_lag;
 pub mod whole_body;
 
 use crate::pipeline::tactile::{TactileState, Wrench, TAXELS};

@@ -67,6 +67,9 @@ pub struct Gains {
     /// (docs/controllers.md, "Light contacts"; [`without_push_into`]).
     /// `[0, 0]`: off.
     pub contact_yield_n: [f64; 2],
+    /// Impedance controller: the base command for a base that lags
+    /// (`[whole_body.base_lag]`; docs/controllers.md, "A base that lags").
+    pub base_lag: super::base_lag::BaseLagGains,
 }
 
 impl Default for Gains {
@@ -111,6 +114,7 @@ impl Default for Gains {
             // in its path at 3-7 N in the collision sweep; the paper's
             // demo pushes are 40-45 N.
             contact_yield_n: [10.0, 40.0],
+            base_lag: super::base_lag::BaseLagGains::default(),
         }
     }
 }
@@ -413,6 +417,7 @@ pub struct CartesianImpedance {
     admittance: BaseAdmittance,
     limiter: TorqueLimiter,
     heading: Option<f64>,
+    lag: super::base_lag::BaseLagShaper,
 }
 
 impl CartesianImpedance {
@@ -426,6 +431,7 @@ impl CartesianImpedance {
             admittance,
             limiter: TorqueLimiter::default(),
             heading: None,
+            lag: Default::default(),
         }
     }
 
@@ -472,7 +478,17 @@ impl CartesianImpedance {
             }
             None => (BodyVector::zeros(), Vector3::zeros()),
         };
-        let v_world = Vector3::from(self.admittance.integrate(tau_v.into(), dt));
+        let mut v_admittance = self.admittance.integrate(tau_v.into(), dt);
+        let sent = self.lag.shape(
+            &self.gains.base_lag,
+            &mut v_admittance,
+            &cover.into(),
+            &self.gains.base.mass,
+            &self.gains.base.max_velocity,
+            dt,
+        );
+        self.admittance.set_velocity(v_admittance);
+        let v_world = Vector3::from(sent);
         let arm = tau_c.fixed_rows::<ARM_DOF>(BASE_DOF).into_owned() + terms.coriolis;
         BodyCommand {
             base_velocity: world_to_base(&v_world, state.base.z),
@@ -485,6 +501,7 @@ impl CartesianImpedance {
     /// Stops the base and drops the torque history (stale input).
     pub fn halt(&mut self) {
         self.admittance.halt_motion();
+        self.lag.reset();
     }
 
     /// One step with the base out of the task (stale input: the base is
@@ -496,6 +513,7 @@ impl CartesianImpedance {
     /// zero; the robot's base ramps to it at its deceleration.
     pub fn hold(&mut self, state: &BodyState, terms: &BodyTerms, dt: f64) -> BodyCommand {
         self.admittance.halt_motion();
+        self.lag.reset();
         let twist = terms.jacobian * state.qd();
         let error = pose_error(&self.target, &terms.tcp);
         let force = task_force(&self.gains, &self.target, &error, &twist);
