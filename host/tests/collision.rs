@@ -2,16 +2,20 @@
 //! person model, the sweep's verdicts and the stop on stale data.
 use mocas_host::control::whole_body::{Gains, LawKind};
 use mocas_host::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
+use mocas_host::robot::base_model::BaseResponse;
 use mocas_host::sim::collision::{
-    is_runaway, is_worse, overlap, paper_run, run_case, sweep, sweep_cases, taxel_shares, CollisionCase, ContactLaw,
-    Person, Side, HUNT_CROSSLEY_REFERENCE_DEPTH_M,
+    is_runaway, is_worse, overlap, paper_run, paper_run_on, run_case, sweep, sweep_cases, sweep_cases_on, taxel_shares,
+    CollisionCase, ContactLaw, Person, Side, HUNT_CROSSLEY_REFERENCE_DEPTH_M,
 };
 use mocas_host::sim::world::{World, DT};
 use nalgebra::Vector3;
 
+// The paper's figures (< 25 N and the rest) are the ideal base's, as the
+// paper's robot showed them: on the default, lagging base the peak is higher
+// (see the next test and docs/experiments.md, "A base that lags").
 #[test]
 fn the_papers_run_meets_its_figures_and_the_cover_beats_no_cover() {
-    let run = paper_run(&Gains::default()).unwrap();
+    let run = paper_run_on(&Gains::default(), &BaseResponse::ideal()).unwrap();
     let f = &run.figures;
     let peak = f.peak_force_n;
     let off = f.cover_off_peak_force_n;
@@ -40,9 +44,42 @@ fn the_papers_run_meets_its_figures_and_the_cover_beats_no_cover() {
 }
 
 #[test]
+fn on_the_default_lagging_base_the_cover_still_beats_no_cover_and_tracks() {
+    // The default base: the driver's limits, 50 ms of lag, 10 ms of dead
+    // time (robot::base_model::BaseResponse::default).
+    let run = paper_run(&Gains::default()).unwrap();
+    let f = &run.figures;
+    assert_eq!((f.base_lag_s, f.base_dead_time_s, f.base_ideal), (0.05, 0.01, false));
+    assert!(f.peak_force_n > 5.0, "{f:?}");
+    assert!(f.peak_force_n < f.cover_off_peak_force_n, "{f:?}");
+    assert!(f.max_base_yaw_rad < 1.5, "{f:?}");
+    assert!(f.tracking_error_after_m < 0.02, "{f:?}");
+    assert!(f.contact_ended && !f.runaway, "{f:?}");
+    // The lag costs force: more than on the ideal base (23.2 N).
+    assert!(f.peak_force_n > 25.0, "{f:?}");
+    assert!((f.base_overrun_m - 0.2 * 0.06).abs() < 1e-9, "{f:?}");
+}
+
+#[test]
+fn the_prediction_lowers_the_peak_on_a_lagging_base() {
+    let base = BaseResponse::lagging(0.05, 0.0);
+    let with = paper_run_on(&Gains::default(), &base).unwrap().figures;
+    let mut off = Gains::default();
+    off.base_lag.lag_s = 0.0;
+    let without = paper_run_on(&off, &base).unwrap().figures;
+    // 30.5 N against 35.6 N when measured.
+    assert!(with.peak_force_n < without.peak_force_n - 2.0, "{with:?}\n{without:?}");
+    assert!(with.tracking_error_after_m < 0.02, "{with:?}");
+}
+
+// On the ideal base, as before the base model: the small sweep's verdicts
+// are the ideal base's (the lagging bases' are the full sweep's, reported
+// in docs/experiments.md; some are worse there).
+#[test]
 fn a_small_sweep_has_no_runaway_and_the_cover_never_makes_it_worse() {
-    let cases = sweep_cases(true);
+    let cases = sweep_cases_on(true, &[BaseResponse::ideal()]);
     assert_eq!(cases.len(), 8);
+    assert_eq!(sweep_cases(true).len(), 8);
     let report = sweep(&Gains::default(), &cases, 2).unwrap();
     assert_eq!(report.cases, 4);
     for p in &report.pairs {

@@ -33,7 +33,7 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
             "Expanded follow-me controller",
         ),
         Experiment::Collision => report.finish(
-            &mocas_host::sim::collision::paper_run(gains).map_err(anyhow::Error::msg)?,
+            &mocas_host::sim::collision::paper_run_on(gains, &config.simulation.base).map_err(anyhow::Error::msg)?,
             "Unexpected collision at T1",
         ),
         Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),
@@ -256,13 +256,20 @@ pub fn drift(config: Option<&Path>, seed: u64, duration_s: f64, json: bool) -> R
     Ok(())
 }
 
-/// `mocas sim collision-sweep`: the collision over speed, stiffness, mass,
-/// delay and taxel, cover on and off, on all cores; a table on stderr and,
-/// with `json`, one JSON object as the last line of stdout.
+/// `mocas sim collision-sweep`: the collision over base responses (lag,
+/// dead time, the driver's limits), speed, stiffness, mass, delay, the
+/// person's stance and taxel, cover on and off, on all cores; a table on
+/// stderr and, with `json`, one JSON object as the last line of stdout.
+/// `MOCAS_SWEEP_BASES=config` runs only the configured `[simulation.base]`.
 pub fn collision_sweep(config: Option<&Path>, json: bool) -> Result<()> {
     use mocas_host::sim::collision;
     let config = load_config(config)?;
-    let cases = collision::sweep_cases(false);
+    let bases = match std::env::var("MOCAS_SWEEP_BASES").as_deref() {
+        Ok("config") => vec![config.simulation.base.clone()],
+        Ok("") | Err(_) => collision::sweep_bases(),
+        Ok(other) => anyhow::bail!("MOCAS_SWEEP_BASES={other}: the only value is `config`"),
+    };
+    let cases = collision::sweep_cases_on(false, &bases);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let started = Instant::now();
     let report = collision::sweep(&config.whole_body, &cases, threads).map_err(anyhow::Error::msg)?;
@@ -272,14 +279,14 @@ pub fn collision_sweep(config: Option<&Path>, json: bool) -> Result<()> {
         report.cases
     );
     eprintln!(
-        "  {:<34} {:>9} {:>9} {:>8} {:>8} {:>8} {:>9} {:>9}  flags",
+        "  {:<52} {:>9} {:>9} {:>8} {:>8} {:>8} {:>9} {:>9}  flags",
         "case", "peak on", "peak off", "dur on", "dur off", "yaw on", "err dur", "err aft"
     );
     for p in &report.pairs {
         let name = p.on.case.name();
         let name = name.trim_end_matches(" cover on");
         eprintln!(
-            "  {:<34} {:>7.1} N {:>7.1} N {:>6.2} s {:>6.2} s {:>4.2} rad {:>6.1} mm {:>6.1} mm  {}{}",
+            "  {:<52} {:>7.1} N {:>7.1} N {:>6.2} s {:>6.2} s {:>4.2} rad {:>6.1} mm {:>6.1} mm  {}{}",
             name,
             p.on.peak_force_n,
             p.off.peak_force_n,
@@ -300,6 +307,38 @@ pub fn collision_sweep(config: Option<&Path>, json: bool) -> Result<()> {
         report.cover_off_runaway_cases,
         report.max_peak_force_n,
         report.cover_off_max_peak_force_n
+    );
+    eprintln!(
+        "  {:<22} {:>5} {:>6} {:>8} {:>10} {:>9} {:>9} {:>7} {:>10} {:>10}",
+        "base", "cases", "worse", "runaway", "not ended", "peak on", "peak off", "ratio", "T1 on", "T1 off"
+    );
+    for b in &report.by_base {
+        let name = if b.base.ideal {
+            "ideal".to_string()
+        } else {
+            format!(
+                "lag {:.0} ms, dead {:.0} ms",
+                b.base.lag_s * 1000.0,
+                b.base.dead_time_s * 1000.0
+            )
+        };
+        eprintln!(
+            "  {:<22} {:>5} {:>6} {:>8} {:>10} {:>7.1} N {:>7.1} N {:>7.2} {:>8.1} N {:>8.1} N",
+            name,
+            b.cases,
+            b.cover_on_worse_cases,
+            b.runaway_cases,
+            b.not_ended_cases,
+            b.max_peak_force_n,
+            b.cover_off_max_peak_force_n,
+            b.max_peak_ratio,
+            b.nominal_peak_force_n.unwrap_or(f64::NAN),
+            b.nominal_cover_off_peak_force_n.unwrap_or(f64::NAN),
+        );
+    }
+    eprintln!(
+        "  not_ended_cases {}, max_peak_ratio {:.3}",
+        report.not_ended_cases, report.max_peak_ratio
     );
     if json {
         let mut v = serde_json::to_value(&report)?;

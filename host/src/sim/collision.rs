@@ -20,6 +20,7 @@ use super::world::{Record, World, DT};
 use crate::control::whole_body::{Gains, LawKind};
 use crate::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
 use crate::pipeline::tactile::TAXELS;
+use crate::robot::base_model::BaseResponse;
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -392,6 +393,13 @@ pub struct CollisionCase {
     pub gap_m: f64,
     /// Stop the run 2.5 s after the contact ended (the sweep).
     pub stop_early: bool,
+    /// How the base answers its twist.
+    pub base: BaseResponse,
+    /// The lag the controller's prediction is designed for
+    /// (`whole_body.base_lag.lag_s`), s; `None`: the base's own, as
+    /// `mocas base identify` measures it and writes it into the
+    /// configuration.
+    pub controller_lag_s: Option<f64>,
 }
 
 impl Default for CollisionCase {
@@ -412,6 +420,8 @@ impl Default for CollisionCase {
             cover: true,
             gap_m: 0.30,
             stop_early: false,
+            base: BaseResponse::default(),
+            controller_lag_s: None,
         }
     }
 }
@@ -456,6 +466,14 @@ impl CollisionCase {
         if !ok(self.gap_m, 0.0, 1.0) {
             return Err(format!("gap {} m: must be 0 to 1", self.gap_m));
         }
+        if let Some(l) = self.controller_lag_s {
+            if !ok(l, 0.0, 1.0) {
+                return Err(format!("controller lag {l} s: must be 0 to 1"));
+            }
+        }
+        self.base
+            .validate()
+            .map_err(|(k, p)| format!("base response {k}: {p}"))?;
         Ok(())
     }
 
@@ -467,8 +485,13 @@ impl CollisionCase {
                 self.stance_stiffness_n_per_m,
                 self.step_threshold_m * 100.0
             )
-        } else if self.stance_stiffness_n_per_m != STANCE_STIFFNESS_N_PER_M {
-            format!(" stance {:.0} N/m", self.stance_stiffness_n_per_m)
+        } else if self.stance_stiffness_n_per_m != STANCE_STIFFNESS_N_PER_M
+            || self.stance_damping_n_s_per_m != STANCE_DAMPING_N_S_PER_M
+        {
+            format!(
+                " stance {:.0} N/m {:.0} N·s/m",
+                self.stance_stiffness_n_per_m, self.stance_damping_n_s_per_m
+            )
         } else {
             String::new()
         };
@@ -476,8 +499,20 @@ impl CollisionCase {
             ContactLaw::KelvinVoigt => "",
             ContactLaw::HuntCrossley => " hunt-crossley",
         };
+        let mut base = if self.base.ideal {
+            " base ideal".to_string()
+        } else {
+            format!(
+                " lag {:.0}+{:.0} ms",
+                self.base.lag_s * 1000.0,
+                self.base.dead_time_s * 1000.0
+            )
+        };
+        if let Some(l) = self.controller_lag_s {
+            base.push_str(&format!(" (designed for {:.0} ms)", l * 1000.0));
+        }
         format!(
-            "T{} {:.1} m/s k×{} {:.0} kg +{} ms{stance}{law} cover {}",
+            "T{} {:.1} m/s k×{} {:.0} kg +{} ms{stance}{law}{base} cover {}",
             self.taxel,
             self.speed_m_s,
             self.stiffness_scale,
@@ -549,7 +584,17 @@ pub const RUNAWAY_TRACKING_M: f64 = 0.05;
 pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, CollisionOutcome), String> {
     case.validate()?;
     let layout = Layout::default();
-    let mut world = World::new(LawKind::Impedance, gains.clone(), 9);
+    let mut gains = gains.clone();
+    if gains.base_lag.lag_s > 0.0 {
+        // The prediction on (the configuration's default): designed for
+        // the base's lag, or the one the case says.
+        let lag = case
+            .controller_lag_s
+            .unwrap_or(if case.base.ideal { 0.0 } else { case.base.lag_s });
+        gains.base_lag.lag_s = lag;
+        gains.base_lag.follow_s = gains.base_lag.follow_s.min(lag.max(0.001));
+    }
+    let mut world = World::on_base(LawKind::Impedance, gains, 9, case.base.clone());
     let t_pos = &layout.taxel[case.taxel - 1];
     let mut person =
         Person::chest([t_pos.x_m, HALF_WIDTH_M + case.gap_m + 0.11]).scaled(case.stiffness_scale, case.person_mass_kg);
@@ -738,14 +783,37 @@ pub struct CollisionFigures {
     pub runaway: bool,
     /// Largest TCP tracking error over the whole run, m (4 places).
     pub max_tracking_error_m: f64,
+    /// The base's velocity lag, s (0 with an ideal base).
+    pub base_lag_s: f64,
+    /// The base's dead time, s.
+    pub base_dead_time_s: f64,
+    /// The base tracks its command exactly (no limits, no lag).
+    pub base_ideal: bool,
+    /// The physical bound of a lagging base: the target's approach speed ×
+    /// (lag + dead time), the way the base goes on before it can answer, m.
+    pub base_overrun_m: f64,
 }
 
 /// The paper's run (`mocas sim collision`): cover on, plotted and
 /// reported, with the cover-off twin's figures alongside.
 pub fn paper_run(gains: &Gains) -> Result<Run<CollisionFigures>, String> {
-    let case = CollisionCase::default();
+    paper_run_on(gains, &BaseResponse::default())
+}
+
+/// The paper's run on a base answering as `base` says (`[simulation.base]`).
+pub fn paper_run_on(gains: &Gains, base: &BaseResponse) -> Result<Run<CollisionFigures>, String> {
+    let case = CollisionCase {
+        base: base.clone(),
+        ..CollisionCase::default()
+    };
     let (records, on) = run_case(gains, &case)?;
-    let (_, off) = run_case(gains, &CollisionCase { cover: false, ..case })?;
+    let (_, off) = run_case(
+        gains,
+        &CollisionCase {
+            cover: false,
+            ..case.clone()
+        },
+    )?;
     let max_tracking = records
         .iter()
         .map(|r| (Vector3::from(r.ee) - Vector3::from(r.ee_target)).norm())
@@ -769,6 +837,14 @@ pub fn paper_run(gains: &Gains) -> Result<Run<CollisionFigures>, String> {
         target_travel_m: case.travel_m,
         runaway: on.runaway,
         max_tracking_error_m: round(max_tracking, 4),
+        base_lag_s: if base.ideal { 0.0 } else { base.lag_s },
+        base_dead_time_s: if base.ideal { 0.0 } else { base.dead_time_s },
+        base_ideal: base.ideal,
+        base_overrun_m: if base.ideal {
+            0.0
+        } else {
+            round(case.speed_m_s * (base.lag_s + base.dead_time_s), 4)
+        },
     };
     let end = records.last().map_or(0.0, |r| r.t);
     let cases = vec![super::experiments::case_figures(
@@ -794,8 +870,41 @@ pub fn paper_run(gains: &Gains) -> Result<Run<CollisionFigures>, String> {
 /// and 20 ms; 0.1 m/s with ×0.5, 20 kg and 20 ms). `reduced`: T1 and T3
 /// only, and only the paper's run and the 0.5 m/s corner.
 pub fn sweep_cases(reduced: bool) -> Vec<CollisionCase> {
+    sweep_cases_on(reduced, &[BaseResponse::default()])
+}
+
+/// The base responses the full sweep runs every case on: the ideal base,
+/// the driver's limits alone, and lags of 20 to 150 ms with dead times of
+/// 0 to 50 ms behind them.
+pub fn sweep_bases() -> Vec<BaseResponse> {
+    let mut out = vec![BaseResponse::ideal(), BaseResponse::lagging(0.0, 0.0)];
+    for (lag, dead) in [
+        (0.01, 0.0),
+        (0.02, 0.01),
+        (0.05, 0.01),
+        (0.05, 0.05),
+        (0.15, 0.0),
+        (0.15, 0.05),
+    ] {
+        out.push(BaseResponse::lagging(lag, dead));
+    }
+    out
+}
+
+/// [`sweep_cases`] on each of `bases`, and with `reduced` false also the
+/// person's ground spring and damper ×0.3 and ×3.
+pub fn sweep_cases_on(reduced: bool, bases: &[BaseResponse]) -> Vec<CollisionCase> {
+    let mut out = Vec::new();
+    for b in bases {
+        out.extend(cases_on(reduced, b));
+    }
+    out
+}
+
+fn cases_on(reduced: bool, response: &BaseResponse) -> Vec<CollisionCase> {
     let base = CollisionCase {
         stop_early: true,
+        base: response.clone(),
         ..CollisionCase::default()
     };
     let taxels: &[usize] = if reduced { &[1, 3] } else { &[1, 2, 3, 4] };
@@ -854,6 +963,14 @@ pub fn sweep_cases(reduced: bool) -> Vec<CollisionCase> {
                 contact_law: ContactLaw::HuntCrossley,
                 ..nominal.clone()
             });
+            // The person's spring and damper to the ground ×0.3 and ×3.
+            for k in [0.3, 3.0] {
+                variants.push(CollisionCase {
+                    stance_stiffness_n_per_m: STANCE_STIFFNESS_N_PER_M * k,
+                    stance_damping_n_s_per_m: STANCE_DAMPING_N_S_PER_M * k,
+                    ..nominal.clone()
+                });
+            }
             variants.push(CollisionCase {
                 speed_m_s: 0.1,
                 stiffness_scale: 0.5,
@@ -913,6 +1030,63 @@ pub struct SweepReport {
     pub max_base_yaw_rad: f64,
     /// Largest tracking error 2 s after contact, cover on, m.
     pub max_tracking_error_after_m: f64,
+    /// The base lags the sweep ran (s, each once).
+    pub base_lags_s: Vec<f64>,
+    /// Cover-on runs whose contact had not ended when the run did.
+    pub not_ended_cases: usize,
+    /// Largest cover-on peak over its cover-off twin's.
+    pub max_peak_ratio: f64,
+    /// The same figures per base response.
+    pub by_base: Vec<BaseFigures>,
+}
+
+/// The sweep's figures on one base response.
+#[derive(Clone, Debug, Serialize)]
+pub struct BaseFigures {
+    /// The response.
+    pub base: BaseResponse,
+    /// Cases on it.
+    pub cases: usize,
+    /// Cases where the cover made it worse.
+    pub cover_on_worse_cases: usize,
+    /// Cover-on runs that ran away.
+    pub runaway_cases: usize,
+    /// Cover-on runs whose contact had not ended.
+    pub not_ended_cases: usize,
+    /// Largest peak, cover on, N.
+    pub max_peak_force_n: f64,
+    /// Largest peak, cover off, N.
+    pub cover_off_max_peak_force_n: f64,
+    /// Largest cover-on peak over its cover-off twin's.
+    pub max_peak_ratio: f64,
+    /// The paper's case (T1, 0.2 m/s, nominal person): peak cover on, N.
+    pub nominal_peak_force_n: Option<f64>,
+    /// The same, cover off, N.
+    pub nominal_cover_off_peak_force_n: Option<f64>,
+}
+
+fn figures_of(pairs: &[&SweepPair]) -> (usize, usize, usize, f64, f64, f64) {
+    let fold = |f: &dyn Fn(&SweepPair) -> f64| pairs.iter().map(|p| f(p)).fold(0.0, f64::max);
+    (
+        pairs.iter().filter(|p| p.cover_on_worse).count(),
+        pairs.iter().filter(|p| p.on.runaway).count(),
+        pairs.iter().filter(|p| p.on.contact_end_s.is_none()).count(),
+        fold(&|p| p.on.peak_force_n),
+        fold(&|p| p.off.peak_force_n),
+        fold(&|p| peak_ratio(p)),
+    )
+}
+
+/// A case's cover-on peak over its cover-off twin's (0 when neither
+/// touched).
+pub fn peak_ratio(p: &SweepPair) -> f64 {
+    if p.off.peak_force_n > 0.0 {
+        p.on.peak_force_n / p.off.peak_force_n
+    } else if p.on.peak_force_n > 0.0 {
+        f64::INFINITY
+    } else {
+        0.0
+    }
 }
 
 /// Runs `cases` (pairs: on, then off) on `threads` threads.
@@ -972,7 +1146,54 @@ pub fn sweep(gains: &Gains, cases: &[CollisionCase], threads: usize) -> Result<S
         });
     }
     let fold = |f: &dyn Fn(&SweepPair) -> f64| pairs.iter().map(f).fold(0.0, f64::max);
+    let mut bases: Vec<BaseResponse> = Vec::new();
+    for p in &pairs {
+        if !bases.contains(&p.on.case.base) {
+            bases.push(p.on.case.base.clone());
+        }
+    }
+    let by_base: Vec<BaseFigures> = bases
+        .into_iter()
+        .map(|b| {
+            let on_it: Vec<&SweepPair> = pairs.iter().filter(|p| p.on.case.base == b).collect();
+            let (worse, runaway, not_ended, peak, off_peak, ratio) = figures_of(&on_it);
+            let nominal = on_it.iter().find(|p| {
+                p.on.case
+                    == CollisionCase {
+                        stop_early: true,
+                        base: b.clone(),
+                        ..CollisionCase::default()
+                    }
+            });
+            BaseFigures {
+                cases: on_it.len(),
+                cover_on_worse_cases: worse,
+                runaway_cases: runaway,
+                not_ended_cases: not_ended,
+                max_peak_force_n: peak,
+                cover_off_max_peak_force_n: off_peak,
+                max_peak_ratio: ratio,
+                nominal_peak_force_n: nominal.map(|p| p.on.peak_force_n),
+                nominal_cover_off_peak_force_n: nominal.map(|p| p.off.peak_force_n),
+                base: b,
+            }
+        })
+        .collect();
+    let mut base_lags_s: Vec<f64> = Vec::new();
+    for b in &by_base {
+        let lag = if b.base.ideal { 0.0 } else { b.base.lag_s };
+        if !base_lags_s.contains(&lag) {
+            base_lags_s.push(lag);
+        }
+    }
+    base_lags_s.sort_by(f64::total_cmp);
+    let all: Vec<&SweepPair> = pairs.iter().collect();
+    let (_, _, not_ended_cases, _, _, max_peak_ratio) = figures_of(&all);
     Ok(SweepReport {
+        base_lags_s,
+        not_ended_cases,
+        max_peak_ratio,
+        by_base,
         cases: pairs.len(),
         cover_on_worse_cases: pairs.iter().filter(|p| p.cover_on_worse).count(),
         runaway_cases: pairs.iter().filter(|p| p.on.runaway).count(),
