@@ -52,6 +52,7 @@ async fn dispatch(command: Cmd, stop: Stop) -> anyhow::Result<()> {
     match command {
         Cmd::Run(args) => run::run(args, stop).await,
         Cmd::Drive(args) => drive::drive(args, stop).await,
+        Cmd::Base(cmd) => cli::base::base(cmd, stop).await,
         Cmd::Ros2Listen { config, duration } => ros2::listen(config.as_deref(), duration).await,
         Cmd::Record(args) => record::record(args, stop).await,
         Cmd::Replay {

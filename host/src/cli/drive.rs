@@ -120,6 +120,19 @@ impl Drive {
         enable: bool,
         publish_cover: bool,
     ) -> Result<Drive> {
+        Drive::start_with(config, robot, port, enable, publish_cover, None)
+    }
+
+    /// The same; with `plan`, the base follows its steps instead of the
+    /// controller (`mocas base identify`).
+    pub fn start_with(
+        config: &Config,
+        robot: &RobotConfig,
+        port: Option<String>,
+        enable: bool,
+        publish_cover: bool,
+        plan: Option<mocas_host::robot::identify::StepPlan>,
+    ) -> Result<Drive> {
         #[cfg(not(feature = "ros2"))]
         bail!("this build has no ROS 2 support (cargo feature `ros2`): the base cannot be driven");
         #[cfg(feature = "ros2")]
@@ -207,6 +220,9 @@ impl Drive {
             };
             let (mut robot_loop, reports) =
                 RobotLoop::new(controller, Box::new(base), reader, controls.clone(), settings);
+            if let Some(plan) = plan {
+                robot_loop = robot_loop.with_base_plan(plan);
+            }
             // The outputs draw the robot from the loop's reports.
             let mut forward = reports.clone();
             let robot_tx = bridge.robot_sender();
@@ -273,6 +289,16 @@ impl Drive {
     /// The bridge.
     pub fn bridge(&self) -> &Bridge {
         &self.bridge
+    }
+
+    /// The loop's reports.
+    pub fn reports(&mut self) -> &mut SeqReader<RobotReport> {
+        &mut self.reports
+    }
+
+    /// The flags the loop reads (enable, shutdown).
+    pub fn controls(&self) -> &Arc<LoopControls> {
+        &self.controls
     }
 
     /// Whether the loop has ended.

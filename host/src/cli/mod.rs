@@ -2,6 +2,7 @@
 //! subcommand. Every subcommand returns `anyhow::Result`; errors gather
 //! their context on the way up, and `main` prints them in one place.
 
+pub mod base;
 pub mod calibrate;
 pub mod common;
 pub mod config;
@@ -147,6 +148,11 @@ pub enum Cmd {
     /// Drive a robot (robot.toml): the whole-body controller on the arm and
     /// the base, with the safety state machine; in hold until enabled.
     Drive(drive::DriveArgs),
+    /// Measure the base (`identify`: bounded velocity steps through the
+    /// drive's safety machine, the response fitted from odometry and
+    /// written for the drive and the simulations).
+    #[command(subcommand)]
+    Base(base::BaseCmd),
     /// Subscribe to the bridge's ROS 2 topics and report what arrives (one
     /// JSON object at the end): a check that needs no ROS installation.
     #[command(name = "ros2-listen")]

@@ -186,6 +186,9 @@ pub struct RobotLoop {
     /// A period ran without the arm: the controller restarts from the
     /// measured state when the arm is back.
     reenter: bool,
+    /// `mocas base identify`: the base follows these steps instead of the
+    /// controller, their clock running only while the base may follow.
+    plan: Option<(super::identify::StepPlan, f64)>,
 }
 
 impl RobotLoop {
@@ -223,9 +226,17 @@ impl RobotLoop {
                 last,
                 last_at: None,
                 reenter: false,
+                plan: None,
             },
             reader,
         )
+    }
+
+    /// The base follows `plan` instead of the controller (the arm keeps
+    /// the controller's torques), behind the same safety machine.
+    pub fn with_base_plan(mut self, plan: super::identify::StepPlan) -> Self {
+        self.plan = Some((plan, 0.0));
+        self
     }
 
     /// The last decision.
@@ -296,6 +307,13 @@ impl RobotLoop {
         } else {
             [0.0; 3]
         };
+        if let Some((plan, t)) = self.plan.as_mut() {
+            wanted = [0.0; 3];
+            if decision.base_follows {
+                *t += dt;
+                wanted = plan.twist(*t);
+            }
+        }
         // Degraded coverage, as in the controller feed (docs/host.md).
         if let (Some(limit), Some(t)) = (&self.blind, tactile) {
             limit.apply(&mut wanted, t.blind);

@@ -24,6 +24,7 @@ pub mod config;
 pub mod control;
 pub mod driver;
 pub mod franka;
+pub mod identify;
 #[cfg(feature = "ros2")]
 pub mod ros2;
 pub mod safety;
