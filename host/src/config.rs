@@ -132,6 +132,7 @@ struct ConfigFile {
     ros2: crate::output::ros2::Ros2Config,
     record: crate::output::record::RecordConfig,
     cover: crate::pipeline::cover::CoverSettings,
+    simulation: crate::robot::base_model::SimulationSettings,
 }
 
 /// The validated configuration.
@@ -154,6 +155,8 @@ pub struct Config {
     pub record: crate::output::record::RecordOptions,
     /// `[cover]`: baseline tracking, taxel health, blind speed.
     pub cover: crate::pipeline::cover::CoverSettings,
+    /// `[simulation]`: the simulated robot's base response.
+    pub simulation: crate::robot::base_model::SimulationSettings,
 }
 
 impl Default for Config {
@@ -287,6 +290,9 @@ impl Config {
         check.base("whole_body.base", &g.base)?;
         check.f64("whole_body.heading_stiffness", g.heading_stiffness, STIFFNESS)?;
         check.f64("whole_body.heading_margin", g.heading_margin, HEADING_MARGIN)?;
+        g.base_lag
+            .validate()
+            .map_err(|(k, p)| err(format!("whole_body.base_lag.{k}"), p))?;
         let [full, none] = g.contact_yield_n;
         check.f64("whole_body.contact_yield_n[0]", full, CONTACT_YIELD_N)?;
         check.f64("whole_body.contact_yield_n[1]", none, CONTACT_YIELD_N)?;
@@ -327,7 +333,9 @@ impl Config {
             other => err("record".into(), other.to_string()),
         })?;
         check.cover(&raw.cover)?;
+        raw.simulation.validate().map_err(|(k, p)| err(k, p))?;
         Ok(Config {
+            simulation: raw.simulation,
             cover: raw.cover,
             record,
             #[cfg(feature = "ros2")]

@@ -68,6 +68,9 @@ pub struct Gains {
     /// (docs/controllers.md, "Light contacts"; [`without_push_into`]).
     /// `[0, 0]`: off.
     pub contact_yield_n: [f64; 2],
+    /// Impedance controller: the base command for a base that lags
+    /// (`[whole_body.base_lag]`; docs/controllers.md, "A base that lags").
+    pub base_lag: super::base_lag::BaseLagGains,
 }
 
 impl Default for Gains {
@@ -112,6 +115,7 @@ impl Default for Gains {
             // in its path at 3-7 N in the collision sweep; the paper's
             // demo pushes are 40-45 N.
             contact_yield_n: [10.0, 40.0],
+            base_lag: super::base_lag::BaseLagGains::default(),
         }
     }
 }
@@ -417,6 +421,7 @@ pub struct CartesianImpedance {
     limiter: TorqueLimiter,
     limits: [JointLimits; ARM_DOF],
     heading: Option<f64>,
+    lag: super::base_lag::BaseLagShaper,
 }
 
 impl CartesianImpedance {
@@ -432,6 +437,7 @@ impl CartesianImpedance {
             limiter: TorqueLimiter::new(arm.tau_max()),
             limits: *arm.limits(),
             heading: None,
+            lag: Default::default(),
         }
     }
 
@@ -486,7 +492,17 @@ impl CartesianImpedance {
             }
             None => (BodyVector::zeros(), Vector3::zeros()),
         };
-        let v_world = Vector3::from(self.admittance.integrate(tau_v.into(), dt));
+        let mut v_admittance = self.admittance.integrate(tau_v.into(), dt);
+        let sent = self.lag.shape(
+            &self.gains.base_lag,
+            &mut v_admittance,
+            &cover.into(),
+            &self.gains.base.mass,
+            &self.gains.base.max_velocity,
+            dt,
+        );
+        self.admittance.set_velocity(v_admittance);
+        let v_world = Vector3::from(sent);
         let arm = tau_c.fixed_rows::<ARM_DOF>(BASE_DOF).into_owned() + terms.coriolis;
         BodyCommand {
             base_velocity: world_to_base(&v_world, state.base.z),
@@ -499,6 +515,7 @@ impl CartesianImpedance {
     /// Stops the base and drops the torque history (stale input).
     pub fn halt(&mut self) {
         self.admittance.halt_motion();
+        self.lag.reset();
     }
 
     /// One step with the base out of the task (stale input: the base is
@@ -510,6 +527,7 @@ impl CartesianImpedance {
     /// zero; the robot's base ramps to it at its deceleration.
     pub fn hold(&mut self, state: &BodyState, terms: &BodyTerms, dt: f64) -> BodyCommand {
         self.admittance.halt_motion();
+        self.lag.reset();
         let twist = terms.jacobian * state.qd();
         let error = pose_error(&self.target, &terms.tcp);
         let force = task_force(&self.gains, &self.target, &error, &twist);
