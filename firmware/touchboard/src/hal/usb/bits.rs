@@ -100,14 +100,10 @@ pub const STALLRQ: u8 = 1 << 5;
 // UECFG0X: type in bits 7:6, direction in bit 0.
 /// Control endpoint.
 pub const EPTYPE_CONTROL: u8 = 0b00 << 6;
-/// Isochronous endpoint.
-pub const EPTYPE_ISOCHRONOUS: u8 = 0b01 << 6;
 /// Bulk endpoint.
 pub const EPTYPE_BULK: u8 = 0b10 << 6;
 /// Interrupt endpoint.
 pub const EPTYPE_INTERRUPT: u8 = 0b11 << 6;
-/// The type field.
-pub const EPTYPE_MASK: u8 = 0b11 << 6;
 /// IN direction (device to host).
 pub const EPDIR_IN: u8 = 1 << 0;
 
@@ -117,10 +113,6 @@ pub const ALLOC: u8 = 1 << 1;
 /// The size field's position.
 pub const EPSIZE_SHIFT: u8 = 4;
 
-// UESTA0X.
-/// The endpoint's configuration was accepted.
-pub const CFGOK: u8 = 1 << 7;
-
 // UEIENX: the selected endpoint's interrupt enables.
 /// TXINI interrupt.
 pub const TXINE: u8 = 1 << 0;
@@ -128,9 +120,3 @@ pub const TXINE: u8 = 1 << 0;
 pub const RXOUTE: u8 = 1 << 2;
 /// RXSTPI interrupt.
 pub const RXSTPE: u8 = 1 << 3;
-
-/// Endpoints the chip has (0 to 6).
-pub const ENDPOINTS: usize = 7;
-/// The largest packet of a full-speed control, bulk or interrupt endpoint,
-/// and the bank size used for every endpoint here.
-pub const MAX_PACKET: u16 = 64;

@@ -1,12 +1,16 @@
 //! The default transport: a USB serial port (CDC-ACM) on the ATmega32U4's
 //! own USB controller, so the Touch Board needs nothing but its USB cable.
 //!
-//! [`bus`] implements usb-device's bus on the controller; `usbd-serial`'s
-//! CDC-ACM class provides the serial port. Frames go into a 256-byte queue
-//! and leave as bulk IN packets of up to 64 bytes whenever the endpoint's
-//! bank is free; at 1 kHz a typical 28-byte sample frame fits one packet per
-//! USB frame with room to spare, and the queue absorbs the host's scheduling
-//! gaps (about 9 ms of samples).
+//! [`device`] is the whole USB function on the controller's registers: bus
+//! events, endpoint 0's standard and CDC requests, and the data endpoints;
+//! [`descriptors`] holds what it tells the host, in flash. (A general USB
+//! stack, usb-device and usbd-serial over a `UsbBus` for this controller,
+//! took 11.8 kB of flash and 500 bytes of static RAM besides the queue for
+//! this one fixed function; this takes 3.5 kB and 20 bytes.) Frames go into
+//! a 256-byte queue and leave as bulk IN packets of up to 64 bytes whenever
+//! the endpoint's bank is free; at 1 kHz a typical 28-byte sample frame
+//! fits one packet per USB frame with room to spare, and the queue absorbs
+//! the host's scheduling gaps (about 9 ms of samples).
 //!
 //! The endpoint banks are single (EPBK = 0): double banking would let one
 //! packet wait while another is sent, which the queue already does in RAM,
@@ -17,80 +21,56 @@
 //! opens the port, and the sample counter still shows the gap.
 
 mod bits;
-mod bus;
+mod descriptors;
+mod device;
 
 use crate::rt::ring::Ring;
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
+use device::Port;
 use mocas_firmware::Transport;
 use mocas_protocol::link;
-use usb_device::bus::UsbBusAllocator;
-use usb_device::device::{StringDescriptors, UsbDevice, UsbDeviceBuilder, UsbDeviceState, UsbVidPid};
-use usbd_serial::CdcAcmClass;
 
-pub use bus::Bus;
-
-/// The Touch Board's sketch-mode USB IDs (`mocas_protocol::link`).
-const VID_PID: UsbVidPid = UsbVidPid(link::USB_VID, link::USB_PID_FIRMWARE);
-/// Full-speed bulk packets: the largest the controller's endpoints 2 to 6
-/// and a full-speed bulk endpoint allow.
-const PACKET: usize = 64;
+/// Full-speed bulk packets.
+const PACKET: usize = descriptors::PACKET as usize;
 
 /// Frames waiting for the bulk IN endpoint. Used by the main loop alone.
 static TX: Ring<256> = Ring::new();
 
-/// The device half of the USB function: descriptors, strings and the
-/// standard requests.
-pub type Device<'a> = UsbDevice<'a, Bus>;
-/// The CDC-ACM half: the serial port's endpoints and line state.
-pub type Serial<'a> = CdcAcmClass<'a, Bus>;
-
-/// Builds the bus, the CDC-ACM function and the device (attached on the
-/// first poll) in static storage, and returns the transport over them.
-/// Call once. Not inlined, for the reason `main.rs` gives for `init_app`.
-///
-/// Static rather than on `main`'s stack: the AVR reaches a stack slot more
-/// than 63 bytes into the frame only through a pointer adjustment with
-/// interrupts off, so every access `main` made to these 200-odd bytes (and
-/// to its other locals pushed past them) cost several instructions; an
-/// absolute address costs one.
+/// Powers up the controller and attaches, with the function's state in
+/// static storage, and returns the transport over it. Call once, before
+/// interrupts are enabled. Not inlined, for the reason `main.rs` gives for
+/// `init_app`.
 #[inline(never)]
-pub fn init() -> UsbSerial<'static, 'static> {
-    static mut BUS: MaybeUninit<UsbBusAllocator<Bus>> = MaybeUninit::uninit();
-    static mut DEVICE: MaybeUninit<Device<'static>> = MaybeUninit::uninit();
-    static mut CLASS: MaybeUninit<Serial<'static>> = MaybeUninit::uninit();
+pub fn init() -> UsbSerial {
+    static mut PORT: MaybeUninit<Port> = MaybeUninit::uninit();
     // Safety: `main` calls this once, before interrupts are enabled, so
-    // nothing else holds a reference into these statics; each is written
-    // before the reference to it is made.
-    unsafe {
-        let bus: &'static UsbBusAllocator<Bus> = (*addr_of_mut!(BUS)).write(Bus::new());
-        let (device, class) = build(bus);
-        let device = (*addr_of_mut!(DEVICE)).write(device);
-        let class = (*addr_of_mut!(CLASS)).write(class);
-        UsbSerial::new(device, class)
+    // nothing else holds a reference into PORT; it is written before the
+    // reference to it is made.
+    let port = unsafe { (*addr_of_mut!(PORT)).write(Port::new(chip_serial())) };
+    UsbSerial {
+        port,
+        was_open: false,
+        opened: false,
+        last_poll_us: 0,
     }
 }
 
-/// The chip's own serial number as 20 hex digits: the ten bytes at 0x0E to
-/// 0x17 of the ATmega32U4's signature row (read as the datasheet's "Reading
-/// the Signature Row from Software" describes; LUFA's internal serial uses
-/// the same bytes). Gives each board its own USB serial, so udev and
-/// `/dev/serial/by-id` tell boards apart. Called once, before interrupts
-/// are enabled (the read must follow the SPMCSR write within three cycles).
-fn chip_serial() -> &'static str {
-    static mut TEXT: [u8; 20] = [0; 20];
-    const HEX: &[u8; 16] = b"0123456789ABCDEF";
-    // Safety: called once from `init`, before anything else can see TEXT.
-    let text = unsafe { &mut *addr_of_mut!(TEXT) };
+/// The chip's own serial number: the ten bytes at 0x0E to 0x17 of the
+/// ATmega32U4's signature row (read as the datasheet's "Reading the
+/// Signature Row from Software" describes; LUFA's internal serial uses the
+/// same bytes), sent as 20 hex digits. Gives each board its own USB serial,
+/// so udev and `/dev/serial/by-id` tell boards apart. Called once, before
+/// interrupts are enabled (the read must follow the SPMCSR write within
+/// three cycles).
+fn chip_serial() -> [u8; 10] {
+    let mut bytes = [0u8; 10];
     let mut i = 0;
     while i < 10 {
-        let byte = signature_byte(0x0E + i as u8);
-        text[2 * i] = HEX[usize::from(byte >> 4)];
-        text[2 * i + 1] = HEX[usize::from(byte & 0x0F)];
+        bytes[i] = signature_byte(0x0E + i as u8);
         i += 1;
     }
-    // Safety: every byte is an ASCII hex digit.
-    unsafe { core::str::from_utf8_unchecked(text) }
+    bytes
 }
 
 /// One byte of the signature row: SIGRD | SPMEN into SPMCSR (I/O 0x37),
@@ -111,94 +91,56 @@ fn signature_byte(address: u8) -> u8 {
     value
 }
 
-fn build(bus: &UsbBusAllocator<Bus>) -> (Device<'_>, Serial<'_>) {
-    let class = CdcAcmClass::new(bus, PACKET as u16);
-    let strings = StringDescriptors::default()
-        .manufacturer("Bare Conductive")
-        .product("Touch Board (mocas)")
-        .serial_number(chip_serial());
-    let device = UsbDeviceBuilder::new(bus, VID_PID)
-        .device_class(usbd_serial::USB_CLASS_CDC)
-        .max_packet_size_0(PACKET as u8)
-        .and_then(|b| b.strings(&[strings]));
-    // Neither call can fail with these constants (64 is a valid control
-    // packet size, one language is within the limit).
-    match device {
-        Ok(builder) => (builder.build(), class),
-        Err(_) => unreachable_without_panic(),
-    }
-}
-
 /// The USB serial port as the firmware's transport.
-pub struct UsbSerial<'d, 'a> {
-    device: &'d mut Device<'a>,
-    class: &'d mut Serial<'a>,
+pub struct UsbSerial {
+    port: &'static mut Port,
     /// Whether the port was open at the last poll.
     was_open: bool,
     /// The port opened since [`UsbSerial::take_opened`] last looked.
     opened: bool,
-    /// When the USB stack was last polled (µs).
+    /// When the USB function was last polled (µs).
     last_poll_us: u32,
 }
 
-impl<'d, 'a> UsbSerial<'d, 'a> {
-    fn new(device: &'d mut Device<'a>, class: &'d mut Serial<'a>) -> Self {
-        UsbSerial {
-            device,
-            class,
-            was_open: false,
-            opened: false,
-            last_poll_us: 0,
-        }
-    }
-
-    /// Whether a host has the port open.
-    fn listening(&self) -> bool {
-        self.device.state() == UsbDeviceState::Configured && self.class.dtr()
-    }
-
-    /// Serves the USB bus: control requests, the next IN packet from the
-    /// queue, and any OUT packet, whose bytes land in `received` (which
-    /// must hold a whole packet, 64 bytes). Returns how many bytes arrived.
+impl UsbSerial {
+    /// Serves the USB bus: the next IN packet from the queue, bus events
+    /// and control requests, and any OUT packet, whose bytes land in
+    /// `received` (which must hold a whole packet, 64 bytes). Returns how
+    /// many bytes arrived.
     pub fn receive(&mut self, received: &mut [u8]) -> usize {
         // The queue first: a frame just queued goes into the IN bank before
-        // the USB stack's poll, which it need not wait for.
+        // the poll, which it need not wait for.
         if !TX.is_empty() {
-            let endpoint = self.class.write_ep().address().index();
-            let bus = self.device.bus();
-            if bus.in_ready(endpoint) {
-                // Straight from the queue, without a copy: the bytes up to
-                // the end of its buffer (a frame that wraps around goes out
-                // as two packets).
-                let waiting = TX.contiguous();
-                let n = waiting.len().min(PACKET);
-                if let Ok(sent) = self.class.write_packet(&waiting[..n]) {
-                    TX.skip(sent);
-                }
-            }
+            // Straight from the queue, without a copy: the bytes up to the
+            // end of its buffer (a frame that wraps around goes out as two
+            // packets).
+            let waiting = TX.contiguous();
+            let sent = self.port.write_in(&waiting[..waiting.len().min(PACKET)]);
+            TX.skip(sent);
             if !TX.is_empty() {
                 // More than one packet waits: be woken when the bank frees.
-                bus.wake_when_free(endpoint);
+                self.port.wake_when_in_free();
             }
         }
         let mut n = 0;
         // Every bus event raises a USB interrupt, which marks that a poll is
-        // due; the main loop passes that need none (most of them) skip the
-        // USB stack. A poll every 4 ms as well: a flag that is set in the
-        // moment between a poll reading it and unmasking its interrupt
-        // raises no new interrupt on a model that triggers on edges, as the
+        // due; the main loop passes that need none (most of them) skip it.
+        // A poll every 4 ms as well: a flag that is set in the moment
+        // between a poll reading it and unmasking its interrupt raises no
+        // new interrupt on a model that triggers on edges, as the
         // simulator's does (the chip's interrupts are levels).
         let now = crate::hal::clock::micros();
-        if self.device.bus().needs_poll() || now.wrapping_sub(self.last_poll_us) >= 4000 {
+        if Port::needs_poll() || now.wrapping_sub(self.last_poll_us) >= 4000 {
             self.last_poll_us = now;
-            self.device.poll(&mut [&mut *self.class]);
-            let open = self.listening();
+            self.port.poll();
+            let open = self.port.listening();
             if !open {
                 TX.clear();
             }
             self.opened |= open && !self.was_open;
             self.was_open = open;
-            n = self.class.read_packet(received).unwrap_or(0);
+            n = self.port.read_out(received);
+            self.port.rearm();
         }
         n
     }
@@ -211,7 +153,7 @@ impl<'d, 'a> UsbSerial<'d, 'a> {
     /// Whether the host did the bootloader touch: 1200 baud, then DTR
     /// dropped (closing the port at 1200 baud does both).
     pub fn bootloader_touched(&self) -> bool {
-        self.class.line_coding().data_rate() == link::BOOTLOADER_TOUCH_BAUD && !self.class.dtr()
+        self.port.baud() == link::BOOTLOADER_TOUCH_BAUD && !self.port.dtr()
     }
 
     /// Gives the host a few milliseconds to collect what is queued (before
@@ -230,20 +172,12 @@ impl<'d, 'a> UsbSerial<'d, 'a> {
     }
 }
 
-impl Transport for UsbSerial<'_, '_> {
+impl Transport for UsbSerial {
     fn send(&mut self, frame: &[u8]) -> bool {
-        if !self.listening() {
+        if !self.port.listening() {
             // Nobody reads: drop it here rather than queue stale frames.
             return true;
         }
         TX.push_all(frame)
-    }
-}
-
-/// For results that cannot be errors: loops instead of panicking (a panic
-/// handler pulls in formatting code; a loop lets the watchdog reset).
-fn unreachable_without_panic() -> ! {
-    loop {
-        avr_device::asm::nop();
     }
 }
