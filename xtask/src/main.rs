@@ -19,8 +19,9 @@
 //! - `flash [--port P]`: build the firmware and flash it with `mocas flash`.
 //! - `firmware`: build the Touch Board firmware (ELF and Intel HEX) in both
 //!   transports, USART1 (`mocas-touchboard-usart.elf`) and USB (the default,
-//!   `mocas-touchboard.elf`), report flash and RAM use, and print the USB
-//!   ELF's path on the last line.
+//!   `mocas-touchboard.elf`), print a size report per crate, module and
+//!   function, fail when a build exceeds 21,500 bytes of flash or 1,500 of
+//!   static RAM, and print the USB ELF's path on the last line.
 
 use std::env;
 use std::path::{Path, PathBuf};
@@ -547,10 +548,15 @@ fn fuzz(seconds: u32) -> Result {
 /// The Touch Board's application flash: 32 KB less the 4 KB Caterina
 /// bootloader.
 const FLASH_LIMIT: u64 = 28_672;
+/// Flash allowed to either build: at least a quarter of the application
+/// flash stays free for what comes next (docs/firmware.md, "Size").
+const FLASH_BUDGET: u64 = 21_500;
 /// Static RAM allowed: with the application state in static storage, the
 /// rest of the 2,560 bytes is stack, and `hil-tests/tests/memory.rs`
 /// checks in simavr that the deepest stack keeps 128 bytes clear of it.
-const STATIC_RAM_LIMIT: u64 = 1_792;
+const STATIC_RAM_LIMIT: u64 = 1_500;
+/// Functions listed by name in the size report (the largest first).
+const SIZE_REPORT_FUNCTIONS: usize = 25;
 
 /// The firmware builds: (cargo feature arguments, name of the ELF kept).
 const FIRMWARE_BUILDS: [(&[&str], &str); 2] = [
@@ -589,20 +595,204 @@ pub fn firmwares() -> Result<(PathBuf, PathBuf)> {
                 .arg(&hex),
         )?;
         let (flash, ram) = firmware_sizes(&elf)?;
+        print_size_report(name, &elf, flash)?;
         eprintln!(
-            "{name}: flash {flash} of {FLASH_LIMIT} bytes ({:.1}%), static RAM {ram} of 2560 bytes; hex {}",
+            "{name}: flash {flash} of {FLASH_LIMIT} bytes ({:.1}%, budget {FLASH_BUDGET}), static RAM {ram} of 2560 \
+             bytes (budget {STATIC_RAM_LIMIT}); hex {}",
             100.0 * flash as f64 / FLASH_LIMIT as f64,
             hex.display()
         );
-        if flash > FLASH_LIMIT {
-            return Err(format!("{name}: flash {flash} exceeds {FLASH_LIMIT}"));
-        }
-        if ram > STATIC_RAM_LIMIT {
-            return Err(format!("{name}: static RAM {ram} exceeds {STATIC_RAM_LIMIT}"));
-        }
+        check_budget(name, flash, ram)?;
         elves.push(elf);
     }
     Ok((elves[1].clone(), elves[0].clone()))
+}
+
+/// The size gate CI runs on every firmware build (`firmwares`, used by
+/// `test`, `firmware`, `hil-report` and `flash`).
+fn check_budget(name: &str, flash: u64, ram: u64) -> Result {
+    if flash > FLASH_BUDGET {
+        return Err(format!(
+            "{name}: flash {flash} bytes exceeds the budget of {FLASH_BUDGET} (see the size report above)"
+        ));
+    }
+    if ram > STATIC_RAM_LIMIT {
+        return Err(format!(
+            "{name}: static RAM {ram} bytes exceeds the budget of {STATIC_RAM_LIMIT}"
+        ));
+    }
+    Ok(())
+}
+
+/// One symbol of a firmware ELF: size in bytes, `nm` type letter, name
+/// (demangled, without hashes).
+#[derive(Debug, Clone, PartialEq)]
+struct Symbol {
+    size: u64,
+    kind: char,
+    name: String,
+}
+
+fn symbols(elf: &Path) -> Result<Vec<Symbol>> {
+    let out = Command::new("avr-nm")
+        .args(["--print-size", "--size-sort", "--radix=d"])
+        .arg(elf)
+        .output()
+        .map_err(|e| format!("avr-nm (Debian binutils-avr) could not start: {e}"))?;
+    if !out.status.success() {
+        return Err(format!("avr-nm failed: {}", String::from_utf8_lossy(&out.stderr)));
+    }
+    Ok(parse_nm(&String::from_utf8_lossy(&out.stdout)))
+}
+
+/// Parses `nm --print-size --radix=d` lines: address, size, type, name.
+fn parse_nm(text: &str) -> Vec<Symbol> {
+    text.lines()
+        .filter_map(|line| {
+            let mut parts = line.split_whitespace();
+            let _address = parts.next()?;
+            let size = parts.next()?.parse().ok()?;
+            let kind = parts.next()?.chars().next()?;
+            let name = parts.next()?;
+            Some(Symbol {
+                size,
+                kind,
+                name: format!("{:#}", rustc_demangle::demangle(name)),
+            })
+        })
+        .collect()
+}
+
+/// Whether a symbol takes flash (code and constants in `.text`) rather
+/// than RAM (`.data`, whose initial values also take flash, and `.bss`).
+fn in_flash(kind: char) -> bool {
+    matches!(kind.to_ascii_lowercase(), 't' | 'w' | 'r')
+}
+
+/// The crate a demangled name belongs to: the first path segment, inside
+/// any `<` of an impl; symbols of avr-libc, libgcc and the start-up code
+/// (no `::`) count as "runtime".
+fn crate_of(name: &str) -> String {
+    let trimmed = name.trim_start_matches(|c: char| !(c.is_ascii_alphanumeric() || c == '_'));
+    let segment: String = trimmed
+        .chars()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+        .collect();
+    if trimmed[segment.len()..].starts_with("::") {
+        segment
+    } else {
+        "runtime (avr-libc, libgcc, vectors)".to_string()
+    }
+}
+
+/// The module a demangled name belongs to, to `depth` path segments (the
+/// crate counts as one); for an impl, the module of its type.
+fn module_of(name: &str, depth: usize) -> String {
+    let trimmed = name.trim_start_matches(|c: char| !(c.is_ascii_alphanumeric() || c == '_'));
+    let path: String = trimmed
+        .chars()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == ':')
+        .collect();
+    let segments: Vec<&str> = path.split("::").filter(|s| !s.is_empty()).collect();
+    // The last segment is the item itself (a function or a type): leave it out.
+    let keep = depth.min(segments.len().saturating_sub(1)).max(1);
+    segments[..keep.min(segments.len())].join("::")
+}
+
+/// Sums sizes by key, largest first.
+fn totals(symbols: &[&Symbol], key: impl Fn(&Symbol) -> String) -> Vec<(String, u64)> {
+    let mut map: std::collections::BTreeMap<String, u64> = std::collections::BTreeMap::new();
+    for s in symbols {
+        *map.entry(key(s)).or_default() += s.size;
+    }
+    let mut rows: Vec<(String, u64)> = map.into_iter().collect();
+    rows.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    rows
+}
+
+/// Shortens a demangled function name for the table: an impl's `<Type>`
+/// or `<Type as Trait>` unwrapped, generic arguments shown as `<…>`.
+fn short_name(name: &str) -> String {
+    let unwrapped = match name.strip_prefix('<') {
+        Some(inner) => {
+            // The `>` that closes the leading `<`.
+            let mut depth = 1usize;
+            let close = inner.char_indices().find_map(|(i, c)| {
+                match c {
+                    '<' => depth += 1,
+                    '>' => depth -= 1,
+                    _ => {}
+                }
+                (depth == 0).then_some(i)
+            });
+            match close {
+                Some(i) => format!("{}{}", &inner[..i], &inner[i + 1..]),
+                None => name.to_string(),
+            }
+        }
+        None => name.to_string(),
+    };
+    let mut out = String::new();
+    let mut depth = 0usize;
+    for c in unwrapped.chars() {
+        match c {
+            '<' => {
+                if depth == 0 {
+                    if out.ends_with("::") {
+                        out.truncate(out.len() - 2);
+                    }
+                    out.push_str("<…>");
+                }
+                depth += 1;
+            }
+            '>' => depth = depth.saturating_sub(1),
+            _ if depth == 0 => out.push(c),
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Prints where a firmware's flash and RAM go: per crate, per module of
+/// ours, the largest functions, and the RAM by symbol.
+fn print_size_report(name: &str, elf: &Path, flash: u64) -> Result {
+    let all = symbols(elf)?;
+    let code: Vec<&Symbol> = all.iter().filter(|s| in_flash(s.kind)).collect();
+    let ram: Vec<&Symbol> = all.iter().filter(|s| !in_flash(s.kind)).collect();
+    let named: u64 = code.iter().map(|s| s.size).sum();
+    let initial: u64 = all.iter().filter(|s| matches!(s.kind, 'd' | 'D')).map(|s| s.size).sum();
+    eprintln!("--- size report: {name} (flash {flash} B) ---");
+    eprintln!("{:>7}  flash by crate", "bytes");
+    for (krate, size) in totals(&code, |s| crate_of(&s.name)) {
+        eprintln!("{size:>7}  {krate}");
+    }
+    eprintln!("{initial:>7}  .data initial values (RAM contents, copied from flash at start-up)");
+    let rest = flash.saturating_sub(named + initial);
+    eprintln!("{rest:>7}  unnamed (vector table, start-up, alignment)");
+    eprintln!("{:>7}  flash by module (ours)", "bytes");
+    let ours: Vec<&Symbol> = code
+        .iter()
+        .copied()
+        .filter(|s| crate_of(&s.name).starts_with("mocas"))
+        .collect();
+    for (module, size) in totals(&ours, |s| module_of(&s.name, 3)) {
+        eprintln!("{size:>7}  {module}");
+    }
+    eprintln!("{:>7}  largest functions", "bytes");
+    let mut largest = code.clone();
+    largest.sort_by_key(|s| std::cmp::Reverse(s.size));
+    for s in largest.iter().take(SIZE_REPORT_FUNCTIONS) {
+        eprintln!("{:>7}  {}", s.size, short_name(&s.name));
+    }
+    eprintln!("{:>7}  static RAM by symbol (.data, .bss)", "bytes");
+    let mut ram = ram;
+    ram.sort_by_key(|s| std::cmp::Reverse(s.size));
+    for s in ram.iter().take(12) {
+        eprintln!("{:>7}  {}", s.size, short_name(&s.name));
+    }
+    let small: u64 = ram.iter().skip(12).map(|s| s.size).sum();
+    eprintln!("{small:>7}  {} smaller symbols", ram.len().saturating_sub(12));
+    Ok(())
 }
 
 /// Builds the firmware; returns the default (USB) ELF's path.
@@ -656,4 +846,35 @@ fn flash(args: &[String]) -> Result {
             .args(args)
             .arg(&hex),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_size_gate_holds_the_budget() {
+        assert!(check_budget("usb", FLASH_BUDGET, STATIC_RAM_LIMIT).is_ok());
+        assert!(check_budget("usb", FLASH_BUDGET + 1, 1000).is_err());
+        assert!(check_budget("usb", 20_000, STATIC_RAM_LIMIT + 1).is_err());
+    }
+
+    #[test]
+    fn symbols_are_grouped_by_crate_and_module() {
+        let nm = "\
+00004202 00001534 t _RINvMNtCsniWcadf4x3_14mocas_firmware3appINtB3_3AppNtNtNtCseryfPniZ4qE_16mocas_touchboard3hal3twi3TwiE4tickNtNtBQ_3usb9UsbSerialEBS_
+00000100 00000010 T __divmodhi4
+00800482 00000004 b _RNvNtNtCseryfPniZ4qE_16mocas_touchboard3hal3twi13BURST_TIME_US.0
+";
+        let symbols = parse_nm(nm);
+        assert_eq!(symbols.len(), 3);
+        assert_eq!(symbols[0].size, 1534);
+        assert_eq!(crate_of(&symbols[0].name), "mocas_firmware");
+        assert_eq!(module_of(&symbols[0].name, 3), "mocas_firmware::app");
+        assert_eq!(short_name(&symbols[0].name), "mocas_firmware::app::App<…>::tick<…>");
+        assert!(crate_of(&symbols[1].name).starts_with("runtime"));
+        assert!(in_flash(symbols[1].kind));
+        assert!(!in_flash(symbols[2].kind));
+        assert_eq!(module_of(&symbols[2].name, 3), "mocas_touchboard::hal::twi");
+    }
 }
