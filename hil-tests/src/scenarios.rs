@@ -60,6 +60,17 @@ pub struct RateFigures {
     pub timestamp_error: f64,
 }
 
+impl RateFigures {
+    /// Sample periods lost over the run, the figure the report gives as
+    /// `usb_dropped` and `usart_dropped`: every gap in the sequence. The
+    /// device's own drops (a frame the transport could not take, a period
+    /// with no reading) advance the sequence too, so they are among the
+    /// gaps already; `device_dropped` tells how many, it is not added.
+    pub fn lost(&self) -> u64 {
+        self.dropped
+    }
+}
+
 /// Measures the sample stream over `seconds`.
 pub fn measure_rate(target: &mut dyn Target, seconds: f64) -> (RateFigures, Vec<(f64, Sample)>) {
     target.take();

@@ -91,7 +91,7 @@ fn main() -> ExitCode {
         usb.is_some(),
         if usb.is_some() { rate.frames_per_s } else { 0.0 },
         if usb.is_some() {
-            (rate.dropped + u64::from(rate.device_dropped)).to_string()
+            rate.lost().to_string()
         } else {
             "null".into()
         }
@@ -178,7 +178,7 @@ fn usart_run(elf: &Path) -> Result<String, String> {
          start-up; stack peak {stack_peak} B, {ram_free} B untouched",
         elf.display(),
         rate.frames_per_s,
-        rate.dropped + u64::from(rate.device_dropped),
+        rate.lost(),
         rate.max_gap_ms,
         rate.timestamp_error,
         cpu.cycles_per_frame,
@@ -193,7 +193,7 @@ fn usart_run(elf: &Path) -> Result<String, String> {
          \"usart_read_to_wire_us\":{:.0},\"usart_ram_free_bytes\":{ram_free},\"usart_sample_age_us_p99\":{:.0},\
          \"usart_startup_dropped\":{startup_dropped}",
         rate.frames_per_s,
-        rate.dropped + u64::from(rate.device_dropped),
+        rate.lost(),
         rate.max_gap_ms,
         cpu.cycles_per_frame,
         cpu.cpu_headroom,
