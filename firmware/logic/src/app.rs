@@ -618,10 +618,14 @@ impl<I2C: I2c> App<I2C> {
                 None => Err(CommandError::OutOfRange),
                 Some(_) if !self.sensor_ok() => Err(CommandError::Busy),
                 Some(interval) => {
-                    self.config.sample_interval = interval;
-                    let config = self.start_config();
+                    // The new period is only taken once the chip runs at
+                    // it: on failure the timer keeps the old one, and so
+                    // must the hello and the recovery's configuration.
+                    let mut config = self.start_config();
+                    config.sample_interval = interval;
                     match self.sensor.configure(&config) {
                         Ok(()) => {
+                            self.config.sample_interval = interval;
                             // The chip restarted its conversions (and, if it
                             // had not completed one, its charge search):
                             // wait for data again.

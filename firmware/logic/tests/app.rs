@@ -160,6 +160,37 @@ fn set_sample_period_rounds_down_and_reconfigures_the_chip() {
 }
 
 #[test]
+fn a_failed_period_change_keeps_the_period_the_timer_runs_at() {
+    let mut board = settled_board();
+    board.take();
+    // The reconfiguration cannot reach the chip: the command is refused,
+    // the timer is not reprogrammed, and every figure keeps the old period.
+    board.sensor().chip_mut().set_fault(BusFaultMode::AddressNack);
+    assert_eq!(
+        board.command(&encode_command(&Command::SetSamplePeriod { period_us: 4000 })),
+        Action::Continue
+    );
+    assert!(Board::events(&board.take()).contains(&Event::CommandRejected {
+        command: CommandKind::SetSamplePeriod,
+        reason: CommandError::Busy
+    }));
+    assert_eq!(board.app.sample_period_us(), 1000);
+    assert_eq!(board.app.sample_period_ms(), 1);
+    // Once the chip is back, the recovery configures it at the old period
+    // and the hello says so.
+    board.sensor().chip_mut().set_fault(BusFaultMode::None);
+    board.run_ms(500);
+    assert_eq!(board.sensor().chip().sample_interval_us(), 1000);
+    board.take();
+    board.command(&encode_command(&Command::RequestInfo));
+    let hello = board.take().into_iter().find_map(|m| match m {
+        DeviceMessage::Hello(info) => Some(info),
+        _ => None,
+    });
+    assert_eq!(hello.map(|h| h.sample_period_us), Some(1000));
+}
+
+#[test]
 fn set_sample_period_below_the_range_is_rejected() {
     let mut board = settled_board();
     board.command(&encode_command(&Command::SetSamplePeriod { period_us: 500 }));
