@@ -538,7 +538,7 @@ impl<I2C: I2c> App<I2C> {
                     self.reported_out_of_range = oor;
                     self.queue(Event::OutOfRange { status: oor });
                 }
-                self.phase.on_reading(self.reading.signature);
+                self.phase.on_reading(self.reading.repeat);
                 true
             }
             Some(Err(e)) => {

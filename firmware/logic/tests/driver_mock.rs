@@ -172,3 +172,37 @@ fn an_all_zero_burst_is_a_stuck_bus() {
     assert_eq!(err, Error::StuckLow);
     bus.done();
 }
+
+/// The 22 data bytes of a burst (no status) of 11 electrodes at `values`.
+fn burst_of(values: [u16; 11]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+#[test]
+fn readings_that_differ_are_never_taken_for_a_repeat() {
+    use mocas_firmware::mpr121::driver::parse_burst;
+    use mocas_firmware::mpr121::RawReading;
+    // Two readings that a 16-bit rotate-and-XOR digest cannot tell apart:
+    // bit 0 of electrode 9 and bit 3 of electrode 10 land on the same
+    // digest bit. To the phase lock a repeat means "no conversion since
+    // the last read"; these two are different conversions.
+    let a = [500u16; 11];
+    let mut b = a;
+    b[9] ^= 1;
+    b[10] ^= 8;
+    let mut reading = RawReading::default();
+    parse_burst::<ErrorKind>(&burst_of(a), 11, false, &mut reading).unwrap();
+    parse_burst::<ErrorKind>(&burst_of(b), 11, false, &mut reading).unwrap();
+    assert!(!reading.repeat, "different data reads as a repeat");
+    // The same data again is a repeat, and a change in any one electrode
+    // is not.
+    parse_burst::<ErrorKind>(&burst_of(b), 11, false, &mut reading).unwrap();
+    assert!(reading.repeat);
+    for e in 0..11 {
+        let mut c = b;
+        c[e] ^= 1 << (e % 10);
+        parse_burst::<ErrorKind>(&burst_of(b), 11, false, &mut reading).unwrap();
+        parse_burst::<ErrorKind>(&burst_of(c), 11, false, &mut reading).unwrap();
+        assert!(!reading.repeat, "electrode {e} changed");
+    }
+}

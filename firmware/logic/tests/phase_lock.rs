@@ -62,6 +62,7 @@ fn run(clocks: Clocks, seconds: f64, settle_s: f64, seed: u64) -> Figures {
     let mut trim_256ths = 0.0;
     let mut tick = 1000.0 * board_us;
     let mut last_index: Option<i64> = None;
+    let mut last_signature: Option<i64> = None;
     let mut last_repeated = false;
     let mut figures = Figures {
         ages: Vec::new(),
@@ -87,12 +88,13 @@ fn run(clocks: Clocks, seconds: f64, settle_s: f64, seed: u64) -> Figures {
         }
         last_repeated = last_index == Some(index);
         last_index = Some(index);
-        // The signature of a reading is a hash of its data; here the
+        // What the lock compares is the reading's data; here the
         // conversion's index stands for it, except when the new conversion
         // happens to give the data of the one before.
         let chance = previous_index.is_some_and(|l| index == l + 1) && rng.next_unit() < chance_repeat;
         let signature = if chance { index - 1 } else { index };
-        lock.on_reading(signature as u16);
+        lock.on_reading(last_signature == Some(signature));
+        last_signature = Some(signature);
         let mut next = tick + (1000.0 + trim_256ths / 256.0) * board_us;
         if let Some(step) = lock.take_step() {
             trim_256ths = f64::from(step.trim_256ths_us);
@@ -209,9 +211,9 @@ fn the_trim_follows_a_drifting_chip_clock() {
                 skipped += (index - l - 1 - i64::from(last_repeated)).max(0);
             }
         }
+        lock.on_reading(last == Some(index));
         last_repeated = last == Some(index);
         last = Some(index);
-        lock.on_reading(index as u16);
         let mut next = tick + 1000.0 + trim / 256.0;
         if let Some(step) = lock.take_step() {
             trim = f64::from(step.trim_256ths_us);
@@ -239,27 +241,32 @@ fn frozen_data_leaves_the_timer_alone() {
     // and no trim change may come of it, or the sample rate would fall.
     let mut lock = PhaseLock::new(true);
     let mut index = 0u16;
+    let mut last: Option<u16> = None;
+    let mut read = |lock: &mut PhaseLock, index: u16| {
+        lock.on_reading(last == Some(index));
+        last = Some(index);
+    };
     // First 20 s of readings whose conversion advances every period but one
     // in 400 (the lock's cycle at its target slide).
     for k in 0..20_000u32 {
         if k % 400 != 0 {
             index = index.wrapping_add(1);
         }
-        lock.on_reading(index);
+        read(&mut lock, index);
         let _ = lock.take_step();
     }
     // The first frozen reading is a repeat like any other and may re-lock;
     // from the second on the data is seen not to change.
-    lock.on_reading(index);
+    read(&mut lock, index);
     let _ = lock.take_step();
     let trim = lock.trim();
     for _ in 0..5000 {
-        lock.on_reading(index);
+        read(&mut lock, index);
         assert_eq!(lock.take_step(), None, "a frozen reading moved the timer");
     }
     assert_eq!(lock.trim(), trim);
     // When the data moves again, the lock carries on from where it was.
     index = index.wrapping_add(1);
-    lock.on_reading(index);
+    read(&mut lock, index);
     assert_eq!(lock.take_step(), None);
 }

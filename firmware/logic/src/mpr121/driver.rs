@@ -57,9 +57,11 @@ pub struct RawReading {
     pub out_of_range: u16,
     /// 10-bit filtered data per electrode; slots past the enabled count are 0.
     pub filtered: [u16; 12],
-    /// A 16-bit digest of `filtered`: two readings with the same digest
-    /// almost surely hold the same conversion (the phase lock's test).
-    pub signature: u16,
+    /// Every value of `filtered` is the one this reading held before the
+    /// last parse: the same data as the read before, compared value by
+    /// value (no digest, so no two different readings can look alike).
+    /// The phase lock's test for "no conversion since the last read".
+    pub repeat: bool,
 }
 
 /// Where a burst read starts and how many bytes it takes: from 0x00 (status
@@ -95,20 +97,20 @@ pub fn parse_burst<E>(bytes: &[u8], electrodes: u8, status: bool, out: &mut RawR
     }
     let data = if status { &bytes[4..len] } else { &bytes[..len] };
     // One pass: decode, OR everything together for the stuck-bus check,
-    // and digest the values (rotate by three and XOR: successive
-    // electrodes' low bits, where the noise is, land three places apart).
+    // and compare each value with the one it replaces.
     let mut any = 0u8;
-    let mut signature = 0u16;
+    let mut changed = false;
     for (slot, pair) in out.filtered.iter_mut().zip(data.chunks_exact(2)) {
         any |= pair[0] | pair[1];
         let value = u16::from_le_bytes([pair[0], pair[1] & 0x03]);
-        signature = signature.rotate_left(3) ^ value;
+        changed |= *slot != value;
         *slot = value;
     }
     for slot in out.filtered.iter_mut().skip(n) {
+        changed |= *slot != 0;
         *slot = 0;
     }
-    out.signature = signature;
+    out.repeat = !changed;
     if any == 0 {
         return Err(Error::StuckLow);
     }

@@ -10,7 +10,7 @@
 //!   top of whatever the two clocks differ by), so each read comes slightly
 //!   earlier after the conversion before it.
 //! - When a read returns exactly the data of the read before it (a
-//!   [`RawReading::signature`] repeat), no conversion happened between the
+//!   [`RawReading::repeat`]), no conversion happened between the
 //!   two: the read has slid to just before a conversion. The timer is then
 //!   held back by [`RELOCK_DELAY_US`] once, so the next read comes that long
 //!   after the conversion, and the sawtooth starts again.
@@ -40,7 +40,7 @@
 //! age matters); at longer periods [`PhaseLock::reset`] leaves the timer
 //! alone.
 //!
-//! [`RawReading::signature`]: crate::mpr121::RawReading::signature
+//! [`RawReading::repeat`]: crate::mpr121::RawReading::repeat
 
 /// How far after a conversion the read starts once re-locked, µs. Small
 /// against the period (it is the largest age of a locked sample), large
@@ -83,7 +83,8 @@ pub struct PhaseStep {
 /// The lock's state.
 #[derive(Clone, Debug, Default)]
 pub struct PhaseLock {
-    last_signature: Option<u16>,
+    /// The last reading can be compared with (none since a gap or reset).
+    have_last: bool,
     since_repeat: u16,
     /// The period trim in force (1/256 µs); starts at minus the target
     /// slide, which is right for two clocks that agree.
@@ -117,7 +118,7 @@ impl PhaseLock {
     /// (Not inlined: three callers, none on the hot path.)
     #[inline(never)]
     pub fn reset(&mut self, enabled: bool) {
-        self.last_signature = None;
+        self.have_last = false;
         self.last_same = false;
         self.just_relocked = false;
         self.since_repeat = 0;
@@ -142,13 +143,16 @@ impl PhaseLock {
 
     /// A reading was lost: the next one has nothing to compare with.
     pub fn gap(&mut self) {
-        self.last_signature = None;
+        self.have_last = false;
         self.last_same = false;
     }
 
-    /// One reading, one period after the last. Returns whether it repeated
-    /// the previous reading (no conversion in between).
-    pub fn on_reading(&mut self, signature: u16) -> bool {
+    /// One reading, one period after the last; `same_data`: its data is the
+    /// data of the reading before ([`RawReading::repeat`]). Returns whether
+    /// the lock took it as a repeat (no conversion in between).
+    ///
+    /// [`RawReading::repeat`]: crate::mpr121::RawReading::repeat
+    pub fn on_reading(&mut self, same_data: bool) -> bool {
         if !self.enabled {
             return false;
         }
@@ -160,14 +164,14 @@ impl PhaseLock {
         // that come early would be worse: with the reads sliding fast, the
         // next repeat after an ignored one comes a whole period later and
         // measures a slide far too slow.)
-        let same = self.last_signature == Some(signature);
+        let same = self.have_last && same_data;
         // Two repeats in a row: the data is not changing at all (the chip
         // not converting yet, or a cover quiet to the last count). There is
         // nothing to lock to; hold everything until it moves again, rather
         // than take each repeat for a read that slid past a conversion.
         let frozen = same && self.last_same;
         self.last_same = same;
-        self.last_signature = Some(signature);
+        self.have_last = true;
         if frozen {
             return false;
         }
