@@ -1,6 +1,7 @@
 //! The phase lock in the firmware itself: against the data-sheet chip model
-//! with its oscillator off by −2000 to +2000 ppm and at different phases
-//! (the seed sets it), the sample read starts soon after the conversion it
+//! with its oscillator off by −2000 to +2000 ppm, at different phases (the
+//! seed sets it) and with each conversion up to 0, 10 or 20 µs off the
+//! chip's grid, the sample read starts soon after the conversion it
 //! returns, the rate follows the chip and no period is lost. (The lock's
 //! logic alone is run over a wider range in firmware/logic/tests/phase_lock.rs.)
 use mocas_firmware::pipeline::phase::RELOCK_DELAY_US;
@@ -13,20 +14,31 @@ fn locked_sample_age_over_chip_clock_errors() {
     // Beyond the re-lock delay: the read's start jitter and the cycles a
     // chance repeat re-locked early (docs/firmware.md, "Phase lock").
     let bound = 2.0 * f64::from(RELOCK_DELAY_US) + 50.0;
-    for (ppm, seed) in [(-2000.0, 5), (-300.0, 6), (0.0, 7), (300.0, 8), (2000.0, 9)] {
-        let behaviour = ChipBehaviour::default().with_clock_error_ppm(ppm);
+    for (ppm, seed, jitter_us) in [
+        (-2000.0, 5, 0.0),
+        (-300.0, 6, 0.0),
+        (0.0, 7, 0.0),
+        (300.0, 8, 0.0),
+        (2000.0, 9, 0.0),
+        (-2000.0, 10, 20.0),
+        (300.0, 11, 10.0),
+        (2000.0, 12, 20.0),
+    ] {
+        let behaviour = ChipBehaviour::default()
+            .with_clock_error_ppm(ppm)
+            .with_conversion_jitter_us(jitter_us);
         let mut target = SimTarget::with_sensor(SimSensor::with_behaviour(DEFAULT_NOISE_COUNTS, seed, behaviour));
         scenarios::settle(&mut target, 2000);
         // Time for the lock to close in from the fast side.
         target.sim.run_ms(1500);
         let (rate, cpu) = scenarios::measure_sim(&mut target, 4.0);
-        let case = format!("chip {ppm:+} ppm");
+        let case = format!("chip {ppm:+} ppm, conversions up to {jitter_us} µs late");
         println!(
             "{case}: age p50 {:.0} µs, p99 {:.0} µs; {:.2} frames/s",
             cpu.sample_age_p50_us, cpu.sample_age_p99_us, rate.frames_per_s
         );
         assert!(
-            cpu.sample_age_p99_us <= bound,
+            cpu.sample_age_p99_us <= bound + jitter_us,
             "{case}: age p99 {:.0} µs",
             cpu.sample_age_p99_us
         );

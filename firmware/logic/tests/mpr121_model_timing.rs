@@ -222,3 +222,27 @@ fn a_burst_read_sees_one_conversion() {
     // After the STOP the new conversion is there.
     assert_ne!(bus.burst(), before);
 }
+
+#[test]
+fn conversion_jitter_moves_each_conversion_late_within_the_bound() {
+    let b = ChipBehaviour::default()
+        .with_clock_error_ppm(0.0)
+        .with_phase_us(300.0)
+        .with_conversion_jitter_us(40.0);
+    let mut bus = Bus::new(150.0, b);
+    bus.configure(0x00);
+    bus.advance_us(1_700);
+    assert!(bus.write1(ECR, 0x4C));
+    let seen = conversion_instants(&mut bus, 200_000);
+    assert!(seen.len() >= 195, "{} conversions", seen.len());
+    // Conversion k's place on the grid is 3300 + 1000 k (as without
+    // jitter); each comes 0 to 40 µs after it, and not all at one offset.
+    let offsets: Vec<f64> = seen
+        .iter()
+        .enumerate()
+        .map(|(k, t)| t - (3300.0 + 1000.0 * k as f64))
+        .collect();
+    assert!(offsets.iter().all(|&o| (0.0..=40.0).contains(&o)), "{offsets:?}");
+    let spread = offsets.iter().cloned().fold(f64::MIN, f64::max) - offsets.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread > 30.0, "offsets spread only {spread} µs");
+}

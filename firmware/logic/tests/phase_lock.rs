@@ -43,7 +43,20 @@ struct Clocks {
     board_ppm: f64,
     phase_us: f64,
     jitter_us: f64,
+    /// Each conversion comes up to this much after its place on the chip's
+    /// grid (a conversion's own timing wanders), µs.
+    conversion_jitter_us: f64,
     chance_repeat: f64,
+}
+
+/// Where in [0, 1) conversion `k`'s jitter puts it (a hash of `k`, so that
+/// every read of the run agrees on when conversion `k` happened).
+fn conversion_offset(k: i64) -> f64 {
+    let mut z = (k as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// Runs the lock for `seconds`, skipping `settle_s` before collecting.
@@ -53,9 +66,11 @@ fn run(clocks: Clocks, seconds: f64, settle_s: f64, seed: u64) -> Figures {
         board_ppm,
         phase_us,
         jitter_us,
+        conversion_jitter_us,
         chance_repeat,
     } = clocks;
     let chip_period = 1000.0 / (1.0 + chip_ppm * 1e-6);
+    let converted_at = |k: i64| phase_us + k as f64 * chip_period + conversion_jitter_us * conversion_offset(k);
     let board_us = 1.0 + board_ppm * 1e-6;
     let mut lock = PhaseLock::new(true);
     let mut rng = Lcg(seed);
@@ -72,8 +87,13 @@ fn run(clocks: Clocks, seconds: f64, settle_s: f64, seed: u64) -> Figures {
     let periods = (seconds * 1000.0) as usize;
     for k in 0..periods {
         let read_at = tick + jitter_us * rng.next_unit();
-        let index = ((read_at - phase_us) / chip_period).floor() as i64;
-        let age = read_at - (phase_us + index as f64 * chip_period);
+        // The last conversion at or before the read (jitter is below a
+        // period, so it is this grid slot's or the one before).
+        let mut index = ((read_at - phase_us) / chip_period).floor() as i64;
+        if converted_at(index) > read_at {
+            index -= 1;
+        }
+        let age = read_at - converted_at(index);
         let collecting = k as f64 >= settle_s * 1000.0;
         let previous_index = last_index;
         if collecting {
@@ -119,6 +139,18 @@ const NARROW: [f64; 7] = [-3000.0, -1000.0, -300.0, 0.0, 300.0, 1000.0, 3000.0];
 
 /// Runs the rate errors and phases; returns the worst p99 age.
 fn sweep(rates_ppm: &[f64], jitter: f64, chance_repeat: f64, age_bound: f64, beyond_per_mille: usize) -> f64 {
+    sweep_with(rates_ppm, jitter, 0.0, chance_repeat, age_bound, beyond_per_mille)
+}
+
+/// [`sweep`] with conversions that jitter by up to `conversion_jitter` µs.
+fn sweep_with(
+    rates_ppm: &[f64],
+    jitter: f64,
+    conversion_jitter: f64,
+    chance_repeat: f64,
+    age_bound: f64,
+    beyond_per_mille: usize,
+) -> f64 {
     let mut worst_p99: f64 = 0.0;
     for &chip_ppm in rates_ppm {
         for (i, &phase) in [0.0, 137.0, 499.0, 871.0].iter().enumerate() {
@@ -127,13 +159,17 @@ fn sweep(rates_ppm: &[f64], jitter: f64, chance_repeat: f64, age_bound: f64, bey
                 board_ppm: 30.0,
                 phase_us: phase,
                 jitter_us: jitter,
+                conversion_jitter_us: conversion_jitter,
                 chance_repeat,
             };
             let mut f = run(clocks, 40.0, 10.0, 7 + i as u64);
             f.ages.sort_by(f64::total_cmp);
             let p99 = quantile(&f.ages, 0.99);
             let stale_share = f.repeats as f64 / f.ages.len() as f64;
-            let case = format!("chip {chip_ppm:+} ppm, phase {phase} µs, chance repeats {chance_repeat}");
+            let case = format!(
+                "chip {chip_ppm:+} ppm, phase {phase} µs, conversion jitter {conversion_jitter} µs, \
+                 chance repeats {chance_repeat}"
+            );
             assert!(p99 <= age_bound, "{case}: age p99 {p99:.1} µs");
             // Beyond the bound at all (not only past the 99th percentile):
             // a lock thrown off shows here.
@@ -168,6 +204,28 @@ fn locked_age_stays_within_the_relock_delay_over_the_clock_range() {
     // up to one more re-lock delay late.
     let worst = sweep(&NARROW, jitter, 2e-4, bound + f64::from(RELOCK_DELAY_US), 1);
     println!("chance repeats 2e-4: worst locked age p99 over the range {worst:.1} µs");
+}
+
+#[test]
+fn chance_repeats_at_one_in_a_thousand_with_jittering_conversions_keep_the_lock() {
+    // A quiet cover can repeat far more often than simavr's model did: one
+    // conversion in 1,000 with the data of the one before, over the rate
+    // errors a chance repeat matters for, with each conversion up to 10 µs
+    // off the chip's grid on top of the read's 20 µs start jitter. A cycle
+    // a chance repeat cut short re-locks early (its reads up to one more
+    // re-lock delay late); the lock itself must hold.
+    let jitter = 20.0;
+    let conversion_jitter = 10.0;
+    let bound = 2.0 * f64::from(RELOCK_DELAY_US) + jitter + conversion_jitter + 2.0;
+    let worst = sweep_with(&NARROW, jitter, conversion_jitter, 1e-3, bound, 2);
+    println!("chance repeats 1e-3, conversion jitter {conversion_jitter} µs: worst locked age p99 {worst:.1} µs");
+    // Without chance repeats, conversions up to 20 µs off the grid over the
+    // whole range: the lock must not take the jitter's early or late
+    // repeats for chance ones.
+    let conversion_jitter = 20.0;
+    let bound = f64::from(RELOCK_DELAY_US) + jitter + conversion_jitter + 2.0;
+    let worst = sweep_with(&WIDE, jitter, conversion_jitter, 0.0, bound, 1);
+    println!("conversion jitter {conversion_jitter} µs: worst locked age p99 over the range {worst:.1} µs");
 }
 
 #[test]

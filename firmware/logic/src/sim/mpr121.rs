@@ -205,6 +205,11 @@ pub struct ChipBehaviour {
     /// Whether the second-level filter averages the last SFI samples (DS
     /// "Three levels of filtering"); off, the filtered data is each sample.
     pub second_filter: bool,
+    /// How far after its place on the ESI grid each conversion comes, at
+    /// most, µs: conversion k is late by a fixed fraction of this drawn
+    /// from k (the same every time it is asked for). DS gives no figure
+    /// for a conversion's timing; default 0 is an ideal grid.
+    pub conversion_jitter_us: f64,
     /// Whether a read transaction sees one consistent conversion (a
     /// conversion finishing during a burst read is published after it). DS
     /// is silent; off, a burst can mix bytes of two conversions.
@@ -221,6 +226,7 @@ impl Default for ChipBehaviour {
             autoconfig_us: 4000.0,
             autoconfig_fail_mask: 0,
             second_filter: true,
+            conversion_jitter_us: 0.0,
             consistent_reads: true,
         }
     }
@@ -237,6 +243,17 @@ impl ChipBehaviour {
     pub fn with_clock_error_ppm(mut self, ppm: f64) -> Self {
         self.clock_error_ppm = if ppm.is_finite() {
             ppm.clamp(-100_000.0, 100_000.0)
+        } else {
+            0.0
+        };
+        self
+    }
+
+    /// Conversions up to this late against the ESI grid, µs (at most half
+    /// a period).
+    pub fn with_conversion_jitter_us(mut self, jitter_us: f64) -> Self {
+        self.conversion_jitter_us = if jitter_us.is_finite() {
+            jitter_us.clamp(0.0, 500.0)
         } else {
             0.0
         };
@@ -316,6 +333,9 @@ struct AutoConfig {
 struct Schedule {
     anchor_us: f64,
     period_us: f64,
+    /// Conversion jitter (`ChipBehaviour::conversion_jitter_us`), below
+    /// half a period.
+    jitter_us: f64,
     k: u64,
     /// No conversion since the run started (CL's initial baseline load).
     first: bool,
@@ -323,8 +343,18 @@ struct Schedule {
 
 impl Schedule {
     fn next_us(&self) -> f64 {
-        self.anchor_us + self.k as f64 * self.period_us
+        self.anchor_us + self.k as f64 * self.period_us + self.jitter_us * unit_of(self.k)
     }
+}
+
+/// A number in [0, 1) drawn from `k` (splitmix64's finaliser), so that the
+/// jitter of conversion k is the same whenever it is computed.
+fn unit_of(k: u64) -> f64 {
+    let mut z = k.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// Most second-level samples averaged (SFI = 18).
@@ -668,6 +698,7 @@ impl VirtualMpr121 {
         self.schedule = Some(Schedule {
             anchor_us: anchor,
             period_us: period,
+            jitter_us: self.behaviour.conversion_jitter_us.min(period / 2.0),
             k: 0,
             first: true,
         });
