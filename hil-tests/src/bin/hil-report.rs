@@ -173,7 +173,7 @@ fn usart_run(elf: &Path) -> Result<String, String> {
     let (startup_dropped, _) = scenarios::startup_dropped(&mut SimTarget::from_simulation(startup), 200);
     eprintln!(
         "USART1 build {}: flash {flash} B, static RAM {ram} B; {:.1} frames/s, {} dropped, max gap {:.3} ms, \
-         timestamp error {:+.2e}, {:.0} cycles a frame, headroom {:.3}, latency mean {:.0} µs \
+         timestamp error {:+.2e}, {:.0} cycles a frame, headroom {:.3}, latency mean {:.0} µs, p99 {:.0} µs \
          (burst start → last byte {:.0} µs), sample age p99 {:.0} µs; {startup_dropped} periods lost at \
          start-up; stack peak {stack_peak} B, {ram_free} B untouched",
         elf.display(),
@@ -184,6 +184,7 @@ fn usart_run(elf: &Path) -> Result<String, String> {
         cpu.cycles_per_frame,
         cpu.cpu_headroom,
         cpu.latency_us,
+        cpu.latency_p99_us,
         cpu.read_to_wire_us,
         cpu.sample_age_p99_us
     );
@@ -191,7 +192,7 @@ fn usart_run(elf: &Path) -> Result<String, String> {
         ",\"usart_flash_bytes\":{flash},\"usart_ram_bytes\":{ram},\"usart_frames_per_s\":{:.2},\"usart_dropped\":{},\
          \"usart_max_gap_ms\":{:.3},\"usart_cycles_per_frame\":{:.0},\"usart_cpu_headroom\":{:.3},\"usart_latency_us\":{:.0},\
          \"usart_read_to_wire_us\":{:.0},\"usart_ram_free_bytes\":{ram_free},\"usart_sample_age_us_p99\":{:.0},\
-         \"usart_startup_dropped\":{startup_dropped}",
+         \"usart_conversion_to_host_us_p99\":{:.0},\"usart_startup_dropped\":{startup_dropped}",
         rate.frames_per_s,
         rate.lost(),
         rate.max_gap_ms,
@@ -199,6 +200,7 @@ fn usart_run(elf: &Path) -> Result<String, String> {
         cpu.cpu_headroom,
         cpu.latency_us,
         cpu.read_to_wire_us,
-        cpu.sample_age_p99_us
+        cpu.sample_age_p99_us,
+        cpu.latency_p99_us
     ))
 }
