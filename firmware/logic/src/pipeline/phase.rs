@@ -22,11 +22,10 @@
 //!   interrupt latency, which makes a repeat come a few periods early or
 //!   late; half the step halves that noise and still converges in a few
 //!   cycles.)
-//! - A repeat far sooner than the last correction's slide can bring one
-//!   (before half the cycle it aimed for) is taken for two conversions
-//!   that gave the same data by chance and ignored: acted on, it would
-//!   start the rest of the cycle's reads one more re-lock delay late, and
-//!   while closing in it would measure a slide too fast and overshoot.
+//! - Once locked, a repeat sooner than half an expected cycle after the
+//!   last re-lock is taken for two conversions that gave the same data by
+//!   chance and ignored: acted on, it would start the rest of the cycle's
+//!   reads one more re-lock delay late.
 //! - The lock always closes in from the fast side. Were the reads drifting
 //!   later instead (the timer slower than the chip), they would step over
 //!   conversions unseen, and the read's jitter at each conversion they pass
@@ -67,19 +66,16 @@ const EXPECTED_PERIODS: u16 = (RELOCK_DELAY_US as u32 * 256 / SLIDE_TARGET_256TH
 /// expected cycles: a cycle that a chance repeat re-locked early runs up
 /// to two.
 const TRUSTED_PERIODS: u16 = 3 * EXPECTED_PERIODS;
-/// A repeat sooner after the last re-lock than half the cycle the last
-/// correction aimed for is taken for a chance one; this caps that bound.
-/// Half an expected cycle: locked means a slide within a quarter above the
-/// target, so a real repeat comes at least 0.8 expected cycles after the
-/// re-lock, less the read's and the conversion's jitter (30 µs, 120
-/// periods at the target slide).
+/// Locked, a repeat sooner than this after the last re-lock is taken for a
+/// chance one. Half an expected cycle: locked means a slide within a
+/// quarter above the target, so a real repeat comes at least 0.8 expected
+/// cycles after the re-lock, less the read's and the conversion's jitter
+/// (30 µs, 120 periods at the target slide).
 const EARLIEST_PERIODS: u16 = EXPECTED_PERIODS / 2;
-/// Cycles shorter than this (periods) measure the slide too coarsely to
-/// predict the next one from.
-const COARSE_CYCLE: u16 = 16;
-/// Aimed cycles shorter than this (periods) filter nothing: there a period
-/// of the read's and the conversion's jitter is a large part of the cycle.
-const AIM_FROM_CYCLE: u16 = 64;
+/// Locked cycles in a row held back by the step limit from speeding up
+/// after which the lock starts over (three: one long cycle follows every
+/// chance repeat that re-locks, never three).
+const HELD_BACK_LIMIT: u8 = 3;
 /// Largest trim change in one cycle once locked, 1/256 µs a period
 /// (1/32 µs: 31 ppm in a 0.4 s cycle, far more than a chip's clock drifts
 /// in that time).
@@ -121,9 +117,9 @@ pub struct PhaseLock {
     just_relocked: bool,
     /// Periods in the last measured cycle (0: none yet).
     last_cycle: u16,
-    /// The cycle the last correction aims for, periods (0: not known, after
-    /// a reset, an acquisition or a search step).
-    aimed_cycle: u16,
+    /// Locked cycles in a row whose correction the step limit held back
+    /// from speeding the timer up.
+    held_back: u8,
     pending: Option<PhaseStep>,
 }
 
@@ -148,7 +144,7 @@ impl PhaseLock {
         self.acquiring = enabled;
         self.locked = false;
         self.last_cycle = 0;
-        self.aimed_cycle = 0;
+        self.held_back = 0;
         // As fast as the trim goes: for any chip in range the reads then
         // slide earlier, so every repeat is a real one.
         self.trim = if enabled { -(TRIM_LIMIT as i16) } else { 0 };
@@ -180,14 +176,14 @@ impl PhaseLock {
         }
         // Two conversions can also give the same data by chance (a quiet
         // cover, the chip's filters). Such a repeat looks like a real one.
-        // One that comes far sooner than the slide the last correction left
-        // can bring it is ignored (below); any other is acted on: it
+        // Locked, one that comes far sooner than the slide can bring it is
+        // ignored (below); any other is acted on: it
         // re-locks early, which costs one cycle's age (at most one more
         // re-lock delay), and moves the locked trim by no more than
         // LOCKED_STEP_LIMIT. (Ignoring a real repeat is worse: the reads
         // pass the conversion, and the next repeat comes a whole period of
         // slide later, so only repeats sooner than any real one can come
-        // are ignored, and none while the slide is not known.)
+        // are ignored, and none while closing in.)
         let same = self.have_last && same_data;
         // Two repeats in a row: the data is not changing at all (the chip
         // not converting yet, or a cover quiet to the last count). There is
@@ -204,23 +200,18 @@ impl PhaseLock {
         // the repeat before it saw the conversion about to come.
         let after_relock = core::mem::take(&mut self.just_relocked);
         let repeat = same && !after_relock;
-        // The soonest a real repeat can come after the last re-lock: half
-        // the cycle the last correction aimed for (the slide it leaves is
-        // known to within the measurement's error), and no later than
-        // EARLIEST_PERIODS, so that an aim too long cannot hide a real
-        // repeat.
-        let earliest = if self.aimed_cycle >= AIM_FROM_CYCLE {
-            (self.aimed_cycle / 2).min(EARLIEST_PERIODS)
-        } else {
-            0
-        };
+        // Locked, the reads slide at about the target rate: a repeat this
+        // soon after the last re-lock cannot be the slide reaching the
+        // next conversion. (Closing in, the slide is not known well enough
+        // to tell: a real repeat ignored there would let the reads pass
+        // the conversion, and the next one would come a whole period of
+        // slide later.)
+        let earliest = if self.locked { EARLIEST_PERIODS } else { 0 };
         if repeat && self.since_repeat < earliest {
             // The slide cannot have reached the next conversion this soon:
             // the data repeated by chance. Acting on it would start every
-            // read of the rest of the cycle one more re-lock delay late
-            // and, closing in, measure a slide too fast and overshoot to
-            // the slow side, where the reads drift past conversions. It
-            // is left alone.
+            // read of the rest of the cycle one more re-lock delay late.
+            // It is left alone.
             return false;
         }
         let timed_out = self.since_repeat >= TRUSTED_PERIODS;
@@ -231,7 +222,6 @@ impl PhaseLock {
             // The first repeat ends the acquisition: the cycle before it
             // started from an unknown phase and measured nothing. The trim
             // stays at its fastest; the cycles that follow measure.
-            self.aimed_cycle = 0;
             0
         } else if repeat && !timed_out {
             // The slide over the last cycle was RELOCK_DELAY_US in
@@ -242,7 +232,6 @@ impl PhaseLock {
             // Of this cycle and the one before, the longer: a chance repeat
             // shortens one cycle, and a slide measured from it alone would
             // overshoot (until locked, corrections are not limited).
-            let reused = self.since_repeat < self.last_cycle;
             let cycle = self.since_repeat.max(self.last_cycle);
             self.last_cycle = self.since_repeat;
             // 16 bits: the AVR's u16 division is a short routine, the
@@ -251,6 +240,21 @@ impl PhaseLock {
             let correction = (slide - SLIDE_TARGET_256THS_US) / 2;
             // Locked: small steps only, so that a chance repeat costs one
             // cycle's age, not the lock.
+            // Locked and held back from speeding up cycle after cycle: the
+            // cycles are long because the reads drift later past the
+            // conversions (a chance repeat while closing in overshot the
+            // trim to the slow side), not because the slide is slow. The
+            // limited steps would take tens of seconds to get back; start
+            // over from the fast side instead.
+            self.held_back = if self.locked && correction < -LOCKED_STEP_LIMIT {
+                self.held_back.saturating_add(1)
+            } else {
+                0
+            };
+            if self.held_back >= HELD_BACK_LIMIT {
+                self.reset(true);
+                return true;
+            }
             let correction = if self.locked {
                 correction.clamp(-LOCKED_STEP_LIMIT, LOCKED_STEP_LIMIT)
             } else {
@@ -260,27 +264,6 @@ impl PhaseLock {
             // (from there the limited steps finish in a few cycles) until
             // repeats stop coming (a chance repeat must not unlock it).
             self.locked |= slide <= SLIDE_TARGET_256THS_US + SLIDE_TARGET_256THS_US / 4;
-            // The slide this correction leaves (positive: it moves at most
-            // half way to the target, or a locked step from it) and the
-            // cycle that takes. A correction from the last cycle's slide
-            // again takes the rest of the way to the target. A cycle of a
-            // few periods measures too coarsely (a period either way, and
-            // the slide clamped at the trim's range) to aim with.
-            let left = (slide - correction).max(1) as u16;
-            self.aimed_cycle = if cycle < COARSE_CYCLE {
-                0
-            } else if reused {
-                // Far shorter than the last cycle, this one may be the
-                // real measure and the last one a repeat the jitter hid
-                // (its cycle then spans a whole period of slide).
-                if self.since_repeat < cycle / 4 {
-                    0
-                } else {
-                    EXPECTED_PERIODS
-                }
-            } else {
-                RELOCK_DISTANCE_256THS_US / left
-            };
             correction
         } else {
             // No repeat for three expected cycles, or one that came so
@@ -290,7 +273,6 @@ impl PhaseLock {
             // period in growing steps until real repeats come back.
             self.locked = false;
             self.last_cycle = 0;
-            self.aimed_cycle = 0;
             let step = self.search_step;
             self.search_step = step.saturating_mul(2).min(16 * 256);
             -i32::from(step)
