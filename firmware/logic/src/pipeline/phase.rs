@@ -10,7 +10,7 @@
 //!   top of whatever the two clocks differ by), so each read comes slightly
 //!   earlier after the conversion before it.
 //! - When a read returns exactly the data of the read before it (a
-//!   [`RawReading::signature`] repeat), no conversion happened between the
+//!   [`RawReading::repeat`]), no conversion happened between the
 //!   two: the read has slid to just before a conversion. The timer is then
 //!   held back by [`RELOCK_DELAY_US`] once, so the next read comes that long
 //!   after the conversion, and the sawtooth starts again.
@@ -22,6 +22,10 @@
 //!   interrupt latency, which makes a repeat come a few periods early or
 //!   late; half the step halves that noise and still converges in a few
 //!   cycles.)
+//! - Once locked, a repeat sooner than half an expected cycle after the
+//!   last re-lock is taken for two conversions that gave the same data by
+//!   chance and ignored: acted on, it would start the rest of the cycle's
+//!   reads one more re-lock delay late.
 //! - The lock always closes in from the fast side. Were the reads drifting
 //!   later instead (the timer slower than the chip), they would step over
 //!   conversions unseen, and the read's jitter at each conversion they pass
@@ -40,7 +44,7 @@
 //! age matters); at longer periods [`PhaseLock::reset`] leaves the timer
 //! alone.
 //!
-//! [`RawReading::signature`]: crate::mpr121::RawReading::signature
+//! [`RawReading::repeat`]: crate::mpr121::RawReading::repeat
 
 /// How far after a conversion the read starts once re-locked, µs. Small
 /// against the period (it is the largest age of a locked sample), large
@@ -62,6 +66,16 @@ const EXPECTED_PERIODS: u16 = (RELOCK_DELAY_US as u32 * 256 / SLIDE_TARGET_256TH
 /// expected cycles: a cycle that a chance repeat re-locked early runs up
 /// to two.
 const TRUSTED_PERIODS: u16 = 3 * EXPECTED_PERIODS;
+/// Locked, a repeat sooner than this after the last re-lock is taken for a
+/// chance one. Half an expected cycle: locked means a slide within a
+/// quarter above the target, so a real repeat comes at least 0.8 expected
+/// cycles after the re-lock, less the read's and the conversion's jitter
+/// (30 µs, 120 periods at the target slide).
+const EARLIEST_PERIODS: u16 = EXPECTED_PERIODS / 2;
+/// Locked cycles in a row held back by the step limit from speeding up
+/// after which the lock starts over (three: one long cycle follows every
+/// chance repeat that re-locks, never three).
+const HELD_BACK_LIMIT: u8 = 3;
 /// Largest trim change in one cycle once locked, 1/256 µs a period
 /// (1/32 µs: 31 ppm in a 0.4 s cycle, far more than a chip's clock drifts
 /// in that time).
@@ -83,7 +97,8 @@ pub struct PhaseStep {
 /// The lock's state.
 #[derive(Clone, Debug, Default)]
 pub struct PhaseLock {
-    last_signature: Option<u16>,
+    /// The last reading can be compared with (none since a gap or reset).
+    have_last: bool,
     since_repeat: u16,
     /// The period trim in force (1/256 µs); starts at minus the target
     /// slide, which is right for two clocks that agree.
@@ -102,6 +117,9 @@ pub struct PhaseLock {
     just_relocked: bool,
     /// Periods in the last measured cycle (0: none yet).
     last_cycle: u16,
+    /// Locked cycles in a row whose correction the step limit held back
+    /// from speeding the timer up.
+    held_back: u8,
     pending: Option<PhaseStep>,
 }
 
@@ -117,7 +135,7 @@ impl PhaseLock {
     /// (Not inlined: three callers, none on the hot path.)
     #[inline(never)]
     pub fn reset(&mut self, enabled: bool) {
-        self.last_signature = None;
+        self.have_last = false;
         self.last_same = false;
         self.just_relocked = false;
         self.since_repeat = 0;
@@ -126,6 +144,7 @@ impl PhaseLock {
         self.acquiring = enabled;
         self.locked = false;
         self.last_cycle = 0;
+        self.held_back = 0;
         // As fast as the trim goes: for any chip in range the reads then
         // slide earlier, so every repeat is a real one.
         self.trim = if enabled { -(TRIM_LIMIT as i16) } else { 0 };
@@ -142,32 +161,37 @@ impl PhaseLock {
 
     /// A reading was lost: the next one has nothing to compare with.
     pub fn gap(&mut self) {
-        self.last_signature = None;
+        self.have_last = false;
         self.last_same = false;
     }
 
-    /// One reading, one period after the last. Returns whether it repeated
-    /// the previous reading (no conversion in between).
-    pub fn on_reading(&mut self, signature: u16) -> bool {
+    /// One reading, one period after the last; `same_data`: its data is the
+    /// data of the reading before ([`RawReading::repeat`]). Returns whether
+    /// the lock took it as a repeat (no conversion in between).
+    ///
+    /// [`RawReading::repeat`]: crate::mpr121::RawReading::repeat
+    pub fn on_reading(&mut self, same_data: bool) -> bool {
         if !self.enabled {
             return false;
         }
         // Two conversions can also give the same data by chance (a quiet
-        // cover, the chip's filters). Such a repeat cannot be told from a
-        // real one, so it is acted on too: it re-locks early, which costs
-        // one cycle's age (at most one more re-lock delay), and moves the
-        // locked trim by no more than LOCKED_STEP_LIMIT. (Ignoring repeats
-        // that come early would be worse: with the reads sliding fast, the
-        // next repeat after an ignored one comes a whole period later and
-        // measures a slide far too slow.)
-        let same = self.last_signature == Some(signature);
+        // cover, the chip's filters). Such a repeat looks like a real one.
+        // Locked, one that comes far sooner than the slide can bring it is
+        // ignored (below); any other is acted on: it
+        // re-locks early, which costs one cycle's age (at most one more
+        // re-lock delay), and moves the locked trim by no more than
+        // LOCKED_STEP_LIMIT. (Ignoring a real repeat is worse: the reads
+        // pass the conversion, and the next repeat comes a whole period of
+        // slide later, so only repeats sooner than any real one can come
+        // are ignored, and none while closing in.)
+        let same = self.have_last && same_data;
         // Two repeats in a row: the data is not changing at all (the chip
         // not converting yet, or a cover quiet to the last count). There is
         // nothing to lock to; hold everything until it moves again, rather
         // than take each repeat for a read that slid past a conversion.
         let frozen = same && self.last_same;
         self.last_same = same;
-        self.last_signature = Some(signature);
+        self.have_last = true;
         if frozen {
             return false;
         }
@@ -176,6 +200,20 @@ impl PhaseLock {
         // the repeat before it saw the conversion about to come.
         let after_relock = core::mem::take(&mut self.just_relocked);
         let repeat = same && !after_relock;
+        // Locked, the reads slide at about the target rate: a repeat this
+        // soon after the last re-lock cannot be the slide reaching the
+        // next conversion. (Closing in, the slide is not known well enough
+        // to tell: a real repeat ignored there would let the reads pass
+        // the conversion, and the next one would come a whole period of
+        // slide later.)
+        let earliest = if self.locked { EARLIEST_PERIODS } else { 0 };
+        if repeat && self.since_repeat < earliest {
+            // The slide cannot have reached the next conversion this soon:
+            // the data repeated by chance. Acting on it would start every
+            // read of the rest of the cycle one more re-lock delay late.
+            // It is left alone.
+            return false;
+        }
         let timed_out = self.since_repeat >= TRUSTED_PERIODS;
         if !repeat && !timed_out {
             return false;
@@ -202,6 +240,21 @@ impl PhaseLock {
             let correction = (slide - SLIDE_TARGET_256THS_US) / 2;
             // Locked: small steps only, so that a chance repeat costs one
             // cycle's age, not the lock.
+            // Locked and held back from speeding up cycle after cycle: the
+            // cycles are long because the reads drift later past the
+            // conversions (a chance repeat while closing in overshot the
+            // trim to the slow side), not because the slide is slow. The
+            // limited steps would take tens of seconds to get back; start
+            // over from the fast side instead.
+            self.held_back = if self.locked && correction < -LOCKED_STEP_LIMIT {
+                self.held_back.saturating_add(1)
+            } else {
+                0
+            };
+            if self.held_back >= HELD_BACK_LIMIT {
+                self.reset(true);
+                return true;
+            }
             let correction = if self.locked {
                 correction.clamp(-LOCKED_STEP_LIMIT, LOCKED_STEP_LIMIT)
             } else {
