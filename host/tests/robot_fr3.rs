@@ -238,6 +238,51 @@ fn fr3_push_moves_the_base_away_with_the_arm_on_fci() {
 }
 
 #[test]
+fn a_long_off_centre_push_keeps_the_fr3_clear_of_its_joint_limits() {
+    // The impedance law (it holds the end effector in the world), T1 (a
+    // rear corner) pushed for 9 s: the push turns the base, and the arm's
+    // joints wind against it; near a limit the end-effector task gives way
+    // (docs/controllers.md).
+    let robot = robot_toml("taxel = 1\nforce_n = 40.0\nduring_s = [1.0, 10.0]", "")
+        .replace("law = \"follow-me\"", "law = \"impedance\"");
+    assert!(robot.contains("law = \"impedance\""));
+    let (r, m) = run("long_push", &robot, 11.0, Fault::None, 50);
+    assert!(r.status.success(), "{}\n{}", r.stderr, r.sim_log);
+    let yaw = r
+        .lines
+        .iter()
+        .filter_map(|l| l["base_pose"][2].as_f64())
+        .fold(0.0, |a: f64, y| a.max(y.abs()));
+    let (lo, hi) = mocas_host::control::whole_body::ArmKind::Fr3.joint_limits();
+    let closest = r
+        .lines
+        .iter()
+        .filter_map(|l| l["q"].as_array())
+        .filter(|q| q.iter().any(|v| v.as_f64() != Some(0.0)))
+        .flat_map(|q| {
+            q.iter()
+                .enumerate()
+                .map(|(i, v)| v.as_f64().map_or(f64::INFINITY, |v| (v - lo[i]).min(hi[i] - v)))
+                .collect::<Vec<_>>()
+        })
+        .fold(f64::INFINITY, f64::min);
+    println!("base yaw up to {yaw:.2} rad; closest joint {closest:.3} rad from its limit");
+    assert!(yaw > 0.3, "the push did not turn the base: {yaw}");
+    let o = assess(&r, &m, Fault::None);
+    assert!(!o.joint_margin_violation, "closest {closest} rad");
+    // The arm never faulted: franka-sim's reflex (joint limits and
+    // speeds) did not trip. (On a loaded machine the stream may go silent
+    // for a moment: that stop is the watchdog's, not the arm's.)
+    let faults: Vec<_> = r
+        .lines
+        .iter()
+        .map(safety_of)
+        .filter(|(_, cause)| cause == "arm_fault")
+        .collect();
+    assert!(faults.is_empty(), "{:?}\n{}", faults.first(), r.stderr);
+}
+
+#[test]
 fn killing_the_arm_server_stops_the_base() {
     // Pushed from 1.5 s (board time) on; franka-sim killed 4.0 s after the
     // drive started.

@@ -223,6 +223,34 @@ pub fn heading_torque(offset: f64, margin: f64, stiffness: f64) -> f64 {
     }
 }
 
+/// Distances from a joint limit, as multiples of the joint-limit margin,
+/// between which [`task_share`] lets the end-effector task go: whole while
+/// every arm joint is more than `OPEN × margin` from its limits, none once
+/// one is `CLOSED × margin` from one. Ours.
+pub const TASK_RELEASE_OPEN: f64 = 2.0;
+/// See [`TASK_RELEASE_OPEN`].
+pub const TASK_RELEASE_CLOSED: f64 = 1.25;
+
+/// How much of the end-effector task's force the impedance law applies
+/// (0–1). Holding the end effector while a long push moves the base winds
+/// the arm's joints; no joint-limit spring can hold a joint the task needs,
+/// and stopping the base instead would stop it giving way to a person. So
+/// near a limit the task gives way: the end effector is carried along with
+/// the robot and the posture task, with its joint-limit spring, keeps the
+/// joint clear. Away from the limits it is 1 and changes nothing.
+pub fn task_share(q: &ArmVector, limits: &[JointLimits; ARM_DOF], margin: f64) -> f64 {
+    let band = (TASK_RELEASE_OPEN - TASK_RELEASE_CLOSED) * margin;
+    let mut share: f64 = 1.0;
+    for (i, limit) in limits.iter().enumerate() {
+        let room = (limit.upper - q[i]).min(q[i] - limit.lower);
+        if room.is_nan() {
+            continue;
+        }
+        share = share.min(((room - TASK_RELEASE_CLOSED * margin) / band).clamp(0.0, 1.0));
+    }
+    share
+}
+
 /// Below this eigenvalue the damped inverse ([`damped_inverse`]) damps:
 /// eigenvalues of `JM⁻¹Jᵀ` (an inverse inertia: 1/kg, 1/(kg·m²)). At the
 /// ready pose of the whole-body MOCA model its smallest is about 0.04; it
@@ -454,7 +482,8 @@ impl CartesianImpedance {
         let qd = state.qd();
         let twist = terms.jacobian * qd;
         let error = pose_error(&self.target, &terms.tcp);
-        let force = task_force(&self.gains, &self.target, &error, &twist);
+        let share = task_share(&state.arm, &self.limits, self.gains.joint_limit_margin);
+        let force = task_force(&self.gains, &self.target, &error, &twist) * share;
         let mut tau0 = BodyVector::zeros();
         let cover = base_to_world(taxel_wrench, state.base.z);
         let heading = *self.heading.get_or_insert(state.base.z);
@@ -477,18 +506,22 @@ impl CartesianImpedance {
         );
         let (tau_c, tau_v) = match solution {
             Some(s) => {
-                let tau_v = Vector3::new(s.tau_c[0], s.tau_c[1], s.tau_c[2]);
+                // As the task gives way near a joint limit, so does its
+                // null space: τ₀ acts on the robot unprojected.
+                let projection = s.nullspace * share + BodyMatrix::identity() * (1.0 - share);
+                let tau_c = s.tau_c + (tau0 - s.nullspace * tau0) * (1.0 - share);
+                let tau_v = Vector3::new(tau_c[0], tau_c[1], tau_c[2]);
                 let tau_v = if self.gains.contact_yield_n[1] > 0.0 {
                     // The cover's own share of the base torque, N·[cover; 0].
                     let mut only_cover = BodyVector::zeros();
                     only_cover.fixed_rows_mut::<BASE_DOF>(0).copy_from(&cover);
-                    let from_cover = (s.nullspace * only_cover).fixed_rows::<BASE_DOF>(0).into_owned();
+                    let from_cover = (projection * only_cover).fixed_rows::<BASE_DOF>(0).into_owned();
                     let rest = tau_v - from_cover;
                     from_cover + without_push_into(&rest, &cover, &self.gains.base.mass, self.gains.contact_yield_n)
                 } else {
                     tau_v
                 };
-                (s.tau_c, tau_v)
+                (tau_c, tau_v)
             }
             None => (BodyVector::zeros(), Vector3::zeros()),
         };
@@ -904,33 +937,66 @@ mod tests {
     }
 
     #[test]
-    fn the_impedance_controller_steers_a_joint_off_its_limit_without_disturbing_the_task() {
-        // Joint 7 near its Panda upper limit; posture = current pose, so the
-        // only null-space torque is the limit avoidance.
-        let mut state = BodyState::ready();
-        state.arm[6] = ArmKind::Panda.joint_limits().1[6] - 0.05;
+    fn near_a_joint_limit_the_task_gives_way_and_the_joint_is_steered_off_it() {
+        // Joint 7 near its Panda upper limit, the end effector pulled 5 cm
+        // off its target; posture = current pose, so the only null-space
+        // torque is the limit avoidance.
         let model = model();
-        let terms = model.terms(&state);
         let gains = Gains::default();
-        let mut with = CartesianImpedance::new(gains.clone(), Target::at(&terms.tcp), state.arm);
-        let mut without = CartesianImpedance::new(
-            Gains {
-                joint_limit_stiffness: 0.0,
-                ..gains
-            },
-            Target::at(&terms.tcp),
-            state.arm,
+        let margin = gains.joint_limit_margin;
+        let upper = ArmKind::Panda.joint_limits().1[6];
+        let run = |q7: f64, joint_limit_stiffness: f64| {
+            let mut state = BodyState::ready();
+            state.arm[6] = q7;
+            let terms = model.terms(&state);
+            let mut target = Target::at(&terms.tcp);
+            target.position.x += 0.05;
+            let gains = Gains {
+                joint_limit_stiffness,
+                ..gains.clone()
+            };
+            let command =
+                CartesianImpedance::new(gains, target, state.arm).step(&state, &terms, &Vector3::zeros(), 0.001);
+            (command, terms)
+        };
+        // Far from the limits the task acts whole.
+        let (far, _) = run(upper - 0.6, gains.joint_limit_stiffness);
+        assert!(
+            (far.task_force[0] - gains.stiffness[0] * 0.05).abs() < 1e-6,
+            "{}",
+            far.task_force
         );
-        let dt = 0.001;
-        let a = with.step(&state, &terms, &Vector3::zeros(), dt);
-        let b = without.step(&state, &terms, &Vector3::zeros(), dt);
-        // Without avoidance: at rest on target, nothing to do.
-        assert!(b.tau_c.abs().max() < 1e-9, "{}", b.tau_c);
-        // With it: the joint accelerates away from the limit …
-        let qdd = terms.mass_inv * a.tau_c;
+        // Halfway into the release band, half of it.
+        let (half, _) = run(upper - 0.5 * (TASK_RELEASE_OPEN + TASK_RELEASE_CLOSED) * margin, 0.0);
+        assert!(
+            (half.task_force[0] - 0.5 * gains.stiffness[0] * 0.05).abs() < 1e-6,
+            "{}",
+            half.task_force
+        );
+        // Inside the margin: none; the joint accelerates away from its limit.
+        let (near, terms) = run(upper - 0.05, gains.joint_limit_stiffness);
+        assert_eq!(near.task_force, Vector6::zeros());
+        let qdd = terms.mass_inv * near.tau_c;
         assert!(qdd[BASE_DOF + 6] < 0.0, "{qdd}");
-        // … and the end effector does not (dynamically consistent null space).
-        let ee = terms.jacobian * qdd;
-        assert!(ee.abs().max() < 1e-6 * qdd.abs().max(), "{ee}");
+        // Without the avoidance nothing acts at all there.
+        let (idle, _) = run(upper - 0.05, 0.0);
+        assert!(idle.tau_c.abs().max() < 1e-9, "{}", idle.tau_c);
+    }
+
+    #[test]
+    fn the_task_share_falls_from_one_to_zero_across_the_band() {
+        let model = model();
+        let limits = *model.arm.limits();
+        let margin = 0.2;
+        let mut q = ArmVector::from(crate::model::panda::Q_READY);
+        assert_eq!(task_share(&q, &limits, margin), 1.0);
+        let lower = limits[1].lower;
+        for (room, share) in [(0.4, 1.0), (0.325, 0.5), (0.25, 0.0), (0.0, 0.0), (-0.1, 0.0)] {
+            q[1] = lower + room;
+            assert!((task_share(&q, &limits, margin) - share).abs() < 1e-9, "{room}");
+        }
+        // A joint angle that is not a number does not release the task.
+        q[1] = f64::NAN;
+        assert_eq!(task_share(&q, &limits, margin), 1.0);
     }
 }

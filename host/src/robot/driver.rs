@@ -1211,7 +1211,9 @@ mod tests {
     /// The closest any arm joint came to its limit, rad, over 10 s of an
     /// off-centre push on the impedance law (the end effector held in the
     /// world while the base turns).
-    fn closest_to_a_joint_limit_under_a_long_off_centre_push() -> (f64, f64) {
+    /// The closest any joint came to a limit, the largest base yaw, and the
+    /// fastest joint speed in the 2 s after the push (rad, rad, rad/s).
+    fn closest_to_a_joint_limit_under_a_long_off_centre_push() -> (f64, f64, f64) {
         let (mut tactile, reader) = crate::robot::tactile::channel();
         let controls = Arc::new(LoopControls::default());
         controls.enabled.store(true, Ordering::Release);
@@ -1232,6 +1234,7 @@ mod tests {
         let t0 = Instant::now();
         let mut closest = f64::INFINITY;
         let mut yaw: f64 = 0.0;
+        let mut fastest: f64 = 0.0;
         for k in 0..12_000u64 {
             let now = t0 + Duration::from_millis(k);
             // T1 (rear left) pressed for 10 s: a push to −y with a moment.
@@ -1244,21 +1247,30 @@ mod tests {
             for i in 0..ARM_DOF {
                 closest = closest.min(a.q[i] - lo[i]).min(hi[i] - a.q[i]);
             }
+            if k > 10_000 {
+                fastest = a.dq.iter().fold(fastest, |m, v| m.max(v.abs()));
+            }
             if let Some(r) = reports.read() {
                 yaw = yaw.max(r.base_pose[2].abs());
             }
         }
-        (closest, yaw)
+        (closest, yaw, fastest)
     }
 
     #[test]
-    #[ignore = "open defect: q7 reaches its limit within 2.5 s (docs/robot.md, Known limits)"]
     fn a_long_off_centre_push_keeps_every_joint_outside_the_margin() {
-        let (closest, yaw) = closest_to_a_joint_limit_under_a_long_off_centre_push();
+        let (closest, yaw, fastest) = closest_to_a_joint_limit_under_a_long_off_centre_push();
         let margin = Gains::default().joint_limit_margin;
-        eprintln!("closest to a joint limit: {closest:.3} rad (margin {margin}); base yaw up to {yaw:.2} rad");
-        // It was pushed round: the base did turn, until the arm's range ran out.
+        eprintln!(
+            "closest to a joint limit: {closest:.3} rad (margin {margin}); base yaw up to {yaw:.2} rad; \
+             fastest joint after the push {fastest:.2} rad/s"
+        );
+        // It was pushed round: the base did turn, and the arm went with it.
         assert!(yaw > 0.3, "{yaw}");
-        assert!(closest >= margin - 0.01, "{closest} rad from a limit");
+        assert!(closest >= margin, "{closest} rad from a limit");
+        // Released, the arm takes its task back without a lunge (the
+        // lunges the drive once made after a reconnection were 0.9 to
+        // 1.7 rad/s).
+        assert!(fastest < 0.8, "{fastest} rad/s after the push");
     }
 }
