@@ -167,7 +167,7 @@ impl EndEffector {
 
     /// Checks the settings: finite numbers, a mass of at least 0, an
     /// inertia that a body can have (see [`check_inertial`]).
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), InertialError> {
         let all = self
             .com_m
             .iter()
@@ -175,43 +175,64 @@ impl EndEffector {
             .chain(&self.tcp_xyz_m)
             .chain(&self.tcp_rpy_rad);
         if !self.mass_kg.is_finite() || all.clone().any(|x| !x.is_finite()) {
-            return Err("every end-effector number must be finite".into());
+            return Err(InertialError::EndEffectorNotFinite);
         }
         check_inertial(&self.inertial())
     }
 }
 
+/// Why mass properties (a link's `<inertial>`, the end effector) are not
+/// those of a body. The caller adds where they came from.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InertialError {
+    /// An end-effector setting is NaN or infinite.
+    #[error("every end-effector number must be finite")]
+    EndEffectorNotFinite,
+    /// The mass, a centre-of-mass coordinate or an inertia entry is NaN or
+    /// infinite.
+    #[error("mass, centre of mass and inertia must be finite")]
+    NotFinite,
+    /// The mass (kg) is below 0.
+    #[error("mass {0} kg is negative")]
+    NegativeMass(f64),
+    /// No mass, but some inertia.
+    #[error("mass is 0 but the inertia is not")]
+    InertiaWithoutMass,
+    /// A principal moment (these, kg·m²) is below 0.
+    #[error("inertia is not positive semi-definite (principal moments {0:?})")]
+    NotPositive([f64; 3]),
+    /// One principal moment (of these, kg·m²) exceeds the sum of the other
+    /// two.
+    #[error("principal moments {0:?} break the triangle inequality")]
+    Triangle([f64; 3]),
+}
+
 /// Whether mass properties are physical: mass > 0 with principal moments
 /// ≥ 0 that satisfy the triangle inequalities, or mass 0 with no inertia
 /// (a frame, not a body). A negative mass, or inertia without mass, fails.
-pub fn check_inertial(b: &Inertial) -> Result<(), String> {
+pub fn check_inertial(b: &Inertial) -> Result<(), InertialError> {
     if !b.mass.is_finite() || b.com.iter().chain(b.inertia.iter()).any(|x| !x.is_finite()) {
-        return Err("mass, centre of mass and inertia must be finite".into());
+        return Err(InertialError::NotFinite);
     }
     if b.mass < 0.0 {
-        return Err(format!("mass {} kg is negative", b.mass));
+        return Err(InertialError::NegativeMass(b.mass));
     }
     if b.mass == 0.0 {
         return if b.inertia.iter().all(|&x| x == 0.0) {
             Ok(())
         } else {
-            Err("mass is 0 but the inertia is not".into())
+            Err(InertialError::InertiaWithoutMass)
         };
     }
     let e = b.inertia.symmetric_eigen().eigenvalues;
+    let moments = [e[0], e[1], e[2]];
     let tol = 1e-12 * e.abs().max().max(1e-12);
     if e.iter().any(|&x| x < -tol) {
-        return Err(format!(
-            "inertia is not positive semi-definite (principal moments {:?})",
-            e.as_slice()
-        ));
+        return Err(InertialError::NotPositive(moments));
     }
-    let (a, b2, c) = (e[0], e[1], e[2]);
+    let [a, b2, c] = moments;
     if a + b2 < c - tol || b2 + c < a - tol || a + c < b2 - tol {
-        return Err(format!(
-            "principal moments {:?} break the triangle inequality",
-            e.as_slice()
-        ));
+        return Err(InertialError::Triangle(moments));
     }
     Ok(())
 }

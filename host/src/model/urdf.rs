@@ -183,7 +183,7 @@ fn parse<'a>(doc: &'a roxmltree::Document<'a>, file: &str) -> Result<Tree<'a>, U
                     com: Vector3::zeros(),
                     inertia: Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz),
                 };
-                check_inertial(&body).map_err(|m| err(i, m))?;
+                check_inertial(&body).map_err(|e| err(i, e.to_string()))?;
                 // A frame written as a zero body (xacro output does this)
                 // is a frame.
                 (mass > 0.0).then(|| body.moved(&pose))
@@ -352,7 +352,7 @@ impl ArmModel {
         let tree = parse(&doc, file)?;
         end_effector
             .check()
-            .map_err(|m| tree.err("[arm.end_effector] (configuration)", m))?;
+            .map_err(|e| tree.err("[arm.end_effector] (configuration)", e.to_string()))?;
         build(&tree, base, tip, end_effector)
     }
 }
