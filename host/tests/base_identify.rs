@@ -2,7 +2,7 @@
 //! known: the lag and the acceleration limits come back within 10 %.
 use mocas_host::robot::base_model::BaseResponse;
 use mocas_host::robot::control::BaseLimits;
-use mocas_host::robot::identify::{fit, run_on_double, to_toml, StepPlan};
+use mocas_host::robot::identify::{fit, run_on_double, to_toml, IdentifyError, StepPlan};
 
 fn within(got: f64, want: f64, rel: f64) -> bool {
     (got - want).abs() <= rel * want.abs()
@@ -83,7 +83,8 @@ fn a_base_that_does_not_move_is_refused() {
         }
     }
     let e = fit(&log, &BaseLimits::default()).unwrap_err();
-    assert!(e.contains("did not move"), "{e}");
+    assert!(matches!(e, IdentifyError::DidNotMove { .. }), "{e:?}");
+    assert!(e.to_string().contains("did not move"), "{e}");
 }
 
 #[test]

@@ -93,7 +93,7 @@ async fn identify_base(args: IdentifyArgs, stop: Stop) -> Result<()> {
             double
                 .validate()
                 .map_err(|(k, p)| anyhow::anyhow!("--double: {k}: {p}"))?;
-            plan.validate(double.limits.max_velocity).map_err(anyhow::Error::msg)?;
+            plan.validate(double.limits.max_velocity)?;
             let log = identify::run_on_double(&plan, &double, 0.02, 0.001, 1);
             (
                 log,
@@ -106,8 +106,7 @@ async fn identify_base(args: IdentifyArgs, stop: Stop) -> Result<()> {
                 bail!("--robot: which robot to measure (or --double)")
             };
             let robot_config = load_robot(robot)?;
-            plan.validate(robot_config.limits.max_velocity)
-                .map_err(anyhow::Error::msg)?;
+            plan.validate(robot_config.limits.max_velocity)?;
             let log = drive_plan(&args, &robot_config, &plan, stop).await?;
             (
                 log,
@@ -116,7 +115,7 @@ async fn identify_base(args: IdentifyArgs, stop: Stop) -> Result<()> {
             )
         }
     };
-    let fit = identify::fit(&log, &limits).map_err(anyhow::Error::msg)?;
+    let fit = identify::fit(&log, &limits)?;
     report(&args, &fit, &source)
 }
 
@@ -244,7 +243,7 @@ fn report(args: &IdentifyArgs, fit: &Fit, source: &str) -> Result<()> {
          controller's prediction is designed for.",
         fit.samples
     );
-    let mut text = identify::to_toml(r, &note).map_err(anyhow::Error::msg)?;
+    let mut text = identify::to_toml(r, &note)?;
     // The prediction needs a lag it can lead (below 2 ms: off), and its
     // follow time no slower than the base.
     let lag = if r.lag_s < 0.002 { 0.0 } else { r.lag_s };

@@ -13,6 +13,51 @@
 use super::base_model::{BaseDynamics, BaseResponse};
 use super::control::BaseLimits;
 
+/// Why a plan, a log or a response cannot be used: one flat list for
+/// `mocas base identify`, each variant with the values that were wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IdentifyError {
+    /// The plan's hold (s) is outside 0.2 to 5, or not a number.
+    #[error("hold {0} s: must be 0.2 to 5")]
+    Hold(f64),
+    /// A step is not above 0 and at most the ceiling (`unit`: m/s on x and
+    /// y, rad/s on yaw).
+    #[error("step {value} {unit}: must be above 0 and at most {max} {unit}")]
+    Step {
+        /// The step as planned.
+        value: f64,
+        /// The ceiling on its axis.
+        max: f64,
+        /// `m/s` or `rad/s`.
+        unit: &'static str,
+    },
+    /// The plan has no linear or no angular step.
+    #[error("the plan needs a step on every axis")]
+    NoSteps,
+    /// The log has fewer than two samples.
+    #[error("the log is too short to fit")]
+    ShortLog,
+    /// The log's first two times do not increase.
+    #[error("the log's times do not increase")]
+    Times,
+    /// The log has this few odometry samples (at least 50 are needed).
+    #[error("{0} odometry samples: too few to fit (at least 50)")]
+    TooFewSamples(usize),
+    /// On `axis` the odometry never reached a quarter of the largest step.
+    #[error("axis {axis}: the odometry peaked at {peak:.4} for a step of {commanded:.4}: the base did not move")]
+    DidNotMove {
+        /// `x`, `y` or `yaw`.
+        axis: &'static str,
+        /// The odometry's largest speed on the axis.
+        peak: f64,
+        /// The largest step sent on the axis.
+        commanded: f64,
+    },
+    /// The response could not be written as TOML.
+    #[error("writing the response as TOML: {0}")]
+    Toml(#[from] toml::ser::Error),
+}
+
 /// One period of the log: the twist sent at `t` and the odometry's
 /// velocity read at `t` (base frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -53,9 +98,9 @@ impl Default for StepPlan {
 impl StepPlan {
     /// Checks the plan against `ceiling` (m/s on x and y, rad/s on yaw):
     /// every step positive and at most the ceiling.
-    pub fn validate(&self, ceiling: [f64; 3]) -> Result<(), String> {
+    pub fn validate(&self, ceiling: [f64; 3]) -> Result<(), IdentifyError> {
         if !(self.hold_s.is_finite() && (0.2..=5.0).contains(&self.hold_s)) {
-            return Err(format!("hold {} s: must be 0.2 to 5", self.hold_s));
+            return Err(IdentifyError::Hold(self.hold_s));
         }
         for (v, max, unit) in self
             .linear_m_s
@@ -64,11 +109,11 @@ impl StepPlan {
             .chain(self.angular_rad_s.iter().map(|v| (*v, ceiling[2], "rad/s")))
         {
             if !(v.is_finite() && v > 0.0 && v <= max) {
-                return Err(format!("step {v} {unit}: must be above 0 and at most {max} {unit}"));
+                return Err(IdentifyError::Step { value: v, max, unit });
             }
         }
         if self.linear_m_s.is_empty() || self.angular_rad_s.is_empty() {
-            return Err("the plan needs a step on every axis".into());
+            return Err(IdentifyError::NoSteps);
         }
         Ok(())
     }
@@ -124,17 +169,17 @@ pub struct Fit {
 
 /// Fits the model to `log` (the plan's twists and the odometry read),
 /// starting from and keeping the velocity limits of `limits`.
-pub fn fit(log: &[Sample], limits: &BaseLimits) -> Result<Fit, String> {
+pub fn fit(log: &[Sample], limits: &BaseLimits) -> Result<Fit, IdentifyError> {
     let dt = match log {
         [a, b, ..] => b.t - a.t,
-        _ => return Err("the log is too short to fit".into()),
+        _ => return Err(IdentifyError::ShortLog),
     };
     if !(dt.is_finite() && dt > 0.0) {
-        return Err("the log's times do not increase".into());
+        return Err(IdentifyError::Times);
     }
     let samples = log.iter().filter(|s| s.odometry.is_some()).count();
     if samples < 50 {
-        return Err(format!("{samples} odometry samples: too few to fit (at least 50)"));
+        return Err(IdentifyError::TooFewSamples(samples));
     }
     let mut moved = [0.0f64; 3];
     for s in log {
@@ -145,10 +190,11 @@ pub fn fit(log: &[Sample], limits: &BaseLimits) -> Result<Fit, String> {
     for (i, m) in moved.iter().enumerate() {
         let commanded = log.iter().map(|s| s.command[i].abs()).fold(0.0, f64::max);
         if commanded > 0.0 && *m < 0.25 * commanded {
-            return Err(format!(
-                "axis {}: the odometry peaked at {m:.4} for a step of {commanded:.4}: the base did not move",
-                ["x", "y", "yaw"][i]
-            ));
+            return Err(IdentifyError::DidNotMove {
+                axis: ["x", "y", "yaw"][i],
+                peak: *m,
+                commanded,
+            });
         }
     }
     // Parameters in logarithms (all positive): lag, dead time, then the
@@ -330,7 +376,7 @@ pub fn run_on_double(
 
 /// The `[simulation.base]` table of `response`, as a file the mocas
 /// configuration and robot.toml both read.
-pub fn to_toml(response: &BaseResponse, note: &str) -> Result<String, String> {
+pub fn to_toml(response: &BaseResponse, note: &str) -> Result<String, IdentifyError> {
     #[derive(serde::Serialize)]
     struct Simulation<'a> {
         base: &'a BaseResponse,
@@ -341,8 +387,7 @@ pub fn to_toml(response: &BaseResponse, note: &str) -> Result<String, String> {
     }
     let body = toml::to_string(&File {
         simulation: Simulation { base: response },
-    })
-    .map_err(|e| e.to_string())?;
+    })?;
     let mut out = String::new();
     for line in note.lines() {
         out.push_str("# ");
