@@ -5,7 +5,7 @@ use mocas_host::pipeline::geometry::{Layout, HALF_LENGTH_M, HALF_WIDTH_M};
 use mocas_host::robot::base_model::BaseResponse;
 use mocas_host::sim::collision::{
     is_runaway, is_worse, overlap, paper_run, paper_run_on, run_case, sweep, sweep_cases, sweep_cases_on, taxel_shares,
-    CollisionCase, ContactLaw, Person, Side, HUNT_CROSSLEY_REFERENCE_DEPTH_M,
+    CollisionCase, CollisionError, ContactLaw, Person, Side, HUNT_CROSSLEY_REFERENCE_DEPTH_M,
 };
 use mocas_host::sim::world::{World, DT};
 use nalgebra::Vector3;
@@ -131,33 +131,78 @@ fn worse_and_runaway_are_what_the_docs_say() {
 #[test]
 fn bad_settings_are_refused() {
     let g = Gains::default();
-    for case in [
-        CollisionCase {
-            speed_m_s: f64::NAN,
-            ..CollisionCase::default()
-        },
-        CollisionCase {
-            taxel: 7,
-            ..CollisionCase::default()
-        },
-        CollisionCase {
-            person_mass_kg: -1.0,
-            ..CollisionCase::default()
-        },
-        CollisionCase {
-            stance_stiffness_n_per_m: f64::NAN,
-            ..CollisionCase::default()
-        },
-        CollisionCase {
-            stance_damping_n_s_per_m: -5.0,
-            ..CollisionCase::default()
-        },
-        CollisionCase {
-            step_threshold_m: 2.0,
-            ..CollisionCase::default()
-        },
+    // The setting each error names: a case's setting, the taxel, or the
+    // base response's key.
+    let named = |e: &CollisionError| match e {
+        CollisionError::Setting { setting, .. } => setting.to_string(),
+        CollisionError::Taxel(_) => "taxel".to_string(),
+        CollisionError::Base { key, .. } => format!("base.{key}"),
+        other => panic!("not a settings error: {other:?}"),
+    };
+    for (case, setting, shown) in [
+        (
+            CollisionCase {
+                speed_m_s: f64::NAN,
+                ..CollisionCase::default()
+            },
+            "speed",
+            "speed NaN m/s: must be 0.01 to 1",
+        ),
+        (
+            CollisionCase {
+                taxel: 7,
+                ..CollisionCase::default()
+            },
+            "taxel",
+            "taxel T7",
+        ),
+        (
+            CollisionCase {
+                person_mass_kg: -1.0,
+                ..CollisionCase::default()
+            },
+            "person mass",
+            "person mass -1 kg",
+        ),
+        (
+            CollisionCase {
+                stance_stiffness_n_per_m: f64::NAN,
+                ..CollisionCase::default()
+            },
+            "stance stiffness",
+            "stance stiffness NaN N/m",
+        ),
+        (
+            CollisionCase {
+                stance_damping_n_s_per_m: -5.0,
+                ..CollisionCase::default()
+            },
+            "stance damping",
+            "stance damping -5 N·s/m",
+        ),
+        (
+            CollisionCase {
+                step_threshold_m: 2.0,
+                ..CollisionCase::default()
+            },
+            "step threshold",
+            "step threshold 2 m: must be 0 to 1",
+        ),
+        (
+            CollisionCase {
+                base: BaseResponse {
+                    lag_s: f64::NAN,
+                    ..BaseResponse::default()
+                },
+                ..CollisionCase::default()
+            },
+            "base.lag_s",
+            "base response lag_s",
+        ),
     ] {
-        assert!(run_case(&g, &case).is_err(), "{case:?}");
+        let e = run_case(&g, &case).unwrap_err();
+        assert_eq!(named(&e), setting, "{case:?}: {e:?}");
+        assert!(e.to_string().starts_with(shown), "{e}");
     }
 }
 

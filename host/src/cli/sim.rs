@@ -33,7 +33,7 @@ pub fn sim(experiment: Experiment, config: Option<&Path>, out: &Path, json: bool
             "Expanded follow-me controller",
         ),
         Experiment::Collision => report.finish(
-            &mocas_host::sim::collision::paper_run_on(gains, &config.simulation.base).map_err(anyhow::Error::msg)?,
+            &mocas_host::sim::collision::paper_run_on(gains, &config.simulation.base)?,
             "Unexpected collision at T1",
         ),
         Experiment::Reaction => anyhow::bail!("`reaction` is run by `sim::reaction`"),
@@ -272,7 +272,7 @@ pub fn collision_sweep(config: Option<&Path>, json: bool) -> Result<()> {
     let cases = collision::sweep_cases_on(false, &bases);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let started = Instant::now();
-    let report = collision::sweep(&config.whole_body, &cases, threads).map_err(anyhow::Error::msg)?;
+    let report = collision::sweep(&config.whole_body, &cases, threads)?;
     let wall = started.elapsed().as_secs_f64();
     eprintln!(
         "collision-sweep: {} cases (cover on and off) in {wall:.1} s on {threads} threads",

@@ -426,54 +426,93 @@ impl Default for CollisionCase {
     }
 }
 
+/// Why a collision run or sweep gave no figures.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CollisionError {
+    /// A case's setting is outside `lo..=hi` or not a number.
+    #[error("{setting} {value}{unit}: must be {lo} to {hi}")]
+    Setting {
+        /// The setting, e.g. `speed`.
+        setting: &'static str,
+        /// Its value.
+        value: f64,
+        /// Its unit with a leading space (empty for a ratio).
+        unit: &'static str,
+        /// The lowest allowed.
+        lo: f64,
+        /// The highest allowed.
+        hi: f64,
+    },
+    /// The tactile delay (ms) is above 200.
+    #[error("delay {0} ms: must be at most 200")]
+    Delay(u32),
+    /// The taxel touched is not one of the left side's T1 to T4.
+    #[error("taxel T{0}: must be T1 to T4 (the left side)")]
+    Taxel(usize),
+    /// The case's base response is refused (its key and the problem).
+    #[error("base response {key}: {problem}")]
+    Base {
+        /// The response's key, e.g. `lag_s`.
+        key: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// A cover-on case of a sweep has no cover-off twin (its name).
+    #[error("{0}: no cover-off twin")]
+    NoTwin(String),
+    /// A sweep thread panicked, so its results are lost.
+    #[error("a sweep thread panicked")]
+    Panicked,
+}
+
 impl CollisionCase {
     /// Checks the settings.
-    pub fn validate(&self) -> Result<(), String> {
-        let ok = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
-        if !ok(self.speed_m_s, 0.01, 1.0) {
-            return Err(format!("speed {} m/s: must be 0.01 to 1.0", self.speed_m_s));
-        }
-        if !ok(self.travel_m, 0.1, 10.0) {
-            return Err(format!("travel {} m: must be 0.1 to 10", self.travel_m));
-        }
-        if !ok(self.stiffness_scale, 0.1, 10.0) {
-            return Err(format!("stiffness scale {}: must be 0.1 to 10", self.stiffness_scale));
-        }
-        if !ok(self.person_mass_kg, 1.0, 200.0) {
-            return Err(format!("person mass {} kg: must be 1 to 200", self.person_mass_kg));
-        }
+    pub fn validate(&self) -> Result<(), CollisionError> {
+        let check = |setting: &'static str, value: f64, unit: &'static str, lo: f64, hi: f64| {
+            if value.is_finite() && (lo..=hi).contains(&value) {
+                Ok(())
+            } else {
+                Err(CollisionError::Setting {
+                    setting,
+                    value,
+                    unit,
+                    lo,
+                    hi,
+                })
+            }
+        };
+        check("speed", self.speed_m_s, " m/s", 0.01, 1.0)?;
+        check("travel", self.travel_m, " m", 0.1, 10.0)?;
+        check("stiffness scale", self.stiffness_scale, "", 0.1, 10.0)?;
+        check("person mass", self.person_mass_kg, " kg", 1.0, 200.0)?;
         if self.delay_ms > 200 {
-            return Err(format!("delay {} ms: must be at most 200", self.delay_ms));
+            return Err(CollisionError::Delay(self.delay_ms));
         }
         if !(1..=4).contains(&self.taxel) {
-            return Err(format!("taxel T{}: must be T1 to T4 (the left side)", self.taxel));
+            return Err(CollisionError::Taxel(self.taxel));
         }
-        if !ok(self.stance_stiffness_n_per_m, 0.0, 100_000.0) {
-            return Err(format!(
-                "stance stiffness {} N/m: must be 0 to 100000",
-                self.stance_stiffness_n_per_m
-            ));
-        }
-        if !ok(self.stance_damping_n_s_per_m, 0.0, 100_000.0) {
-            return Err(format!(
-                "stance damping {} N·s/m: must be 0 to 100000",
-                self.stance_damping_n_s_per_m
-            ));
-        }
-        if !ok(self.step_threshold_m, 0.0, 1.0) {
-            return Err(format!("step threshold {} m: must be 0 to 1", self.step_threshold_m));
-        }
-        if !ok(self.gap_m, 0.0, 1.0) {
-            return Err(format!("gap {} m: must be 0 to 1", self.gap_m));
-        }
+        check(
+            "stance stiffness",
+            self.stance_stiffness_n_per_m,
+            " N/m",
+            0.0,
+            100_000.0,
+        )?;
+        check(
+            "stance damping",
+            self.stance_damping_n_s_per_m,
+            " N·s/m",
+            0.0,
+            100_000.0,
+        )?;
+        check("step threshold", self.step_threshold_m, " m", 0.0, 1.0)?;
+        check("gap", self.gap_m, " m", 0.0, 1.0)?;
         if let Some(l) = self.controller_lag_s {
-            if !ok(l, 0.0, 1.0) {
-                return Err(format!("controller lag {l} s: must be 0 to 1"));
-            }
+            check("controller lag", l, " s", 0.0, 1.0)?;
         }
         self.base
             .validate()
-            .map_err(|(k, p)| format!("base response {k}: {p}"))?;
+            .map_err(|(key, problem)| CollisionError::Base { key, problem })?;
         Ok(())
     }
 
@@ -581,7 +620,7 @@ pub const RUNAWAY_YAW_RAD: f64 = 1.5;
 pub const RUNAWAY_TRACKING_M: f64 = 0.05;
 
 /// Runs one case; the records every 10 ms.
-pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, CollisionOutcome), String> {
+pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, CollisionOutcome), CollisionError> {
     case.validate()?;
     let layout = Layout::default();
     let mut gains = gains.clone();
@@ -796,12 +835,12 @@ pub struct CollisionFigures {
 
 /// The paper's run (`mocas sim collision`): cover on, plotted and
 /// reported, with the cover-off twin's figures alongside.
-pub fn paper_run(gains: &Gains) -> Result<Run<CollisionFigures>, String> {
+pub fn paper_run(gains: &Gains) -> Result<Run<CollisionFigures>, CollisionError> {
     paper_run_on(gains, &BaseResponse::default())
 }
 
 /// The paper's run on a base answering as `base` says (`[simulation.base]`).
-pub fn paper_run_on(gains: &Gains, base: &BaseResponse) -> Result<Run<CollisionFigures>, String> {
+pub fn paper_run_on(gains: &Gains, base: &BaseResponse) -> Result<Run<CollisionFigures>, CollisionError> {
     let case = CollisionCase {
         base: base.clone(),
         ..CollisionCase::default()
@@ -1090,13 +1129,13 @@ pub fn peak_ratio(p: &SweepPair) -> f64 {
 }
 
 /// Runs `cases` (pairs: on, then off) on `threads` threads.
-pub fn sweep(gains: &Gains, cases: &[CollisionCase], threads: usize) -> Result<SweepReport, String> {
+pub fn sweep(gains: &Gains, cases: &[CollisionCase], threads: usize) -> Result<SweepReport, CollisionError> {
     for c in cases {
         c.validate()?;
     }
     let threads = threads.clamp(1, 64);
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<(usize, Result<CollisionOutcome, String>)>> = Default::default();
+    let results: std::sync::Mutex<Vec<(usize, Result<CollisionOutcome, CollisionError>)>> = Default::default();
     std::thread::scope(|scope| {
         for _ in 0..threads {
             scope.spawn(|| loop {
@@ -1109,9 +1148,7 @@ pub fn sweep(gains: &Gains, cases: &[CollisionCase], threads: usize) -> Result<S
             });
         }
     });
-    let mut results = results
-        .into_inner()
-        .map_err(|_| "a sweep thread panicked".to_string())?;
+    let mut results = results.into_inner().map_err(|_| CollisionError::Panicked)?;
     results.sort_by_key(|(i, _)| *i);
     let mut on_runs = Vec::new();
     let mut off_runs = Vec::new();
@@ -1135,7 +1172,7 @@ pub fn sweep(gains: &Gains, cases: &[CollisionCase], threads: usize) -> Result<S
             } == on.case
         });
         let Some(k) = twin else {
-            return Err(format!("{}: no cover-off twin", on.case.name()));
+            return Err(CollisionError::NoTwin(on.case.name()));
         };
         let off = off_runs.remove(k);
         let worse = is_worse(&on, &off);
