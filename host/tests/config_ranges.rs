@@ -81,6 +81,90 @@ fn a_contact_yield_band_must_be_in_order_and_in_range() {
 }
 
 #[test]
+fn the_cover_step_and_joint_limit_keys_are_range_checked() {
+    for (text, key, range) in [
+        (
+            "[cover]\nstep_detect_counts = nan\n",
+            "cover.step_detect_counts",
+            "must be 0 to 100 counts",
+        ),
+        (
+            "[cover]\nstep_detect_counts = -0.5\n",
+            "cover.step_detect_counts",
+            "must be 0 to 100 counts",
+        ),
+        (
+            "[cover]\nstep_flat_s = nan\n",
+            "cover.step_flat_s",
+            "must be 0 to 3600 s",
+        ),
+        (
+            "[cover]\nstep_flat_s = 1e9\n",
+            "cover.step_flat_s",
+            "must be 0 to 3600 s",
+        ),
+        (
+            "[whole_body]\njoint_limit_margin = nan\n",
+            "whole_body.joint_limit_margin",
+            "must be 0 to 1 rad",
+        ),
+        (
+            "[whole_body]\njoint_limit_margin = 3.0\n",
+            "whole_body.joint_limit_margin",
+            "must be 0 to 1 rad",
+        ),
+        (
+            "[whole_body]\njoint_limit_stiffness = -40.0\n",
+            "whole_body.joint_limit_stiffness",
+            "must be 0 to 100000",
+        ),
+    ] {
+        let e = error(text);
+        assert!(e.starts_with(&format!("cover.toml: {key}: ")), "{text} → {e}");
+        assert!(e.contains(range), "{text} → {e}");
+    }
+}
+
+/// Every number under `table` in the defaults, as (the table it sits in,
+/// its key, a value out of any range: NaN for a float, one more than any
+/// range for an integer, the array with its first element NaN, and the key
+/// the error must name).
+fn out_of_range_values(table: &str, values: &toml::Table, out: &mut Vec<(String, String, String, String)>) {
+    for (k, v) in values {
+        let key = format!("{table}.{k}");
+        match v {
+            toml::Value::Float(_) => out.push((table.into(), k.clone(), "nan".into(), key)),
+            toml::Value::Integer(_) => out.push((table.into(), k.clone(), u32::MAX.to_string(), key)),
+            toml::Value::Array(a) if a.iter().all(|x| x.is_float() || x.is_integer()) && !a.is_empty() => {
+                let rest: Vec<String> = a[1..].iter().map(|x| x.to_string()).collect();
+                let array = format!("[nan{}]", rest.iter().map(|x| format!(", {x}")).collect::<String>());
+                out.push((table.into(), k.clone(), array, format!("{key}[0]")));
+            }
+            toml::Value::Table(t) => out_of_range_values(&key, t, out),
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn every_number_of_the_cover_and_the_controllers_is_range_checked() {
+    // The defaults as the configuration file writes them: every key there
+    // is, with its type.
+    let defaults = Layered::load(&[]).unwrap().effective;
+    let mut cases = Vec::new();
+    for table in ["cover", "controller", "whole_body"] {
+        let values = defaults[table].as_table().expect(table);
+        out_of_range_values(table, values, &mut cases);
+    }
+    assert!(cases.len() > 40, "{cases:?}");
+    for (table, key, value, named) in cases {
+        let text = format!("[{table}]\n{key} = {value}\n");
+        let e = error(&text);
+        assert!(e.starts_with(&format!("cover.toml: {named}: ")), "{text} → {e}");
+    }
+}
+
+#[test]
 fn staleness_shorter_than_a_period_is_refused() {
     let e = error("[controller]\nrate_hz = 100\nstaleness_ms = 5\n");
     assert!(

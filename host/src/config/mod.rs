@@ -23,7 +23,7 @@ use crate::pipeline::geometry::Layout;
 use crate::pipeline::tactile::TAXELS;
 use ranges::{
     Ranges, ANGLE_DEG, BACKOFF_MS, BAUD, CONTACT_YIELD_N, DAMPING, DEADBAND_COUNTS, ETA, HEADING_MARGIN, HEARTBEAT_MS,
-    MAX_FORCE_N, POSITION_M, RATE_HZ, STALENESS_MS, STIFFNESS,
+    JOINT_LIMIT_MARGIN, MAX_FORCE_N, POSITION_M, RATE_HZ, STALENESS_MS, STIFFNESS,
 };
 #[cfg(feature = "ros2")]
 use ranges::{DOMAIN_ID, FIFO_PRIORITY};
@@ -311,6 +311,12 @@ impl Config {
         check.base("whole_body.base", &g.base)?;
         check.f64("whole_body.heading_stiffness", g.heading_stiffness, STIFFNESS)?;
         check.f64("whole_body.heading_margin", g.heading_margin, HEADING_MARGIN)?;
+        check.f64(
+            "whole_body.joint_limit_margin",
+            g.joint_limit_margin,
+            JOINT_LIMIT_MARGIN,
+        )?;
+        check.f64("whole_body.joint_limit_stiffness", g.joint_limit_stiffness, STIFFNESS)?;
         g.base_lag
             .validate()
             .map_err(|(k, p)| err(format!("whole_body.base_lag.{k}"), p))?;

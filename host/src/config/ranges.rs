@@ -74,6 +74,14 @@ pub(super) const HEADING_MARGIN: Range<f64> = Range {
     max: 10.0,
     unit: "rad",
 };
+/// Joint-limit avoidance's margin inside each limit: joint 4, the narrowest
+/// of the FR3 and the Panda, travels about 2.9 rad (host/robots/*.urdf), so
+/// a margin beyond 1 rad on each side would leave it almost no free travel.
+pub(super) const JOINT_LIMIT_MARGIN: Range<f64> = Range {
+    min: 0.0,
+    max: 1.0,
+    unit: "rad",
+};
 pub(super) const CONTACT_YIELD_N: Range<f64> = Range {
     min: 0.0,
     max: 1000.0,
@@ -209,6 +217,8 @@ impl<E: Fn(String, String) -> ConfigError> Ranges<'_, E> {
         self.f64("cover.flat_s", c.flat_s, seconds(0.01, 3600.0))?;
         self.f64("cover.flat_band_counts", c.flat_band_counts, counts(100.0))?;
         self.f64("cover.step_max_counts", c.step_max_counts, counts(1023.0))?;
+        self.f64("cover.step_detect_counts", c.step_detect_counts, counts(100.0))?;
+        self.f64("cover.step_flat_s", c.step_flat_s, seconds(0.0, 3600.0))?;
         self.f64("cover.open_counts", c.open_counts, counts(1023.0))?;
         self.f64("cover.short_counts", c.short_counts, counts(1023.0))?;
         self.u64(
