@@ -1,8 +1,8 @@
 //! The base wrench of the default MOCA-S layout, checked by hand.
-use mocas_host::pipeline::geometry::{Layout, WrenchMap};
-use mocas_host::pipeline::tactile::TAXELS;
+use mocas_tactile::geometry::{Layout, WrenchMap};
+use mocas_tactile::tactile::TAXELS;
 
-fn push(taxels: &[(usize, f64)]) -> mocas_host::pipeline::tactile::Wrench {
+fn push(taxels: &[(usize, f64)]) -> mocas_tactile::tactile::Wrench {
     let map = WrenchMap::new(&Layout::default());
     let mut f = [0.0; TAXELS];
     for &(t, n) in taxels {

@@ -1,9 +1,9 @@
 //! Counts → newtons.
-use mocas_host::pipeline::calibration::{
+use mocas_tactile::calibration::{
     Calibration, Model, DEFAULT_DEADBAND_COUNTS, PAPER_GAIN_N_PER_COUNT, TABLE_I_FIT_COUNTS_PER_N,
     TABLE_I_FIT_INTERCEPT_COUNTS,
 };
-use mocas_host::pipeline::tactile::TAXELS;
+use mocas_tactile::tactile::TAXELS;
 
 /// The default is Table I's fitted line (counts = 0.837 F + 1.76), not the
 /// line through zero and the 100 N point: 84 counts (Table I's Δs at
