@@ -3,7 +3,7 @@
 //!
 //! Every joint of the model turns about the z axis of its own frame, and
 //! each frame sits in its parent as a fixed frame change `(E, p)` followed
-//! by `Rz(q)` ([`JointShape`], built from the description by
+//! by `Rz(q)` (`JointShape`, built from the description by
 //! [`super::urdf`]). On the Franka arms `E` is a turn of 0 or ±π/2 about x,
 //! so a rotation between neighbouring frames is a turn about z (four
 //! products) followed by a signed swap of two axes (no product at all), and
