@@ -15,6 +15,9 @@ mod franka_sim;
 #[path = "support/base_double.rs"]
 mod base_double;
 
+#[path = "support/busy.rs"]
+mod busy;
+
 use base_double::{max_decel, speed, write_config, Base, DoubleSpec, Drive, Received};
 use franka_sim::FrankaSim;
 use std::time::Duration;
@@ -587,7 +590,8 @@ fn after_a_reconnection_nothing_moves_without_a_push() {
 
 /// `cargo xtask robot-report --faults [--runs N]`: each of the seven faults
 /// `MOCAS_FAULT_RUNS` times (default 3) against franka-sim and the base
-/// double; prints, as its last line after `FAULT_REPORT `, the counts.
+/// double, with a busy thread on every core if `MOCAS_FAULT_BUSY=1`;
+/// prints, as its last line after `FAULT_REPORT `, the counts.
 #[test]
 #[ignore = "minutes of runs; `cargo xtask robot-report --faults`"]
 fn fault_report() {
@@ -595,6 +599,8 @@ fn fault_report() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(3);
+    let busy = std::env::var("MOCAS_FAULT_BUSY").is_ok_and(|v| v == "1");
+    let _busy = busy.then(busy::Busy::start);
     let mut total = serde_json::Map::new();
     let (mut n, mut steps, mut nonzero, mut lunges, mut margins) = (0u64, 0u64, 0u64, 0u64, 0u64);
     let mut blind_max: f64 = 0.0;
@@ -623,6 +629,7 @@ fn fault_report() {
         );
     }
     total.insert("runs".into(), n.into());
+    total.insert("busy_threads".into(), if busy { cores() } else { 0 }.into());
     total.insert("step_stops".into(), steps.into());
     total.insert("nonzero_last_twists".into(), nonzero.into());
     total.insert("blind_ms_max".into(), ((blind_max * 10.0).round() / 10.0).into());
@@ -630,4 +637,9 @@ fn fault_report() {
     total.insert("joint_margin_violations".into(), margins.into());
     total.insert("per_fault".into(), per_fault.into());
     println!("FAULT_REPORT {}", serde_json::Value::Object(total));
+}
+
+/// The machine's cores (the busy threads: one on each).
+fn cores() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2)
 }

@@ -11,6 +11,10 @@ mod netns;
 
 use netns::{one_at_a_time, Namespace};
 
+#[path = "support/busy.rs"]
+mod busy;
+use busy::Busy;
+
 #[path = "support/python.rs"]
 mod python;
 
@@ -250,40 +254,6 @@ fn reliable_streams_reach_a_stock_subscriber_with_default_qos() {
     assert_eq!(best_effort["forces_count"], 0, "{best_effort}");
     // The reliable topics still reach it.
     assert!(best_effort["diagnostics_count"].as_u64().unwrap() >= 3, "{best_effort}");
-}
-
-/// A busy thread at normal priority on every core, until dropped.
-struct Busy {
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    threads: Vec<std::thread::JoinHandle<()>>,
-}
-
-impl Busy {
-    fn start() -> Busy {
-        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
-        let threads = (0..cores)
-            .map(|_| {
-                let stop = stop.clone();
-                std::thread::spawn(move || {
-                    let mut x = 0u64;
-                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                        x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
-                    }
-                })
-            })
-            .collect();
-        Busy { stop, threads }
-    }
-}
-
-impl Drop for Busy {
-    fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
-    }
 }
 
 /// `mocas run --ros2` and `mocas ros2-listen` in a namespace for 6 s of

@@ -10,7 +10,7 @@
 //! - `hil-report`: build both firmware builds, run 10 s of each in simavr
 //!   and print rate, CPU, latency, RAM and USB figures (last line: one JSON
 //!   object).
-//! - `robot-report [--faults [--runs N]]`: the FR3 on franka-sim and the
+//! - `robot-report [--faults [--runs N] [--busy]]`: the FR3 on franka-sim and the
 //!   base double, a scripted push (default) or every link fault N times
 //!   (last line: one JSON object).
 //! - `ros2-report`: the ROS 2 streams' rate, missing samples and stamp gaps
@@ -71,7 +71,7 @@ fn main() -> ExitCode {
 }
 
 fn usage() -> String {
-    "usage: cargo xtask <test | setup | firmware | hil-report | robot-report [--faults [--runs N]] | ros2-report | flash [--port P] | fuzz [SECONDS] | avr-check>"
+    "usage: cargo xtask <test | setup | firmware | hil-report | robot-report [--faults [--runs N] [--busy]] | ros2-report | flash [--port P] | fuzz [SECONDS] | avr-check>"
         .to_string()
 }
 
@@ -420,21 +420,28 @@ fn print_step_times() {
     }
 }
 
-/// `robot-report [--faults [--runs N]]`'s arguments, checked.
+/// `robot-report [--faults [--runs N] [--busy]]`'s arguments, checked.
 struct RobotReportArgs {
     /// The fault runs instead of the scripted push.
     faults: bool,
     /// Runs of each fault.
     runs: u32,
+    /// With a busy thread on every core during the fault runs.
+    busy: bool,
 }
 
 impl RobotReportArgs {
     fn parse(args: &[String]) -> Result<RobotReportArgs> {
-        let mut parsed = RobotReportArgs { faults: false, runs: 3 };
+        let mut parsed = RobotReportArgs {
+            faults: false,
+            runs: 3,
+            busy: false,
+        };
         let mut it = args.iter();
         while let Some(a) = it.next() {
             match a.as_str() {
                 "--faults" => parsed.faults = true,
+                "--busy" => parsed.busy = true,
                 "--runs" => {
                     let v = it.next().ok_or("robot-report: --runs needs a number")?;
                     parsed.runs = match v.parse::<u32>() {
@@ -445,8 +452,8 @@ impl RobotReportArgs {
                 other => return Err(format!("robot-report: unknown argument {other:?}")),
             }
         }
-        if !parsed.faults && args.iter().any(|a| a == "--runs") {
-            return Err("robot-report: --runs goes with --faults".into());
+        if !parsed.faults && args.iter().any(|a| a == "--runs" || a == "--busy") {
+            return Err("robot-report: --runs and --busy go with --faults".into());
         }
         Ok(parsed)
     }
@@ -456,15 +463,17 @@ impl RobotReportArgs {
 /// by default 10 s with a scripted push (`robot_report`); with `--faults`
 /// each of the seven link faults `--runs` times (`fault_report`: arm
 /// killed, frozen 100 ms and 2 s, odometry stopped, tactile frozen,
-/// SIGTERM mid-ramp, reconnection). Prints the report's JSON object as the
+/// SIGTERM mid-ramp, reconnection), with `--busy` while a busy thread
+/// runs on every core. Prints the report's JSON object as the
 /// last line. Needs root (network namespaces).
 fn robot_report(args: &[String]) -> Result {
     let args = RobotReportArgs::parse(args)?;
     setup()?;
     let (test, marker) = if args.faults {
         eprintln!(
-            "==> fault report ({} runs of each of 7 faults, about {} min)",
+            "==> fault report ({} runs of each of 7 faults{}, about {} min)",
             args.runs,
+            if args.busy { ", both cores busy" } else { "" },
             (args.runs * 7 * 14).div_ceil(60)
         );
         ("fault_report", "FAULT_REPORT ")
@@ -476,7 +485,10 @@ fn robot_report(args: &[String]) -> Result {
         "robot_fr3",
         test,
         marker,
-        &[("MOCAS_FAULT_RUNS", args.runs.to_string())],
+        &[
+            ("MOCAS_FAULT_RUNS", args.runs.to_string()),
+            ("MOCAS_FAULT_BUSY", u8::from(args.busy).to_string()),
+        ],
     )
 }
 
