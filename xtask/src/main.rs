@@ -366,6 +366,10 @@ fn test_all() -> Result {
             "warnings",
         ]),
     )?;
+    // Without dev-dependencies, this and the USART1 test step below would
+    // resolve other features than clippy and the first test step and
+    // rebuild a good part of the dependencies: the feature pins in
+    // host/Cargo.toml keep them the same.
     step(
         "docs",
         cargo(&["doc", "--workspace", "--no-deps", "--locked"]).env("RUSTDOCFLAGS", "-D warnings"),
