@@ -114,21 +114,29 @@ fn admittance_respects_velocity_and_acceleration_limits() {
 fn whole_body_controller_ramps_the_base_down_on_stale_data() {
     use mocas_host::control::whole_body::Gains;
     use mocas_host::robot::control::{BaseLimits, LawKind};
-    use mocas_host::robot::simulated::RobotController;
-    let mut c = RobotController::new(Gains::default(), LawKind::Impedance);
+    use mocas_host::robot::simulated::SimulatedRobot;
+    let (mut c, _reports) = SimulatedRobot::new(
+        Gains::default(),
+        LawKind::Impedance,
+        BaseLimits::default(),
+        Default::default(),
+    );
     let t0 = Instant::now();
-    let s = state(t0, -40.0, true, false);
     let mut out = Default::default();
-    for k in 0..20u64 {
+    // The robot loop's safety machine lets the base follow once the input
+    // has been fresh for `fresh_for_s` (0.5 s), as on the robot.
+    for k in 0..600u64 {
+        let s = state(t0 + Duration::from_millis(k), -40.0, true, false);
         out = fail_safe_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
     }
+    let s = state(t0 + Duration::from_millis(599), -40.0, true, false);
     assert!(!out.stale && out.base_velocity[0] < 0.0, "{out:?}");
     assert!(out.arm_torque.is_some());
     // Stale: the base slows at its deceleration, never faster (a ramp, not
     // a step), the arm still commanded; it comes to rest.
     let decel = BaseLimits::default().max_deceleration[0];
     let mut v = out.base_velocity[0];
-    let mut k = 21u64;
+    let mut k = 620u64;
     loop {
         let out = fail_safe_step(&mut c, &s, &SETTINGS, t0 + Duration::from_millis(k), k);
         assert!(out.stale && out.arm_torque.is_some(), "{out:?}");

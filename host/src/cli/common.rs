@@ -8,6 +8,8 @@ use mocas_host::control::Controller;
 use mocas_host::pipeline::frames::Notice;
 use mocas_host::pipeline::link::PortSpec;
 use mocas_host::robot::control::LawKind;
+use mocas_host::robot::driver::RobotReport;
+use mocas_host::robot::seqlock::SeqReader;
 use mocas_host::sim::{SimOptions, SimulatedBoard};
 use std::path::Path;
 use std::time::Duration;
@@ -61,24 +63,42 @@ pub fn open_target(port: Option<String>) -> Result<(PortSpec, Option<SimulatedBo
     }
 }
 
-/// The controller of `kind` with the configured gains.
-pub fn make_controller(kind: ControllerKind, config: &Config) -> Box<dyn Controller> {
+/// A controller for the bridge's control loop, and the reports of the
+/// simulated robot it drives, if it drives one.
+pub struct MadeController {
+    /// The controller.
+    pub controller: Box<dyn Controller>,
+    /// The robot loop's reports (the whole-body laws run the robot loop on
+    /// the simulated MOCA); `None` for the plain base admittance.
+    pub robot: Option<SeqReader<RobotReport>>,
+}
+
+/// The controller of `kind` with the configured gains: the whole-body laws
+/// as the robot loop on the simulated MOCA, its base answering as
+/// `[simulation.base]` says.
+pub fn make_controller(kind: ControllerKind, config: &Config) -> MadeController {
     use mocas_host::control::admittance::BaseAdmittance;
     use mocas_host::robot::control::BaseLimits;
-    use mocas_host::robot::simulated::RobotController;
-    // The simulated robot's base answers as `[simulation.base]` says.
+    use mocas_host::robot::simulated::SimulatedRobot;
     let on_base = |law| {
-        RobotController::with_base(
+        let (robot, reports) = SimulatedRobot::new(
             config.whole_body.clone(),
             law,
             BaseLimits::default(),
             config.simulation.base.clone(),
-        )
+        );
+        MadeController {
+            controller: Box::new(robot),
+            robot: Some(reports),
+        }
     };
     match kind {
-        ControllerKind::Admittance => Box::new(BaseAdmittance::new(config.controller.admittance.clone())),
-        ControllerKind::FollowMe => Box::new(on_base(LawKind::FollowMe)),
-        ControllerKind::Impedance => Box::new(on_base(LawKind::Impedance)),
+        ControllerKind::Admittance => MadeController {
+            controller: Box::new(BaseAdmittance::new(config.controller.admittance.clone())),
+            robot: None,
+        },
+        ControllerKind::FollowMe => on_base(LawKind::FollowMe),
+        ControllerKind::Impedance => on_base(LawKind::Impedance),
     }
 }
 
@@ -121,18 +141,25 @@ pub fn no_answer(link_error: Option<String>, what: &str) -> anyhow::Error {
     }
 }
 
-/// The robot the outputs draw: a simulated MOCA whose base follows the
-/// controller's command, on the default mount (`mocas drive` draws the
-/// robot it drives).
+/// The robot the outputs draw: the one the controller simulates (drawn from
+/// its loop's reports, on the default mount, as `mocas drive` draws the
+/// robot it drives), or, for a controller without a robot (the base
+/// admittance), a simulated MOCA whose base follows the controller's
+/// command.
 pub fn attach_simulated_moca(
     bridge: &mut mocas_host::bridge::Bridge,
+    robot: Option<SeqReader<RobotReport>>,
     base: mocas_host::robot::base_model::BaseResponse,
 ) {
-    let moca = mocas_host::robot::sim::run_moca(
-        bridge.control.clone(),
-        bridge.robot_sender(),
-        mocas_host::model::whole_body::Mount::default(),
-        base,
-    );
-    bridge.spawn("simulated MOCA", moca);
+    let mount = mocas_host::model::whole_body::Mount::default();
+    match robot {
+        Some(reports) => {
+            let draw = mocas_host::robot::driver::draw_reports(reports, bridge.robot_sender(), mount);
+            bridge.spawn("simulated MOCA", draw);
+        }
+        None => {
+            let moca = mocas_host::robot::sim::run_moca(bridge.control.clone(), bridge.robot_sender(), mount, base);
+            bridge.spawn("simulated MOCA", moca);
+        }
+    }
 }

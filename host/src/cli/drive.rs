@@ -234,23 +234,10 @@ impl Drive {
                 robot_loop = robot_loop.with_base_plan(plan);
             }
             // The outputs draw the robot from the loop's reports.
-            let mut forward = reports.clone();
-            let robot_tx = bridge.robot_sender();
-            let mount = robot.mount.mount();
-            bridge.spawn("robot state", async move {
-                let mut tick = tokio::time::interval(mocas_host::robot::sim::MOCA_PERIOD);
-                loop {
-                    tick.tick().await;
-                    if let Some(r) = forward.read() {
-                        robot_tx.send_replace(Some(mocas_host::output::scene::RobotSnapshot {
-                            q: r.q,
-                            dq: None,
-                            base_pose: r.base_pose,
-                            mount,
-                        }));
-                    }
-                }
-            });
+            bridge.spawn(
+                "robot state",
+                driver::draw_reports(reports.clone(), bridge.robot_sender(), robot.mount.mount()),
+            );
             let period = Duration::from_secs_f64(1.0 / robot.controller.rate_hz);
             let hold = if enable { "enabled" } else { "in hold until enabled" };
             // The FCI arm is its own clock (1 kHz) and connects on the

@@ -30,10 +30,10 @@ pub async fn monitor(session: Session, robot: Option<PathBuf>, enable: bool, sto
         None => {
             let (spec, board) = open_target(port)?;
             _board = board;
-            let controller = make_controller(ControllerKind::Impedance, &config);
+            let made = make_controller(ControllerKind::Impedance, &config);
             (
                 None,
-                Some(Bridge::builder(&config, spec).controller(controller).start()),
+                Some(Bridge::builder(&config, spec).controller(made.controller).start()),
             )
         }
     };

@@ -98,12 +98,12 @@ async fn record_to(session: Session, file: &Path, caps: &Caps, mut stop: Stop) -
     let ResolvedSession { config, port, duration } = session.resolve()?;
     let recorder = caps.create(file, &config)?;
     let (spec, _board) = open_target(port)?;
-    let controller = make_controller(ControllerKind::Impedance, &config);
+    let made = make_controller(ControllerKind::Impedance, &config);
     let mut bridge = Bridge::builder(&config, spec)
-        .controller(controller)
+        .controller(made.controller)
         .recorder(recorder)
         .start();
-    super::common::attach_simulated_moca(&mut bridge, config.simulation.base.clone());
+    super::common::attach_simulated_moca(&mut bridge, made.robot, config.simulation.base.clone());
     eprintln!("recording to {} (Ctrl-C stops)", file.display());
     let deadline = async {
         match duration {

@@ -12,7 +12,7 @@ use std::path::Path;
 /// recorded ones.
 pub fn replay(file: &Path, config: Option<&Path>, controller: ControllerKind, json: bool) -> Result<()> {
     let config = load_config(config)?;
-    let mut controller = make_controller(controller, &config);
+    let mut controller = make_controller(controller, &config).controller;
     let mut out = std::io::stdout().lock();
     let mut printing = json;
     // Streamed: each sample is printed as it is replayed.

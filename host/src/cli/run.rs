@@ -72,13 +72,13 @@ pub async fn run(args: RunArgs, mut stop: Stop) -> Result<()> {
         None => None,
     };
     let (spec, _board) = open_target(port)?;
-    let controller = make_controller(controller, &config);
-    let mut builder = Bridge::builder(&config, spec).controller(controller);
+    let made = make_controller(controller, &config);
+    let mut builder = Bridge::builder(&config, spec).controller(made.controller);
     if let Some(recorder) = recorder {
         builder = builder.recorder(recorder);
     }
     let mut bridge = builder.start();
-    attach_simulated_moca(&mut bridge, config.simulation.base.clone());
+    attach_simulated_moca(&mut bridge, made.robot, config.simulation.base.clone());
     super::ros2::start(ros2, &config, &mut bridge)?;
     let view = match foxglove {
         Some(address) => Some(super::foxglove::start(address, &config, &bridge).await?),

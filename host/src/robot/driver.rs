@@ -244,6 +244,17 @@ impl RobotLoop {
         self.last
     }
 
+    /// The controller.
+    pub fn controller(&self) -> &WholeBodyController {
+        &self.controller
+    }
+
+    /// The controller, to move its target (the experiments' scripted
+    /// targets).
+    pub fn controller_mut(&mut self) -> &mut WholeBodyController {
+        &mut self.controller
+    }
+
     /// One period at `now` with the arm's state (`None`: no arm state this
     /// period, the arm silent, faulted or lost, as `arm_health` says).
     /// Returns the command and the decision. Its time step is the time
@@ -356,6 +367,29 @@ impl ArmCycle for RobotLoop {
         ArmReply {
             torque: command.arm_torque,
             finished: decision.finished,
+        }
+    }
+}
+
+/// Sends the robot the loop's reports show to `robot` every
+/// [`super::sim::MOCA_PERIOD`], arm mounted at `mount`, until aborted (a
+/// task of the bridge): every output that draws the robot draws the one the
+/// loop drives.
+pub async fn draw_reports(
+    mut reports: SeqReader<RobotReport>,
+    robot: Arc<tokio::sync::watch::Sender<Option<crate::output::scene::RobotSnapshot>>>,
+    mount: crate::model::whole_body::Mount,
+) {
+    let mut tick = tokio::time::interval(super::sim::MOCA_PERIOD);
+    loop {
+        tick.tick().await;
+        if let Some(r) = reports.read() {
+            robot.send_replace(Some(crate::output::scene::RobotSnapshot {
+                q: r.q,
+                dq: None,
+                base_pose: r.base_pose,
+                mount,
+            }));
         }
     }
 }

@@ -1,106 +1,140 @@
-//! The whole-body controllers as the bridge's controller task, on the
-//! simulated MOCA behind the robot seam (`robot::sim`): each period the
-//! tactile wrench from the cover goes into the controller together with the
-//! robot's state read through the seam, and the command goes back through
-//! it. Every twist passes the base limits; when the input goes stale the
-//! base ramps down at its deceleration (never a step) while the arm keeps
-//! holding its target.
+//! The robot loop (`driver::RobotLoop`, what `mocas drive` runs: the
+//! whole-body controller, the safety machine and the base shaping) on the
+//! simulated MOCA (`robot::sim`), as a controller of the bridge's control
+//! loop: `mocas run`, `record`, `monitor` and `replay`. Each step the
+//! tactile wrench the control loop judged fresh goes into the loop's
+//! tactile cell, a stale step marks it invalid, and the loop runs one
+//! period on a clock that advances by the control loop's `dt` (a replay
+//! runs in the recording's time, not the wall clock's). The loop is
+//! enabled from the start; its safety machine lets the base follow once
+//! the inputs have been fresh for `fresh_for_s`, and on stale data it
+//! stops the base with its ramp, the arm holding, exactly as on the robot.
+//! Its reports are the state of the one simulated robot the outputs draw.
 
 use super::base_model::BaseResponse;
-use super::control::{BaseLimits, BaseShaper, LawKind, WholeBodyController};
+use super::control::{BaseLimits, LawKind, WholeBodyController};
+use super::driver::{LoopControls, LoopSettings, RobotLoop, RobotReport, MAX_STEP_S};
+use super::safety::{ArmHealth, SafetyConfig};
+use super::seqlock::SeqReader;
 use super::sim::{SimArm, SimBase};
-use super::{BaseInterface, PolledArm, RobotState};
+use super::tactile::{TactileInput, TactileWriter};
+use super::PolledArm;
 use crate::control::whole_body::Gains;
 use crate::control::{ControlInput, ControlOutput, Controller};
-use crate::model::whole_body::{BodyState, Mount};
-use std::time::Instant;
+use crate::model::whole_body::Mount;
+use crate::pipeline::tactile::TAXELS;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
-/// A whole-body controller driving the simulated robot.
-pub struct RobotController {
-    controller: WholeBodyController,
+/// Tactile input older than this is stale to the loop. The control loop
+/// has judged every sample it steps on; the loop sees it at the instant of
+/// the step, so only a stale step (an invalid input) stops it.
+const STALENESS: Duration = Duration::from_millis(20);
+
+/// The robot loop on the simulated arm and base, stepped by the control
+/// loop.
+pub struct SimulatedRobot {
+    name: &'static str,
+    robot_loop: RobotLoop,
+    tactile: TactileWriter,
     arm: SimArm,
-    base: SimBase,
-    shaper: BaseShaper,
-    state: BodyState,
+    t0: Instant,
+    clock: Duration,
 }
 
-impl RobotController {
+impl SimulatedRobot {
     /// The whole-body law `kind` (the expanded Cartesian impedance or the
-    /// expanded follow-me) on MOCA in Franka's ready pose, the base under
-    /// the SUMMIT-XL STEEL's limits.
-    pub fn new(gains: Gains, kind: LawKind) -> Self {
-        RobotController::with_limits(gains, kind, BaseLimits::default())
-    }
-
-    /// The same with other base limits.
-    pub fn with_limits(gains: Gains, kind: LawKind, limits: BaseLimits) -> Self {
-        RobotController::with_base(gains, kind, limits, BaseResponse::default())
-    }
-
-    /// The same with other base limits on a base answering as `response`
-    /// says (`[simulation.base]`).
-    pub fn with_base(gains: Gains, kind: LawKind, limits: BaseLimits, response: BaseResponse) -> Self {
-        RobotController {
-            controller: WholeBodyController::new(gains, Mount::default(), kind),
+    /// expanded follow-me) on MOCA in Franka's ready pose at the origin, on
+    /// the default mount, the base under `limits` answering as `response`
+    /// says (`[simulation.base]`), the safety machine's default settings.
+    /// Returns it and a reader of the loop's reports (the robot's state).
+    pub fn new(
+        gains: Gains,
+        kind: LawKind,
+        limits: BaseLimits,
+        response: BaseResponse,
+    ) -> (SimulatedRobot, SeqReader<RobotReport>) {
+        let controller = WholeBodyController::new(gains, Mount::default(), kind);
+        let name = controller.name();
+        let (tactile, reader) = super::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        controls.enabled.store(true, Ordering::Release);
+        let settings = LoopSettings {
+            staleness: STALENESS,
+            safety: SafetyConfig::default(),
+            limits,
+            blind: None,
+        };
+        let base = SimBase::with_response([0.0; 3], response);
+        let (robot_loop, reports) = RobotLoop::new(controller, Box::new(base), reader, controls, settings);
+        let robot = SimulatedRobot {
+            name,
+            robot_loop,
+            tactile,
             arm: SimArm::ready(),
-            base: SimBase::with_response([0.0; 3], response),
-            shaper: BaseShaper::new(limits),
-            state: BodyState::ready(),
-        }
-    }
-
-    /// The robot's state.
-    pub fn state(&self) -> &BodyState {
-        &self.state
-    }
-
-    fn run(&mut self, wrench: &[f64; 3], stale: bool, dt: f64) -> ControlOutput {
-        let now = Instant::now();
-        let state = RobotState {
-            arm: Some(self.arm.read(now)),
-            base: self.base.read(now),
-            stamp: now,
+            t0: Instant::now(),
+            clock: Duration::ZERO,
         };
-        if stale {
-            self.controller.halt();
+        (robot, reports)
+    }
+
+    /// The robot loop's last decision.
+    pub fn decision(&self) -> super::safety::Decision {
+        self.robot_loop.decision()
+    }
+
+    fn input(&mut self, now: Instant, wrench: [f64; 3], forces_n: [f64; TAXELS], valid: bool) {
+        self.tactile.write(&TactileInput {
+            usable: true,
+            invalid: !valid,
+            taken: Some(now),
+            sequence: 0,
+            device_time_us: 0,
+            wrench,
+            forces_n,
+            blind: 0,
+        });
+    }
+
+    /// One period of the loop `dt` after the one before.
+    fn period(&mut self, dt: f64, input: Option<&ControlInput>) -> ControlOutput {
+        let dt = if dt.is_finite() { dt.clamp(0.0, MAX_STEP_S) } else { 0.0 };
+        self.clock += Duration::from_secs_f64(dt);
+        let now = self.t0 + self.clock;
+        match input {
+            Some(i) => self.input(now, [i.wrench.fx, i.wrench.fy, i.wrench.mz], i.forces_n, true),
+            None => self.input(now, [0.0; 3], [0.0; TAXELS], false),
         }
-        let command = self.controller.step(&state, wrench, dt);
-        let wanted = if stale { [0.0; 3] } else { command.base_twist };
-        let twist = self.shaper.next(&wanted, dt);
+        let arm = self.arm.read(now);
+        let (command, _) = self.robot_loop.cycle_at(Some(&arm), ArmHealth::Ok, now);
         self.arm.write(&command.arm_torque, dt);
-        self.base.write(&twist, now, dt);
-        let (q, qd) = self.arm.joints();
-        let (pose, velocity) = self.base.pose_and_velocity();
-        self.state = BodyState {
-            base: pose,
-            base_velocity: velocity,
-            arm: q,
-            arm_velocity: qd,
-        };
         ControlOutput {
-            base_velocity: twist,
+            base_velocity: command.base_twist,
             arm_torque: Some(command.arm_torque),
             ..ControlOutput::default()
         }
     }
 }
 
-impl Controller for RobotController {
+impl Controller for SimulatedRobot {
     fn name(&self) -> &'static str {
-        self.controller.name()
+        self.name
     }
 
     fn step(&mut self, input: &ControlInput, dt: f64) -> ControlOutput {
-        let w = [input.wrench.fx, input.wrench.fy, input.wrench.mz];
-        self.run(&w, false, dt)
+        self.period(dt, Some(input))
     }
 
+    /// The input is stale: the loop's next period stops the base (with its
+    /// ramp) and the arm keeps holding.
     fn halt(&mut self) {
-        self.controller.halt();
+        let now = self.t0 + self.clock;
+        self.input(now, [0.0; 3], [0.0; TAXELS], false);
     }
 
     /// The base ramps down at its deceleration; the arm keeps holding.
     fn stale_step(&mut self, dt: f64) -> ControlOutput {
-        self.run(&[0.0; 3], true, dt)
+        self.period(dt, None)
     }
 }
