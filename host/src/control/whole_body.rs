@@ -129,10 +129,11 @@ pub enum LawKind {
     FollowMe,
 }
 
-/// One of the two controllers, as it runs: what the simulated world and
-/// the robot seam's [`crate::robot::control::WholeBodyController`] hold.
-/// Their steps take different inputs (follow-me also needs the arm's
-/// external torques), so callers match on it to step.
+/// One of the two controllers, as it runs: what the robot seam's
+/// [`crate::robot::control::WholeBodyController`] holds (the one runner of
+/// the laws, in the robot loop). Their steps take different inputs
+/// (follow-me also needs the arm's external torques), so it matches on it
+/// to step.
 pub enum WholeBodyLaw {
     /// The expanded whole-body Cartesian impedance.
     Impedance(CartesianImpedance),
@@ -516,31 +517,6 @@ impl CartesianImpedance {
     pub fn halt(&mut self) {
         self.admittance.halt_motion();
         self.lag.reset();
-    }
-
-    /// One step with the base out of the task (stale input: the base is
-    /// ramping down and will not do its share): the base admittance is
-    /// halted and the arm alone holds the end-effector target, `τ_A =
-    /// J_Aᵀ F + (I − J_Aᵀ Λ_A J_A M_A⁻¹) τ₀` with `J_A` the arm's columns of
-    /// the world TCP Jacobian and the posture task in the arm's own null
-    /// space (follow-me's arm law, eq. 15). The command's base velocity is
-    /// zero; the robot's base ramps to it at its deceleration.
-    pub fn hold(&mut self, state: &BodyState, terms: &BodyTerms, dt: f64) -> BodyCommand {
-        self.admittance.halt_motion();
-        self.lag.reset();
-        let twist = terms.jacobian * state.qd();
-        let error = pose_error(&self.target, &terms.tcp);
-        let force = task_force(&self.gains, &self.target, &error, &twist);
-        let ja: SMatrix<f64, 6, ARM_DOF> = terms.jacobian.fixed_columns::<ARM_DOF>(BASE_DOF).into_owned();
-        let tau_arm = arm_impedance(&self.gains, &self.limits, &self.posture, state, terms, &ja, &force);
-        let mut tau_c = BodyVector::zeros();
-        tau_c.fixed_rows_mut::<ARM_DOF>(BASE_DOF).copy_from(&tau_arm);
-        BodyCommand {
-            base_velocity: Vector3::zeros(),
-            arm_torque: self.limiter.limit(tau_arm + terms.coriolis, dt),
-            tau_c,
-            task_force: force,
-        }
     }
 }
 

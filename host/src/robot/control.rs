@@ -122,6 +122,32 @@ impl WholeBodyController {
         }
     }
 
+    /// The end-effector target in the world for the robot in `body` (`None`
+    /// before the first step: the law takes its target then).
+    pub fn target_world(&self, body: &BodyState) -> Option<Vector3<f64>> {
+        match self.law.as_ref()? {
+            WholeBodyLaw::Impedance(c) => Some(c.target.position),
+            WholeBodyLaw::FollowMe(c) => Some(self.model.arm_base(&body.base).apply(&c.target.position)),
+        }
+    }
+
+    /// Moves the impedance law's end-effector target by `velocity` (world)
+    /// for `dt` seconds, its desired twist that velocity (follow-me's
+    /// target stays: the person leads it).
+    pub fn move_target(&mut self, velocity: &Vector3<f64>, dt: f64) {
+        if let Some(WholeBodyLaw::Impedance(c)) = &mut self.law {
+            c.target.position += velocity * dt;
+            c.target.twist = nalgebra::Vector6::new(velocity.x, velocity.y, velocity.z, 0.0, 0.0, 0.0);
+        }
+    }
+
+    /// Stops moving the impedance law's target (zero desired twist).
+    pub fn hold_target(&mut self) {
+        if let Some(WholeBodyLaw::Impedance(c)) = &mut self.law {
+            c.target.twist = nalgebra::Vector6::zeros();
+        }
+    }
+
     /// Forgets the law: the next step starts it again from the measured
     /// state (the end-effector target where the arm is then, the base at
     /// rest), as the first step of a run does.

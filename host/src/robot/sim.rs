@@ -3,7 +3,7 @@
 //! and a base that answers its twist as a real one does
 //! ([`super::base_model`]: the driver's limits, a dead time, a lag), with
 //! odometry that is always fresh and reports what the base did. The
-//! experiments' world (`sim::world`) moves its robot the same way.
+//! experiments' world (`sim::world`) runs the robot loop on these.
 
 use super::base_model::{move_pose, BaseDynamics, BaseResponse};
 use super::{ArmState, BaseInterface, BaseState, PolledArm};
@@ -15,7 +15,7 @@ use std::time::Instant;
 /// Integration sub-steps of the arm in one control period.
 const SUBSTEPS: usize = 4;
 
-/// The simulated arm's physics (also `sim::world::integrate_robot`'s):
+/// The simulated arm's physics:
 /// forward dynamics under `torque`
 /// (gravity excluded) and an external TCP wrench, four sub-steps, the
 /// Panda's velocity limits and its position limits as hard stops.
@@ -53,7 +53,7 @@ pub fn integrate_arm(
     }
 }
 
-/// The simulated base's motion (also `sim::world::integrate_robot`'s):
+/// The simulated base's motion:
 /// the twist `v` (base frame) through `dynamics`; `velocity` becomes the
 /// world-frame velocity the base reached, and the pose moves by it.
 pub fn integrate_base(
@@ -148,11 +148,22 @@ impl SimBase {
 
     /// At `pose`, answering as `response` says.
     pub fn with_response(pose: [f64; 3], response: BaseResponse) -> Self {
+        SimBase::with_dynamics(pose, BaseDynamics::new(response))
+    }
+
+    /// At `pose`, moving through `dynamics` (e.g. with seeded odometry
+    /// noise).
+    pub fn with_dynamics(pose: [f64; 3], dynamics: BaseDynamics) -> Self {
         SimBase {
             pose: Vector3::from(pose),
             velocity_world: Vector3::zeros(),
-            dynamics: BaseDynamics::new(response),
+            dynamics,
         }
+    }
+
+    /// How it answers.
+    pub fn response(&self) -> &BaseResponse {
+        self.dynamics.response()
     }
 }
 

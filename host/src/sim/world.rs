@@ -1,29 +1,38 @@
-//! The simulated robot and its surroundings: the arm's forward dynamics
-//! (1 kHz control, 4 kHz integration), the base answering its twist as
-//! `[simulation.base]` says (`robot::base_model`: the driver's limits, a
-//! dead time, a lag; the controller reads the velocity the base reached), external forces at the end effector and at taxels (a person's
-//! contact is computed by `sim::collision` and arrives as taxel forces), and
-//! the tactile chain — the real firmware logic
-//! with the virtual MPR121, the wire protocol and the host's decoder — so
-//! the controllers see the cover the way they would on the robot.
+//! The simulated robot and its surroundings: the robot loop `mocas drive`
+//! runs (`robot::driver::RobotLoop`: the whole-body controller, the safety
+//! machine, the base shaping) on the simulated arm (`robot::sim::SimArm`:
+//! its forward dynamics, 1 kHz control, 4 kHz integration) and base
+//! (`robot::sim::SimBase`, answering its twist as `[simulation.base]` says:
+//! the driver's limits, a dead time, a lag; the controller reads its
+//! odometry), on a simulated clock; external forces at the end effector
+//! and at taxels (a person's contact is computed by `sim::collision` and
+//! arrives as taxel forces), and the tactile chain — the real firmware
+//! logic with the virtual MPR121, the wire protocol and the host's decoder
+//! — so the controllers see the cover the way they would on the robot.
 
-use crate::control::whole_body::{BodyCommand, CartesianImpedance, FollowMe, Gains, LawKind, Target, WholeBodyLaw};
+use crate::control::whole_body::{Gains, LawKind};
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
-use crate::model::ArmVector;
 use crate::pipeline::calibration::Calibration;
 use crate::pipeline::frames::FrameDecoder;
 use crate::pipeline::geometry::{Layout, WrenchMap};
 use crate::pipeline::tactile::{TactileSample, TAXELS};
 use crate::robot::base_model::{BaseDynamics, BaseResponse};
-use crate::robot::control::{BaseLimits, BaseShaper};
-use crate::robot::sim::{integrate_arm, integrate_base};
+use crate::robot::control::{BaseLimits, WholeBodyController};
+use crate::robot::driver::{LoopControls, LoopSettings, RobotLoop, RobotReport};
+use crate::robot::safety::{ArmHealth, SafetyConfig, SafetyState};
+use crate::robot::seqlock::SeqReader;
+use crate::robot::sim::{SimArm, SimBase};
+use crate::robot::tactile::{TactileInput, TactileWriter};
+use crate::robot::{BaseInterface, BaseState, PolledArm, RobotCommand};
 use mocas_firmware::mpr121::Config as Mpr121Config;
 use mocas_firmware::sim::SimSensor;
 use mocas_firmware::sim::Wire;
 use mocas_firmware::App;
 use mocas_protocol::ResetCause;
 use nalgebra::{Vector3, Vector6};
-use std::time::Instant;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
 
 /// Control period, s.
 pub const DT: f64 = 0.001;
@@ -103,36 +112,6 @@ impl TactileChain {
     }
 }
 
-/// Advances the robot by `dt` under `command`: the arm's forward dynamics
-/// with an external TCP wrench (`wrench_arm`, arm base frame) in four
-/// sub-steps, the robot adding its own gravity compensation to the commanded
-/// torques as the Panda does; the base answering its velocity command
-/// through `base`.
-pub fn integrate_robot(
-    model: &WholeBody,
-    base: &mut BaseDynamics,
-    state: &mut BodyState,
-    command: &BodyCommand,
-    wrench_arm: &Vector6<f64>,
-    dt: f64,
-) {
-    integrate_arm(
-        model,
-        &mut state.arm,
-        &mut state.arm_velocity,
-        &command.arm_torque,
-        wrench_arm,
-        dt,
-    );
-    integrate_base(
-        base,
-        &mut state.base,
-        &mut state.base_velocity,
-        &command.base_velocity,
-        dt,
-    );
-}
-
 /// One recorded instant.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Record {
@@ -158,14 +137,46 @@ pub struct Record {
     pub stale: bool,
 }
 
-/// The simulated world.
+/// The experiments' base behind the robot seam: a [`SimBase`] the world
+/// reads back after each period (the robot loop owns its base).
+#[derive(Clone)]
+struct SharedBase(Arc<Mutex<SimBase>>);
+
+impl SharedBase {
+    fn lock(&self) -> std::sync::MutexGuard<'_, SimBase> {
+        self.0.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+impl BaseInterface for SharedBase {
+    fn name(&self) -> &str {
+        "simulated base"
+    }
+
+    fn read(&mut self, now: Instant) -> BaseState {
+        self.lock().read(now)
+    }
+
+    fn write(&mut self, twist: &[f64; 3], now: Instant, dt: f64) {
+        self.lock().write(twist, now, dt);
+    }
+}
+
+/// Tactile samples older than this are stale: 20 ms, the bridge's default
+/// `controller.staleness_ms` (judged as the robot loop judges it, the link's
+/// unseen latency counted).
+pub const STALENESS: Duration = Duration::from_millis(20);
+
+/// The simulated world: the robot loop `mocas drive` runs
+/// ([`RobotLoop`]: the whole-body controller, the safety machine, the base
+/// shaping), enabled, on the simulated arm and base, its clock the
+/// simulated time (period `k` runs at `t0 + k·DT`).
 pub struct World {
     /// The robot model.
     pub model: WholeBody,
-    /// The robot's state.
+    /// The robot's state (read back from the simulated arm and base after
+    /// each period).
     pub state: BodyState,
-    /// The controller.
-    pub controller: WholeBodyLaw,
     /// External wrench at the TCP, world frame `[f; m]`.
     pub ee_wrench: Vector6<f64>,
     /// Scripted pushes on T1..T11, N.
@@ -176,29 +187,32 @@ pub struct World {
     /// The link from the board: while false no sample reaches the host and
     /// the latest one ages.
     pub link_up: bool,
-    /// A sample older than this (s), or flagged invalid, is stale: the
-    /// base ramps down at its deceleration and the arm keeps holding its
-    /// target. 20 ms, the
-    /// bridge's default `controller.staleness_ms`.
-    pub staleness_s: f64,
     /// Simulated time, s.
     pub t: f64,
+    robot: RobotLoop,
+    reports: SeqReader<RobotReport>,
+    cell: TactileWriter,
+    arm: SimArm,
+    base: SharedBase,
+    limits: BaseLimits,
     tactile: TactileChain,
-    last: BodyCommand,
-    last_fresh_t: f64,
-    shaper: BaseShaper,
-    base: BaseDynamics,
+    last: RobotCommand,
+    t0: Instant,
+    periods: u64,
 }
 
 impl World {
-    /// MOCA in Franka's ready pose at the origin, with `controller` built
-    /// from the initial state (targets are the initial TCP pose), on the
+    /// MOCA in Franka's ready pose at the origin, the law `law` taking its
+    /// targets from the initial state (the initial TCP pose), on the
     /// default base ([`BaseResponse::default`]).
     pub fn new(law: LawKind, gains: Gains, seed: u64) -> Self {
         World::on_base(law, gains, seed, BaseResponse::default())
     }
 
-    /// The same on a base answering as `response` says.
+    /// The same on a base answering as `response` says. The loop is
+    /// enabled and stands, untouched, until its safety machine lets the
+    /// base follow (every input fresh for `fresh_for_s`), as a robot
+    /// enabled before the experiment; the experiment's time starts then.
     pub fn on_base(law: LawKind, gains: Gains, seed: u64, response: BaseResponse) -> Self {
         let model = WholeBody::new(Mount::default(), Vector3::from(gains.base.mass));
         // The SUMMIT-XL STEEL's limits (`BaseLimits::default`), the
@@ -208,109 +222,107 @@ impl World {
             max_acceleration: gains.base.max_acceleration,
             ..BaseLimits::default()
         };
-        let state = BodyState::ready();
-        let posture = state.arm;
-        let controller = if law == LawKind::FollowMe {
-            let tcp = model.arm.kinematics(&state.arm).tcp;
-            WholeBodyLaw::FollowMe(FollowMe::new(gains, Target::at(&tcp), posture))
-        } else {
-            WholeBodyLaw::Impedance(CartesianImpedance::new(gains, Target::at(&model.tcp(&state)), posture))
+        let controller = WholeBodyController::with_arm(gains, model.arm.clone(), model.mount, law);
+        let base = SharedBase(Arc::new(Mutex::new(SimBase::with_dynamics(
+            [0.0; 3],
+            BaseDynamics::new(response).with_seed(seed),
+        ))));
+        let (cell, reader) = crate::robot::tactile::channel();
+        let controls = Arc::new(LoopControls::default());
+        controls.enabled.store(true, Ordering::Release);
+        let settings = LoopSettings {
+            staleness: STALENESS,
+            safety: SafetyConfig::default(),
+            limits: limits.clone(),
+            blind: None,
         };
-        World {
+        let (robot, reports) = RobotLoop::new(controller, Box::new(base.clone()), reader, controls, settings);
+        let mut world = World {
             model,
-            state,
-            controller,
+            state: BodyState::ready(),
             ee_wrench: Vector6::zeros(),
             taxel_push: [0.0; TAXELS],
             contact_force: 0.0,
             link_up: true,
-            staleness_s: 0.020,
             t: 0.0,
+            robot,
+            reports,
+            cell,
+            arm: SimArm::ready(),
+            base,
+            limits,
             tactile: TactileChain::new(seed),
-            last_fresh_t: 0.0,
-            shaper: BaseShaper::new(limits),
-            base: BaseDynamics::new(response).with_seed(seed),
-            last: BodyCommand {
-                base_velocity: Vector3::zeros(),
-                arm_torque: ArmVector::zeros(),
-                tau_c: Default::default(),
-                task_force: Vector6::zeros(),
-            },
+            last: RobotCommand::default(),
+            t0: Instant::now(),
+            periods: 0,
+        };
+        for _ in 0..2000 {
+            if world.safety() == SafetyState::Active {
+                break;
+            }
+            world.step();
         }
+        world.t = 0.0;
+        world
     }
 
     /// The TCP target in the world.
     pub fn target_world(&self) -> Vector3<f64> {
-        match &self.controller {
-            WholeBodyLaw::Impedance(c) => c.target.position,
-            WholeBodyLaw::FollowMe(c) => self.model.arm_base(&self.state.base).apply(&c.target.position),
-        }
+        self.robot
+            .controller()
+            .target_world(&self.state)
+            .unwrap_or_else(|| self.model.tcp(&self.state).origin)
+    }
+
+    /// The robot loop's safety state.
+    pub fn safety(&self) -> SafetyState {
+        self.robot.decision().state
     }
 
     /// One control period.
     pub fn step(&mut self) -> Record {
+        let now = self.t0 + Duration::from_nanos(self.periods * 1_000_000);
         if self.tactile.step_link(&self.taxel_push, self.link_up) {
-            self.last_fresh_t = self.t;
+            // The sample reached the host now, on the simulated clock.
+            if let Some(s) = self.tactile.latest() {
+                self.cell.write(&TactileInput {
+                    usable: true,
+                    invalid: s.invalid,
+                    taken: Some(now),
+                    sequence: s.sequence,
+                    device_time_us: s.device_time_us,
+                    wrench: s.wrench.to_array(),
+                    forces_n: s.forces_n,
+                    blind: 0,
+                });
+            }
         }
-        // The sample's age when this period runs, as the feed judges it;
-        // a sample flagged invalid (an I2C error, a baseline capture, over
-        // current: the chip is saturated or failing) is stale too, as the
-        // feed and the robot loop take it (docs/host.md).
-        let invalid = self.tactile.latest().is_some_and(|s| s.invalid);
-        let stale = self.t - self.last_fresh_t > self.staleness_s || invalid;
-        let sample = if stale { None } else { self.tactile.latest().cloned() };
-        let (taxel_wrench, taxel_forces) = match &sample {
-            Some(s) if !s.invalid => (Vector3::new(s.wrench.fx, s.wrench.fy, s.wrench.mz), s.forces_n),
-            _ => (Vector3::zeros(), [0.0; TAXELS]),
-        };
-
-        let terms = self.model.terms(&self.state);
-        let arm_rot_t = terms.arm_base.rotation.transpose();
+        let arm_rot_t = self.model.arm_base(&self.state.base).rotation.transpose();
         let f_world = Vector3::new(self.ee_wrench[0], self.ee_wrench[1], self.ee_wrench[2]);
         let m_world = Vector3::new(self.ee_wrench[3], self.ee_wrench[4], self.ee_wrench[5]);
         let (f_arm, m_arm) = (arm_rot_t * f_world, arm_rot_t * m_world);
-        let wrench_arm = Vector6::new(f_arm.x, f_arm.y, f_arm.z, m_arm.x, m_arm.y, m_arm.z);
-        let tau_ext = terms.arm_jacobian.transpose() * wrench_arm;
-        let mut command = match &mut self.controller {
-            WholeBodyLaw::Impedance(c) => {
-                if stale {
-                    c.hold(&self.state, &terms, DT)
-                } else {
-                    c.step(&self.state, &terms, &taxel_wrench, DT)
-                }
-            }
-            WholeBodyLaw::FollowMe(c) => {
-                if stale {
-                    c.halt();
-                }
-                let m = self.model.mount;
-                c.step(
-                    &self.state,
-                    &terms,
-                    &taxel_wrench,
-                    &tau_ext,
-                    (m.x_m, m.y_m, m.yaw_rad),
-                    DT,
-                )
-            }
+        self.arm.tcp_wrench = Vector6::new(f_arm.x, f_arm.y, f_arm.z, m_arm.x, m_arm.y, m_arm.z);
+        let arm = self.arm.read(now);
+        let (command, _) = self.robot.cycle_at(Some(&arm), ArmHealth::Ok, now);
+        self.arm.write(&command.arm_torque, DT);
+        self.periods += 1;
+        let report = self.reports.read().expect("the loop reports every period");
+        let (q, qd) = self.arm.joints();
+        let (pose, velocity) = self.base.lock().pose_and_velocity();
+        self.state = BodyState {
+            base: pose,
+            base_velocity: velocity,
+            arm: q,
+            arm_velocity: qd,
         };
-
-        // Stale data: the base ramps to zero at its deceleration (the
-        // robot loop's `BaseShaper`), never a step; the arm's command is
-        // the controller's, holding its target (the impedance controller's
-        // arm alone: `CartesianImpedance::hold`). Fresh: the controller's
-        // twist as it is (already within the speed and acceleration
-        // limits), and the ramp starts from it.
-        if stale {
-            command.base_velocity = Vector3::from(self.shaper.next(&[0.0; 3], DT));
-        } else {
-            self.shaper.reset(command.base_velocity.into());
-        }
-
-        integrate_robot(&self.model, &mut self.base, &mut self.state, &command, &wrench_arm, DT);
         self.t += DT;
         self.last = command;
 
+        // What the cover measured, while its data is fresh.
+        let (base_wrench, taxel_forces) = match self.tactile.latest() {
+            Some(s) if report.tactile_fresh => (s.wrench.to_array(), s.forces_n),
+            _ => ([0.0; 3], [0.0; TAXELS]),
+        };
         let tcp = self.model.tcp(&self.state);
         let target = self.target_world();
         Record {
@@ -319,46 +331,41 @@ impl World {
             ee_target: target.into(),
             base: self.state.base.into(),
             ee_force: f_world.into(),
-            base_wrench: taxel_wrench.into(),
+            base_wrench,
             taxel_forces,
-            base_velocity: command.base_velocity.into(),
+            base_velocity: command.base_twist,
             person_force: self.contact_force,
-            stale,
+            stale: !report.tactile_fresh,
         }
     }
 
-    /// The command of the last period.
-    pub fn last_command(&self) -> &BodyCommand {
+    /// The command of the last period (the twist as sent to the base).
+    pub fn last_command(&self) -> &RobotCommand {
         &self.last
     }
 
     /// How the base answers.
-    pub fn base_response(&self) -> &BaseResponse {
-        self.base.response()
+    pub fn base_response(&self) -> BaseResponse {
+        self.base.lock().response().clone()
     }
 
     /// The base-frame velocity the base has now.
     pub fn base_velocity_actual(&self) -> [f64; 3] {
-        self.base.velocity()
+        self.base.lock().velocity()
     }
 
-    /// The base limits the stop ramp runs at.
+    /// The base limits the loop shapes every twist by.
     pub fn base_limits(&self) -> &BaseLimits {
-        self.shaper.limits()
+        &self.limits
     }
 
     /// Moves the impedance target by `velocity` (world) for one period.
     pub fn move_target(&mut self, velocity: &Vector3<f64>) {
-        if let WholeBodyLaw::Impedance(c) = &mut self.controller {
-            c.target.position += velocity * DT;
-            c.target.twist = Vector6::new(velocity.x, velocity.y, velocity.z, 0.0, 0.0, 0.0);
-        }
+        self.robot.controller_mut().move_target(velocity, DT);
     }
 
     /// Stops moving the target.
     pub fn hold_target(&mut self) {
-        if let WholeBodyLaw::Impedance(c) = &mut self.controller {
-            c.target.twist = Vector6::zeros();
-        }
+        self.robot.controller_mut().hold_target();
     }
 }
