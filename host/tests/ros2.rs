@@ -60,8 +60,8 @@ fn topics_reach_a_second_process() {
     // Diagnostics at 1 Hz, healthy.
     assert!(report["diagnostics_messages"].as_u64().unwrap() >= 2, "{report}");
     assert_eq!(report["diagnostic_message"], "ok");
-    // The arm from the robot seam (the simulated MOCA of `mocas run`): seven
-    // joints at 50 Hz, standing in Franka's ready pose, and its links on /tf.
+    // The arm from the robot seam (the simulated MOCA the controller of
+    // `mocas run` drives): seven joints at 50 Hz, and its links on /tf.
     let names: Vec<&str> = report["joint_names"]
         .as_array()
         .unwrap_or_else(|| panic!("no joint state: {report}"))
@@ -79,9 +79,7 @@ fn topics_reach_a_second_process() {
         .iter()
         .map(|v| v.as_f64().unwrap())
         .collect();
-    for (q, ready) in positions.iter().zip(mocas_host::model::panda::Q_READY) {
-        assert!((q - ready).abs() < 1e-6, "{positions:?}");
-    }
+    assert_driven_arm(&positions);
     let joint_rate = report["joint_state_rate_hz"].as_f64().unwrap();
     assert!(
         (45.0..=55.0).contains(&joint_rate),
@@ -213,7 +211,8 @@ fn a_stock_ros2_subscriber_receives_every_topic_as_documented() {
     for key in ["ros2_published", "ros2_dropped", "ros2_publish_errors"] {
         assert!(json_has(&r["diagnostics_keys"], key), "{key}: {r}");
     }
-    // The arm: franka_description's joint names, stamped, in the ready pose.
+    // The arm: franka_description's joint names, stamped, the arm the
+    // controller drives.
     let joints = &r["joints"];
     assert!(joints["count"].as_u64().unwrap() >= 100, "{r}");
     assert_eq!(joints["stamps_back"], 0, "{r}");
@@ -225,9 +224,25 @@ fn a_stock_ros2_subscriber_receives_every_topic_as_documented() {
         .iter()
         .map(|v| v.as_f64().unwrap())
         .collect();
-    for (q, ready) in q.iter().zip(mocas_host::model::panda::Q_READY) {
-        assert!((q - ready).abs() < 1e-6, "{r}");
+    assert_driven_arm(&q);
+}
+
+/// `q` is a pose of the arm the whole-body impedance drives in `mocas
+/// run`: seven joints within the Panda's limits, moved from the ready pose
+/// (the demo's pushes move the base, and the arm holds the end effector).
+fn assert_driven_arm(q: &[f64]) {
+    let panda = mocas_host::model::arm::ArmModel::panda();
+    let (lo, hi) = (panda.q_min(), panda.q_max());
+    assert_eq!(q.len(), 7, "{q:?}");
+    for i in 0..7 {
+        assert!(
+            q[i].is_finite() && lo[i] - 1e-9 <= q[i] && q[i] <= hi[i] + 1e-9,
+            "{q:?}"
+        );
     }
+    let ready = mocas_host::model::panda::Q_READY;
+    let moved = q.iter().zip(ready).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(moved > 1e-3, "the arm stands in the ready pose: {q:?}");
 }
 
 fn json_has(list: &serde_json::Value, item: &str) -> bool {

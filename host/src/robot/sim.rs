@@ -204,14 +204,16 @@ impl BaseInterface for SimBase {
     }
 }
 
-/// How often the simulated MOCA of `mocas run` steps and reports (the
-/// outputs draw it at 50 Hz).
+/// How often the simulated MOCA of `mocas run` steps and reports, and
+/// how often a robot loop's reports are drawn (the outputs draw at 50 Hz).
 pub const MOCA_PERIOD: std::time::Duration = std::time::Duration::from_millis(10);
 
-/// The simulated MOCA behind `mocas run`: the base follows the controller's
-/// base command (zero while the command is stale), the arm stands in
-/// Franka's ready pose (`mocas run` drives no arm: no torque, and the
-/// simulated Panda compensates its own gravity, so it stays there). Every
+/// The simulated MOCA behind `mocas run --controller admittance` (the plain
+/// base admittance drives no robot of its own; the whole-body laws run the
+/// robot loop on theirs, `robot::simulated`): the base follows the
+/// controller's base command (zero while the command is stale), the arm
+/// stands in Franka's ready pose (no torque, and the simulated Panda
+/// compensates its own gravity, so it stays there). Every
 /// [`MOCA_PERIOD`] its state goes to `robot`, where the outputs read it.
 /// Runs until aborted (a task of the bridge).
 pub async fn run_moca(
