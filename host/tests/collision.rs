@@ -326,7 +326,7 @@ fn stale_tactile_data_ramps_the_base_down_and_the_arm_stays_near_its_target() {
         world.move_target(&Vector3::new(0.0, 0.4, 0.0));
         world.step();
     }
-    world.hold_target();
+    world.stop_target();
     let before = Vector3::from(world.last_command().base_twist);
     assert!(before.xy().norm() > 0.2, "{before}");
     let decel = world.base_limits().max_deceleration;

@@ -142,7 +142,7 @@ impl WholeBodyController {
     }
 
     /// Stops moving the impedance law's target (zero desired twist).
-    pub fn hold_target(&mut self) {
+    pub fn stop_target(&mut self) {
         if let Some(WholeBodyLaw::Impedance(c)) = &mut self.law {
             c.target.twist = nalgebra::Vector6::zeros();
         }

@@ -665,7 +665,7 @@ mod tests {
     }
 
     #[test]
-    fn holds_until_enabled_follows_the_push_and_ramps_down_on_stale_data() {
+    fn waits_in_hold_until_enabled_follows_the_push_and_ramps_down_on_stale_data() {
         let (mut tactile, reader) = crate::robot::tactile::channel();
         let controls = Arc::new(LoopControls::default());
         let settings = LoopSettings {

@@ -625,7 +625,7 @@ pub fn run_case(gains: &Gains, case: &CollisionCase) -> Result<(Vec<Record>, Col
         if world.t >= start && world.t < moving_until {
             world.move_target(&Vector3::new(0.0, case.speed_m_s, 0.0));
         } else {
-            world.hold_target();
+            world.stop_target();
         }
         // The contact at the present pose.
         let mut taxels = [0.0; TAXELS];

@@ -137,7 +137,7 @@ impl Lean {
     }
 
     /// Whether it is in its hold at `t`.
-    pub fn holding(&self, t: f64) -> bool {
+    pub fn is_holding(&self, t: f64) -> bool {
         let u = t - self.start_s;
         u > 0.2 && u < self.hold_s + 0.2
     }

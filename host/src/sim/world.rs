@@ -365,7 +365,7 @@ impl World {
     }
 
     /// Stops moving the target.
-    pub fn hold_target(&mut self) {
-        self.robot.controller_mut().hold_target();
+    pub fn stop_target(&mut self) {
+        self.robot.controller_mut().stop_target();
     }
 }
