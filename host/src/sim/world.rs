@@ -256,11 +256,25 @@ impl World {
             t0: Instant::now(),
             periods: 0,
         };
+        // The cover at rest meanwhile: the board's stream is the one of
+        // `TactileChain::new` (its baseline locked), so the experiment's
+        // noise starts where it would without the wait.
         for _ in 0..2000 {
             if world.safety() == SafetyState::Active {
                 break;
             }
-            world.step();
+            let now = world.now();
+            world.cell.write(&TactileInput {
+                usable: true,
+                invalid: false,
+                taken: Some(now),
+                sequence: 0,
+                device_time_us: 0,
+                wrench: [0.0; 3],
+                forces_n: [0.0; TAXELS],
+                blind: 0,
+            });
+            world.period(now, false);
         }
         world.t = 0.0;
         world
@@ -279,10 +293,18 @@ impl World {
         self.robot.decision().state
     }
 
+    fn now(&self) -> Instant {
+        self.t0 + Duration::from_nanos(self.periods * 1_000_000)
+    }
+
     /// One control period.
     pub fn step(&mut self) -> Record {
-        let now = self.t0 + Duration::from_nanos(self.periods * 1_000_000);
-        if self.tactile.step_link(&self.taxel_push, self.link_up) {
+        let now = self.now();
+        self.period(now, true)
+    }
+
+    fn period(&mut self, now: Instant, chain: bool) -> Record {
+        if chain && self.tactile.step_link(&self.taxel_push, self.link_up) {
             // The sample reached the host now, on the simulated clock.
             if let Some(s) = self.tactile.latest() {
                 self.cell.write(&TactileInput {
