@@ -3,7 +3,7 @@
 //! and a base that answers its twist as a real one does
 //! ([`super::base_model`]: the driver's limits, a dead time, a lag), with
 //! odometry that is always fresh and reports what the base did. The
-//! experiments' world (`sim::world`) moves its robot the same way.
+//! experiments' world (`sim::world`) runs the robot loop on these.
 
 use super::base_model::{move_pose, BaseDynamics, BaseResponse};
 use super::{ArmState, BaseInterface, BaseState, PolledArm};
@@ -15,7 +15,7 @@ use std::time::Instant;
 /// Integration sub-steps of the arm in one control period.
 const SUBSTEPS: usize = 4;
 
-/// The simulated arm's physics (also `sim::world::integrate_robot`'s):
+/// The simulated arm's physics:
 /// forward dynamics under `torque`
 /// (gravity excluded) and an external TCP wrench, four sub-steps, the
 /// Panda's velocity limits and its position limits as hard stops.
@@ -53,7 +53,7 @@ pub fn integrate_arm(
     }
 }
 
-/// The simulated base's motion (also `sim::world::integrate_robot`'s):
+/// The simulated base's motion:
 /// the twist `v` (base frame) through `dynamics`; `velocity` becomes the
 /// world-frame velocity the base reached, and the pose moves by it.
 pub fn integrate_base(
@@ -148,11 +148,22 @@ impl SimBase {
 
     /// At `pose`, answering as `response` says.
     pub fn with_response(pose: [f64; 3], response: BaseResponse) -> Self {
+        SimBase::with_dynamics(pose, BaseDynamics::new(response))
+    }
+
+    /// At `pose`, moving through `dynamics` (e.g. with seeded odometry
+    /// noise).
+    pub fn with_dynamics(pose: [f64; 3], dynamics: BaseDynamics) -> Self {
         SimBase {
             pose: Vector3::from(pose),
             velocity_world: Vector3::zeros(),
-            dynamics: BaseDynamics::new(response),
+            dynamics,
         }
+    }
+
+    /// How it answers.
+    pub fn response(&self) -> &BaseResponse {
+        self.dynamics.response()
     }
 }
 
@@ -193,14 +204,16 @@ impl BaseInterface for SimBase {
     }
 }
 
-/// How often the simulated MOCA of `mocas run` steps and reports (the
-/// outputs draw it at 50 Hz).
+/// How often the simulated MOCA of `mocas run` steps and reports, and
+/// how often a robot loop's reports are drawn (the outputs draw at 50 Hz).
 pub const MOCA_PERIOD: std::time::Duration = std::time::Duration::from_millis(10);
 
-/// The simulated MOCA behind `mocas run`: the base follows the controller's
-/// base command (zero while the command is stale), the arm stands in
-/// Franka's ready pose (`mocas run` drives no arm: no torque, and the
-/// simulated Panda compensates its own gravity, so it stays there). Every
+/// The simulated MOCA behind `mocas run --controller admittance` (the plain
+/// base admittance drives no robot of its own; the whole-body laws run the
+/// robot loop on theirs, `robot::simulated`): the base follows the
+/// controller's base command (zero while the command is stale), the arm
+/// stands in Franka's ready pose (no torque, and the simulated Panda
+/// compensates its own gravity, so it stays there). Every
 /// [`MOCA_PERIOD`] its state goes to `robot`, where the outputs read it.
 /// Runs until aborted (a task of the bridge).
 pub async fn run_moca(
