@@ -231,6 +231,315 @@ impl Taxel {
         // still show.
         self.allowance = self.allowance.max(allowance.min(s.rest_band_counts));
     }
+
+    /// Moves the offset by `step` and the readings taken against it the
+    /// other way, so the corrected reading does not jump.
+    fn shift(&mut self, step: f64) {
+        self.offset += step;
+        self.lp -= step;
+        self.slow -= step;
+        self.fast -= step;
+    }
+
+    /// Takes the offset up to the low-pass level: a level shift or a step
+    /// becomes the new rest.
+    fn take_level(&mut self) {
+        self.offset += self.lp;
+        self.slow -= self.lp;
+        self.fast -= self.lp;
+        self.lp = 0.0;
+    }
+
+    /// One sample, stage by stage: noise, health, the low-passes, then (if
+    /// the taxel is tracked) the start check, step detection and either
+    /// tracking at rest or riding through a contact.
+    fn update(&mut self, s: &CoverSettings, tick: &Tick, delta: i16, data: Option<f64>, out_of_range: bool) -> Seen {
+        let mut seen = Seen::default();
+        let noise = self.observe_noise(tick, delta);
+        let c = f64::from(delta) - self.offset;
+        self.judge_health(s, tick, c, data, out_of_range, noise);
+        self.low_pass(tick, c);
+        let faulty = !matches!(self.condition, TaxelCondition::Ok | TaxelCondition::TouchedAtStart);
+        if faulty || !s.tracking {
+            if faulty && s.tracking {
+                self.extrapolate_blind(s, tick);
+            }
+            self.rest_since_s = tick.now;
+            return seen;
+        }
+        if tick.checking {
+            self.watch_start(s);
+        }
+        if tick.judge && self.start_was_touched(s) {
+            seen.touched = true;
+            if tick.retries_spent {
+                self.touched_at_start = true;
+            }
+        }
+        let at_rest = self.lp.abs() <= self.band(s);
+        if at_rest && !self.released {
+            seen.rezeroed |= self.detect_step(s, tick);
+        } else {
+            self.step = None;
+        }
+        if at_rest && self.step.is_some() {
+            // Not drift: the tracker waits for the step to settle.
+            self.last_rest_s = tick.now;
+        } else if at_rest {
+            self.track_rest(s, tick, c);
+        } else {
+            seen.rezeroed |= self.ride_contact(s, tick);
+        }
+        if self.touched_at_start && !tick.checking && tick.now - self.rest_since_s >= s.start_clear_s {
+            self.touched_at_start = false;
+        }
+        seen
+    }
+
+    /// Noise from sample-to-sample changes (drift and pushes are slow
+    /// against 1 ms; a single jump is capped so a collision's edge does not
+    /// read as noise), the stuck count, and the noise learned after a
+    /// capture. Returns the noise now, counts.
+    fn observe_noise(&mut self, tick: &Tick, delta: i16) -> f64 {
+        let same = self.prev_delta == Some(delta);
+        if let Some(prev) = self.prev_delta {
+            let d = (f64::from(delta) - f64::from(prev)).clamp(-10.0, 10.0);
+            self.noise_var += (d * d - self.noise_var) * tick.noise_k;
+            if tick.learning {
+                self.learn_sum += d * d;
+                self.learn_n += 1;
+            }
+        }
+        self.prev_delta = Some(delta);
+        self.same = if same { self.same.saturating_add(1) } else { 0 };
+        if !tick.learning && self.learned == 0.0 && self.learn_n > 0 {
+            self.learned = (self.learn_sum / self.learn_n as f64 / 2.0).sqrt();
+        }
+        (self.noise_var / 2.0).sqrt()
+    }
+
+    /// The health rules on the corrected reading `c` and the raw `data`
+    /// (baseline − delta, if the baseline is known): the fault runs, the
+    /// rule that holds now, and the condition it sets or clears.
+    fn judge_health(
+        &mut self,
+        s: &CoverSettings,
+        tick: &Tick,
+        c: f64,
+        data: Option<f64>,
+        out_of_range: bool,
+        noise: f64,
+    ) {
+        let at_top = data.is_some_and(|d| d >= ADC_MAX);
+        let at_zero = data.is_some_and(|d| d <= 0.0);
+        self.open_run = if c < -s.open_counts || at_top {
+            self.open_run.saturating_add(1)
+        } else {
+            0
+        };
+        let implausible = c > s.short_counts;
+        self.short_run = if at_zero || implausible {
+            self.short_run.saturating_add(1)
+        } else {
+            0
+        };
+        let rule = if out_of_range {
+            TaxelCondition::OutOfRange
+        } else if self.short_run >= s.fault_samples {
+            TaxelCondition::Shorted
+        } else if self.open_run >= s.fault_samples {
+            TaxelCondition::Open
+        } else if at_top || at_zero || implausible {
+            TaxelCondition::Saturated
+        } else if self.same >= s.stuck_samples && self.learned >= s.stuck_min_noise_counts {
+            TaxelCondition::Stuck
+        } else if self.learned > 0.0 && noise > s.noisy_min_counts && noise > s.noisy_factor * self.learned {
+            TaxelCondition::Noisy
+        } else if self.touched_at_start {
+            TaxelCondition::TouchedAtStart
+        } else {
+            TaxelCondition::Ok
+        };
+        if rule != TaxelCondition::Ok {
+            if self.condition == TaxelCondition::Ok {
+                self.faults += 1;
+            }
+            if rule != self.condition
+                && (self.condition == TaxelCondition::Ok || severity(rule) >= severity(self.condition))
+            {
+                self.condition = rule;
+            }
+            self.held_s = tick.now;
+        } else if self.condition != TaxelCondition::Ok && tick.now - self.held_s >= s.clear_s {
+            self.condition = TaxelCondition::Ok;
+            // Whatever happened meanwhile, start from the reading.
+            self.lp = c;
+            self.slow = c;
+            self.fast = c;
+            self.flat_ref = c;
+            self.flat_since_s = tick.now;
+            self.released = true;
+        }
+    }
+
+    /// The rest gate's low-pass and the slow and fast means a step shows
+    /// in.
+    fn low_pass(&mut self, tick: &Tick, c: f64) {
+        self.lp += (c - self.lp) * tick.gate_k;
+        self.slow += (c - self.slow) * tick.slow_k;
+        self.fast += (c - self.fast) * tick.fast_k;
+    }
+
+    /// Faulty: blind to the reading, the drift runs on at its rate.
+    fn extrapolate_blind(&mut self, s: &CoverSettings, tick: &Tick) {
+        if self.extrapolated < s.max_extrapolation_counts {
+            let step = self.rate * tick.dt;
+            self.offset += step;
+            self.extrapolated += step.abs();
+        }
+        self.blind(s, tick.now, 0.0);
+    }
+
+    /// During the start check: a hand that was on the cover at the capture
+    /// moves about the rest level (sway) or leaves it downwards (released);
+    /// a push that starts after the capture rises above it.
+    fn watch_start(&mut self, s: &CoverSettings) {
+        if self.lp > s.rest_band_counts {
+            self.start_pushed = true;
+        } else if self.lp < -s.rest_band_counts {
+            self.start_released = true;
+        } else {
+            self.start_min = self.start_min.min(self.lp);
+            self.start_max = self.start_max.max(self.lp);
+        }
+    }
+
+    /// At the end of the start check: whether the capture was taken with
+    /// the taxel touched.
+    fn start_was_touched(&self, s: &CoverSettings) -> bool {
+        !self.start_pushed && (self.start_released || self.start_max - self.start_min > s.start_span_counts)
+    }
+
+    /// A step at rest (a cable moved): the 50 ms mean jumps away from the
+    /// 1 s mean, then holds still. Returns whether a settled step was taken
+    /// into the offset.
+    fn detect_step(&mut self, s: &CoverSettings, tick: &Tick) -> bool {
+        let now = tick.now;
+        match self.step {
+            None if (self.fast - self.slow).abs() > s.step_detect_counts => self.step = Some((now, self.lp)),
+            Some((_, level)) if (self.lp - level).abs() > s.flat_band_counts => self.step = Some((now, self.lp)),
+            Some((since, _)) if now - since >= s.step_flat_s && self.lp.abs() < s.flat_band_counts => {
+                // A blip of noise, not a step.
+                self.step = None;
+            }
+            Some((since, _)) if now - since >= s.step_flat_s => {
+                self.take_level();
+                self.step = None;
+                self.last_rest_s = now;
+                return true;
+            }
+            _ => {}
+        }
+        false
+    }
+
+    /// At rest: the offset follows the reading `c` (the second-order
+    /// tracker, or the quick correction after a release).
+    fn track_rest(&mut self, s: &CoverSettings, tick: &Tick, c: f64) {
+        let (dt, omega) = (tick.dt, tick.omega);
+        let e = c;
+        self.blind_since_s = None;
+        self.peak = 0.0;
+        if self.released {
+            // Back from a contact or a fault: the offset may be off by the
+            // allowance; correct it quickly, and do not take the correction
+            // for drift.
+            let limit = s.release_rate_counts_per_s * dt;
+            let step = (self.rate * dt + RELEASE_GAIN * e * dt).clamp(-limit, limit);
+            self.shift(step);
+            self.allowance = (self.allowance - 0.5 * limit).max(0.0);
+            self.released = self.allowance > 0.0;
+        } else {
+            let step =
+                ((self.rate + 2.0 * omega * e) * dt).clamp(-s.max_rate_counts_per_s * dt, s.max_rate_counts_per_s * dt);
+            self.shift(step);
+            self.rate = (self.rate + omega * omega * e * dt).clamp(-s.max_rate_counts_per_s, s.max_rate_counts_per_s);
+            self.allowance = 0.0;
+        }
+        self.last_rest_s = tick.now;
+        self.extrapolated = 0.0;
+        self.flat_ref = self.lp;
+        self.flat_since_s = tick.now;
+    }
+
+    /// In contact: the offset runs on at the drift rate, and a reading that
+    /// stays flat long enough is a level shift taken into the offset.
+    /// Returns whether it was.
+    fn ride_contact(&mut self, s: &CoverSettings, tick: &Tick) -> bool {
+        let now = tick.now;
+        self.rest_since_s = now;
+        self.blind(s, now, self.lp);
+        if self.lp < 0.5 * self.peak {
+            self.released = true;
+        }
+        if self.extrapolated < s.max_extrapolation_counts {
+            let step = self.rate * tick.dt;
+            self.shift(step);
+            self.extrapolated += step.abs();
+        }
+        if (self.lp - self.flat_ref).abs() > s.flat_band_counts {
+            self.flat_ref = self.lp;
+            self.flat_since_s = now;
+            false
+        } else if now - self.flat_since_s >= s.flat_s && (self.lp < 0.0 || self.lp <= s.step_max_counts) {
+            let released_load = self.lp < 0.0;
+            self.take_level();
+            if released_load {
+                // Released from a load the baseline held.
+                self.touched_at_start = false;
+            }
+            self.flat_ref = 0.0;
+            self.flat_since_s = now;
+            self.last_rest_s = now;
+            self.extrapolated = 0.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// What one sample's update shares across the taxels.
+struct Tick {
+    /// Device time, s.
+    now: f64,
+    /// Since the last sample, s.
+    dt: f64,
+    /// Within the start check after a capture.
+    checking: bool,
+    /// The start check ends with this sample.
+    judge: bool,
+    /// The noise is being learned.
+    learning: bool,
+    /// No new capture is left to ask for.
+    retries_spent: bool,
+    /// Low-pass gains of the rest gate, the slow and fast means and the
+    /// noise estimate.
+    gate_k: f64,
+    slow_k: f64,
+    fast_k: f64,
+    noise_k: f64,
+    /// The tracker's natural frequency, rad/s.
+    omega: f64,
+}
+
+/// What a taxel's update reports to the cover.
+#[derive(Default)]
+struct Seen {
+    /// Touched at start: a new capture is wanted.
+    touched: bool,
+    /// The offset took a level shift or a step.
+    rezeroed: bool,
 }
 
 /// The tracking and health stage.
@@ -401,230 +710,39 @@ impl Cover {
     }
 
     fn update(&mut self, deltas: &[i16], dt: f64) {
-        let s = self.settings.clone();
+        let s = &self.settings;
         let now = self.t_s;
         let since_capture = self.captured_at_s.map(|at| now - at);
-        let checking = since_capture.is_some_and(|d| d <= s.start_check_s);
         // The check is judged once, at its end.
         let judge = !self.start_judged && since_capture.is_some_and(|d| d > s.start_check_s);
         if judge {
             self.start_judged = true;
         }
-        let learning = now - self.locked_at_s <= s.learn_s;
-        let gate_k = (dt / GATE_TAU_S).min(1.0);
-        let slow_k = (dt / SLOW_TAU_S).min(1.0);
-        let fast_k = (dt / FAST_TAU_S).min(1.0);
-        let noise_k = (dt / s.noise_window_s.max(dt)).min(1.0);
-        let omega = 2.0 * std::f64::consts::PI * s.tracking_hz;
+        let tick = Tick {
+            now,
+            dt,
+            checking: since_capture.is_some_and(|d| d <= s.start_check_s),
+            judge,
+            learning: now - self.locked_at_s <= s.learn_s,
+            retries_spent: self.retries >= s.start_retries,
+            gate_k: (dt / GATE_TAU_S).min(1.0),
+            slow_k: (dt / SLOW_TAU_S).min(1.0),
+            fast_k: (dt / FAST_TAU_S).min(1.0),
+            noise_k: (dt / s.noise_window_s.max(dt)).min(1.0),
+            omega: 2.0 * std::f64::consts::PI * s.tracking_hz,
+        };
         let mut touched_now = false;
-        for i in 0..TAXELS {
+        for (i, t) in self.taxels.iter_mut().enumerate() {
             let delta = deltas[i];
             let data = self.baseline.map(|b| f64::from(b[i]) - f64::from(delta));
-            let t = &mut self.taxels[i];
-
-            // Noise from sample-to-sample changes (drift and pushes are slow
-            // against 1 ms; a single jump is capped so a collision's edge
-            // does not read as noise).
-            let same = t.prev_delta == Some(delta);
-            if let Some(prev) = t.prev_delta {
-                let d = (f64::from(delta) - f64::from(prev)).clamp(-10.0, 10.0);
-                t.noise_var += (d * d - t.noise_var) * noise_k;
-                if learning {
-                    t.learn_sum += d * d;
-                    t.learn_n += 1;
-                }
-            }
-            t.prev_delta = Some(delta);
-            t.same = if same { t.same.saturating_add(1) } else { 0 };
-            if !learning && t.learned == 0.0 && t.learn_n > 0 {
-                t.learned = (t.learn_sum / t.learn_n as f64 / 2.0).sqrt();
-            }
-            let noise = (t.noise_var / 2.0).sqrt();
-
-            let c = f64::from(delta) - t.offset;
-            let at_top = data.is_some_and(|d| d >= ADC_MAX);
-            let at_zero = data.is_some_and(|d| d <= 0.0);
-            t.open_run = if c < -s.open_counts || at_top {
-                t.open_run.saturating_add(1)
-            } else {
-                0
-            };
-            let implausible = c > s.short_counts;
-            t.short_run = if at_zero || implausible {
-                t.short_run.saturating_add(1)
-            } else {
-                0
-            };
-            let rule = if self.out_of_range & (1 << i) != 0 {
-                TaxelCondition::OutOfRange
-            } else if t.short_run >= s.fault_samples {
-                TaxelCondition::Shorted
-            } else if t.open_run >= s.fault_samples {
-                TaxelCondition::Open
-            } else if at_top || at_zero || implausible {
-                TaxelCondition::Saturated
-            } else if t.same >= s.stuck_samples && t.learned >= s.stuck_min_noise_counts {
-                TaxelCondition::Stuck
-            } else if t.learned > 0.0 && noise > s.noisy_min_counts && noise > s.noisy_factor * t.learned {
-                TaxelCondition::Noisy
-            } else if t.touched_at_start {
-                TaxelCondition::TouchedAtStart
-            } else {
-                TaxelCondition::Ok
-            };
-            if rule != TaxelCondition::Ok {
-                if t.condition == TaxelCondition::Ok {
-                    t.faults += 1;
-                }
-                if rule != t.condition && (t.condition == TaxelCondition::Ok || severity(rule) >= severity(t.condition))
-                {
-                    t.condition = rule;
-                }
-                t.held_s = now;
-            } else if t.condition != TaxelCondition::Ok && now - t.held_s >= s.clear_s {
-                t.condition = TaxelCondition::Ok;
-                // Whatever happened meanwhile, start from the reading.
-                t.lp = c;
-                t.slow = c;
-                t.fast = c;
-                t.flat_ref = c;
-                t.flat_since_s = now;
-                t.released = true;
-            }
-
-            // Tracking.
-            t.lp += (c - t.lp) * gate_k;
-            t.slow += (c - t.slow) * slow_k;
-            t.fast += (c - t.fast) * fast_k;
-            let faulty = !matches!(t.condition, TaxelCondition::Ok | TaxelCondition::TouchedAtStart);
-            if faulty || !s.tracking {
-                if faulty && s.tracking {
-                    if t.extrapolated < s.max_extrapolation_counts {
-                        // Blind to the reading: the drift runs on at its rate.
-                        let step = t.rate * dt;
-                        t.offset += step;
-                        t.extrapolated += step.abs();
-                    }
-                    t.blind(&s, now, 0.0);
-                }
-                t.rest_since_s = now;
-                continue;
-            }
-            if checking {
-                // A hand that was on the cover at the capture moves about
-                // the rest level (sway) or leaves it downwards (released);
-                // a push that starts after the capture rises above it.
-                if t.lp > s.rest_band_counts {
-                    t.start_pushed = true;
-                } else if t.lp < -s.rest_band_counts {
-                    t.start_released = true;
-                } else {
-                    t.start_min = t.start_min.min(t.lp);
-                    t.start_max = t.start_max.max(t.lp);
-                }
-            }
-            if judge && !t.start_pushed && (t.start_released || t.start_max - t.start_min > s.start_span_counts) {
-                touched_now = true;
-                if self.retries >= s.start_retries {
-                    t.touched_at_start = true;
-                }
-            }
-            let at_rest = t.lp.abs() <= t.band(&s);
-            if at_rest && !t.released {
-                // A step at rest (a cable moved): the 50 ms mean jumps
-                // away from the 1 s mean, then holds still.
-                match t.step {
-                    None if (t.fast - t.slow).abs() > s.step_detect_counts => t.step = Some((now, t.lp)),
-                    Some((_, level)) if (t.lp - level).abs() > s.flat_band_counts => t.step = Some((now, t.lp)),
-                    Some((since, _)) if now - since >= s.step_flat_s && t.lp.abs() < s.flat_band_counts => {
-                        // A blip of noise, not a step.
-                        t.step = None;
-                    }
-                    Some((since, _)) if now - since >= s.step_flat_s => {
-                        t.offset += t.lp;
-                        t.slow -= t.lp;
-                        t.fast -= t.lp;
-                        t.lp = 0.0;
-                        t.step = None;
-                        t.last_rest_s = now;
-                        self.health.rezeros += 1;
-                    }
-                    _ => {}
-                }
-            } else {
-                t.step = None;
-            }
-            if at_rest && t.step.is_some() {
-                // Not drift: the tracker waits for the step to settle.
-                t.last_rest_s = now;
-            } else if at_rest {
-                let e = c;
-                t.blind_since_s = None;
-                t.peak = 0.0;
-                if t.released {
-                    // Back from a contact or a fault: the offset may be off
-                    // by the allowance; correct it quickly, and do not take
-                    // the correction for drift.
-                    let limit = s.release_rate_counts_per_s * dt;
-                    let step = (t.rate * dt + RELEASE_GAIN * e * dt).clamp(-limit, limit);
-                    t.offset += step;
-                    t.lp -= step;
-                    t.slow -= step;
-                    t.fast -= step;
-                    t.allowance = (t.allowance - 0.5 * limit).max(0.0);
-                    t.released = t.allowance > 0.0;
-                } else {
-                    let step = ((t.rate + 2.0 * omega * e) * dt)
-                        .clamp(-s.max_rate_counts_per_s * dt, s.max_rate_counts_per_s * dt);
-                    t.offset += step;
-                    t.lp -= step;
-                    t.slow -= step;
-                    t.fast -= step;
-                    t.rate = (t.rate + omega * omega * e * dt).clamp(-s.max_rate_counts_per_s, s.max_rate_counts_per_s);
-                    t.allowance = 0.0;
-                }
-                t.last_rest_s = now;
-                t.extrapolated = 0.0;
-                t.flat_ref = t.lp;
-                t.flat_since_s = now;
-            } else {
-                t.rest_since_s = now;
-                t.blind(&s, now, t.lp);
-                if t.lp < 0.5 * t.peak {
-                    t.released = true;
-                }
-                if t.extrapolated < s.max_extrapolation_counts {
-                    let step = t.rate * dt;
-                    t.offset += step;
-                    t.lp -= step;
-                    t.slow -= step;
-                    t.fast -= step;
-                    t.extrapolated += step.abs();
-                }
-                if (t.lp - t.flat_ref).abs() > s.flat_band_counts {
-                    t.flat_ref = t.lp;
-                    t.flat_since_s = now;
-                } else if now - t.flat_since_s >= s.flat_s && (t.lp < 0.0 || t.lp <= s.step_max_counts) {
-                    t.offset += t.lp;
-                    t.slow -= t.lp;
-                    t.fast -= t.lp;
-                    if t.lp < 0.0 {
-                        // Released from a load the baseline held.
-                        t.touched_at_start = false;
-                    }
-                    t.lp = 0.0;
-                    t.flat_ref = 0.0;
-                    t.flat_since_s = now;
-                    t.last_rest_s = now;
-                    t.extrapolated = 0.0;
-                    self.health.rezeros += 1;
-                }
-            }
-            if t.touched_at_start && !checking && now - t.rest_since_s >= s.start_clear_s {
-                t.touched_at_start = false;
+            let out_of_range = self.out_of_range & (1 << i) != 0;
+            let seen = t.update(s, &tick, delta, data, out_of_range);
+            touched_now |= seen.touched;
+            if seen.rezeroed {
+                self.health.rezeros += 1;
             }
         }
-        if touched_now && self.retries < s.start_retries {
+        if touched_now && self.retries < self.settings.start_retries {
             self.retries += 1;
             self.recapture = true;
             self.health.recaptures_requested += 1;
