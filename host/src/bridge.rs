@@ -14,7 +14,7 @@ use crate::output::scene::{self, RobotSnapshot};
 use crate::pipeline::frames::{FrameDecoder, Notice};
 use crate::pipeline::geometry::WrenchMap;
 use crate::pipeline::link::{Link, LinkEvent, LinkSettings, PortSpec};
-use crate::pipeline::tactile::{TactileSample, TactileState};
+use crate::pipeline::tactile::{Health, TactileSample, TactileState};
 use mocas_protocol::Command;
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -246,6 +246,9 @@ impl BridgeBuilder<'_> {
             state: state_tx,
             recorder: recorder.clone(),
             staleness: settings.staleness,
+            last_health_s: 0,
+            event_log: crate::output::log::RateLimit::default(),
+            hello: HelloPolicy::default(),
         };
         let (control_tx, control) = watch::channel(ControlOutput::default());
         let control_tx = Arc::new(control_tx);
@@ -299,126 +302,184 @@ struct Decoding {
     state: watch::Sender<TactileState>,
     recorder: Arc<Mutex<Option<Recorder>>>,
     staleness: Duration,
+    /// The second (of `now_ns`) the health was last recorded in.
+    last_health_s: u64,
+    event_log: crate::output::log::RateLimit,
+    hello: HelloPolicy,
 }
 
 impl Decoding {
-    async fn run(self) {
-        let Decoding {
-            mut events,
-            mut decoder,
-            commands,
-            notices: notice_tx,
-            every_sample: every_sample_tx,
-            state: state_tx,
-            recorder: record,
-            staleness,
-        } = self;
-        let mut last_health_s = 0;
-        let mut event_log = crate::output::log::RateLimit::default();
-        // Asking for a hello: when last, and whether the user was told.
-        let mut asked: Option<Instant> = None;
-        let mut told = false;
-        while let Some(event) = events.recv().await {
+    async fn run(mut self) {
+        while let Some(event) = self.events.recv().await {
             match event {
                 LinkEvent::Connected { path } => {
-                    tracing::info!("connected to {path}");
-                    decoder.reset_stream();
-                    let h = decoder.health_mut();
-                    h.link_up = true;
-                    h.connects += 1;
-                    // Whatever the board said at boot is long gone.
-                    let _ = commands.send(command_frame(&Command::RequestInfo));
-                    asked = Some(Instant::now());
-                    told = false;
+                    self.on_connected(&path);
+                    self.publish_health();
                 }
                 LinkEvent::Disconnected { reason } => {
-                    if matches!(reason, crate::pipeline::link::DisconnectReason::Stopped) {
-                        tracing::debug!("link closed");
-                    } else {
-                        tracing::warn!("link down: {reason}");
-                    }
-                    decoder.health_mut().link_up = false;
-                    decoder.health_mut().frame_rate_hz = 0.0;
+                    self.on_disconnected(&reason);
+                    self.publish_health();
                 }
-                LinkEvent::Bytes(bytes, at) => {
-                    let mut samples = Vec::new();
-                    let ignored = decoder.health().ignored;
-                    decoder.feed(
-                        &bytes,
-                        at,
-                        |s| samples.push(s),
-                        |n| {
-                            log_notice(&n, &mut event_log);
-                            let _ = notice_tx.send(n);
-                        },
-                    );
-                    if decoder.take_recapture_request() {
-                        tracing::warn!(
-                            "the cover was not at rest after its baseline capture; asking the board for another"
-                        );
-                        let _ = commands.send(command_frame(&Command::RecaptureBaseline));
-                    }
-                    if decoder.needs_hello() && !decoder.health().incompatible {
-                        if decoder.health().ignored > ignored && !told {
-                            tracing::warn!(
-                                "the device streams samples but has not said hello: its version is unchecked, \
-                                 so its samples are not used; asking it for a hello every {} ms",
-                                HELLO_RETRY.as_millis()
-                            );
-                            told = true;
-                        }
-                        if asked.is_none_or(|t| t.elapsed() >= HELLO_RETRY) {
-                            tracing::debug!("asking the device for a hello");
-                            let _ = commands.send(command_frame(&Command::RequestInfo));
-                            asked = Some(Instant::now());
-                        }
-                    } else if told && !decoder.needs_hello() {
-                        tracing::info!("the device said hello; using its samples");
-                        told = false;
-                    }
-                    let health = decoder.health().clone();
-                    if let Ok(mut guard) = record.lock() {
-                        if let Some(r) = guard.as_mut() {
-                            let t = now_ns();
-                            let mut ok = r.raw(t, &bytes).is_ok();
-                            for s in &samples {
-                                ok &= r.sample(t, s).is_ok();
-                            }
-                            if t / 1_000_000_000 != last_health_s {
-                                last_health_s = t / 1_000_000_000;
-                                ok &= r.health(t, &health).is_ok();
-                            }
-                            if !ok {
-                                tracing::error!("recording failed; stopping it");
-                                *guard = None;
-                            }
-                        }
-                    }
-                    // Outputs that carry every sample (ROS 2) get
-                    // them all, backlog included: each has its own
-                    // stamp. (Nobody listening is no error.)
-                    for s in &samples {
-                        let _ = every_sample_tx.send(s.clone());
-                    }
-                    // The newest state is the newest sample that is
-                    // still fresh by the device's clock: a backlog is
-                    // dropped, never acted on.
-                    let now = Instant::now();
-                    let newest = samples
-                        .into_iter()
-                        .rev()
-                        .find(|s| !s.behind && s.age(now).is_some_and(|a| a <= staleness));
-                    state_tx.send_modify(|state| {
-                        if newest.is_some() {
-                            state.sample = newest;
-                        }
-                        state.health = health;
-                    });
-                    continue;
+                LinkEvent::Bytes(bytes, at) => self.on_bytes(&bytes, at),
+            }
+        }
+    }
+
+    /// The link's health into the tactile state (the sample stays).
+    fn publish_health(&self) {
+        let health = self.decoder.health().clone();
+        self.state.send_modify(|state| state.health = health);
+    }
+
+    /// A port is open: a new stream, and a hello asked for.
+    fn on_connected(&mut self, path: &str) {
+        tracing::info!("connected to {path}");
+        self.decoder.reset_stream();
+        let h = self.decoder.health_mut();
+        h.link_up = true;
+        h.connects += 1;
+        // Whatever the board said at boot is long gone.
+        self.send(&Command::RequestInfo);
+        self.hello.connected(Instant::now());
+    }
+
+    fn on_disconnected(&mut self, reason: &crate::pipeline::link::DisconnectReason) {
+        if matches!(reason, crate::pipeline::link::DisconnectReason::Stopped) {
+            tracing::debug!("link closed");
+        } else {
+            tracing::warn!("link down: {reason}");
+        }
+        self.decoder.health_mut().link_up = false;
+        self.decoder.health_mut().frame_rate_hz = 0.0;
+    }
+
+    /// Bytes read at `at`: decoded, the board asked for what the decoder
+    /// wants, then recorded and published.
+    fn on_bytes(&mut self, bytes: &[u8], at: Instant) {
+        let ignored = self.decoder.health().ignored;
+        let samples = self.decode(bytes, at);
+        if self.decoder.take_recapture_request() {
+            tracing::warn!("the cover was not at rest after its baseline capture; asking the board for another");
+            self.send(&Command::RecaptureBaseline);
+        }
+        if self.hello.wants_request(&self.decoder, ignored) {
+            tracing::debug!("asking the device for a hello");
+            self.send(&Command::RequestInfo);
+            self.hello.asked_at(Instant::now());
+        }
+        let health = self.decoder.health().clone();
+        self.record(bytes, &samples, &health);
+        self.publish(samples, health);
+    }
+
+    /// The decoder over `bytes`: its samples, its notices logged and sent.
+    fn decode(&mut self, bytes: &[u8], at: Instant) -> Vec<TactileSample> {
+        let mut samples = Vec::new();
+        let (event_log, notices) = (&mut self.event_log, &self.notices);
+        self.decoder.feed(
+            bytes,
+            at,
+            |s| samples.push(s),
+            |n| {
+                log_notice(&n, event_log);
+                let _ = notices.send(n);
+            },
+        );
+        samples
+    }
+
+    /// The raw bytes, the samples and, once a second, the health to the
+    /// recorder, if any; a recording that fails is stopped.
+    fn record(&mut self, bytes: &[u8], samples: &[TactileSample], health: &Health) {
+        if let Ok(mut guard) = self.recorder.lock() {
+            if let Some(r) = guard.as_mut() {
+                let t = now_ns();
+                let mut ok = r.raw(t, bytes).is_ok();
+                for s in samples {
+                    ok &= r.sample(t, s).is_ok();
+                }
+                if t / 1_000_000_000 != self.last_health_s {
+                    self.last_health_s = t / 1_000_000_000;
+                    ok &= r.health(t, health).is_ok();
+                }
+                if !ok {
+                    tracing::error!("recording failed; stopping it");
+                    *guard = None;
                 }
             }
-            let health = decoder.health().clone();
-            state_tx.send_modify(|state| state.health = health);
+        }
+    }
+
+    /// Every sample to the outputs that carry the whole stream; the newest
+    /// fresh one and the health into the tactile state.
+    fn publish(&self, samples: Vec<TactileSample>, health: Health) {
+        // Outputs that carry every sample (ROS 2) get them all, backlog
+        // included: each has its own stamp. (Nobody listening is no error.)
+        for s in &samples {
+            let _ = self.every_sample.send(s.clone());
+        }
+        // The newest state is the newest sample that is still fresh by the
+        // device's clock: a backlog is dropped, never acted on.
+        let now = Instant::now();
+        let newest = samples
+            .into_iter()
+            .rev()
+            .find(|s| !s.behind && s.age(now).is_some_and(|a| a <= self.staleness));
+        self.state.send_modify(|state| {
+            if newest.is_some() {
+                state.sample = newest;
+            }
+            state.health = health;
+        });
+    }
+
+    fn send(&self, command: &Command) {
+        let _ = self.commands.send(command_frame(command));
+    }
+}
+
+/// When to ask a device that streams samples without having said hello
+/// for one (every [`HELLO_RETRY`]), and whether the user was told.
+#[derive(Default)]
+struct HelloPolicy {
+    /// When a hello was last asked for.
+    asked: Option<Instant>,
+    /// The user was told that samples are ignored for want of a hello.
+    told: bool,
+}
+
+impl HelloPolicy {
+    /// A new connection, and a hello asked for at `at`.
+    fn connected(&mut self, at: Instant) {
+        self.asked = Some(at);
+        self.told = false;
+    }
+
+    /// A hello was asked for again at `at`.
+    fn asked_at(&mut self, at: Instant) {
+        self.asked = Some(at);
+    }
+
+    /// After the decoder took bytes (`ignored` was its count of ignored
+    /// samples before): tells the user when samples are ignored and when
+    /// they are used again, and says whether to ask for a hello now.
+    fn wants_request(&mut self, decoder: &FrameDecoder, ignored: u64) -> bool {
+        if decoder.needs_hello() && !decoder.health().incompatible {
+            if decoder.health().ignored > ignored && !self.told {
+                tracing::warn!(
+                    "the device streams samples but has not said hello: its version is unchecked, \
+                     so its samples are not used; asking it for a hello every {} ms",
+                    HELLO_RETRY.as_millis()
+                );
+                self.told = true;
+            }
+            self.asked.is_none_or(|t| t.elapsed() >= HELLO_RETRY)
+        } else {
+            if self.told && !decoder.needs_hello() {
+                tracing::info!("the device said hello; using its samples");
+                self.told = false;
+            }
+            false
         }
     }
 }
