@@ -103,7 +103,7 @@ const BASE_DAMPING: Range<f64> = Range {
     unit: "N·s/m or N·m·s/rad",
 };
 /// Base limits: the SUMMIT-XL STEEL driver accepts ±1.0 m/s and ±1.5 rad/s
-/// (Robotnik's rbsummit_steel_ros2_control.yaml); 10 leaves room for other
+/// ([`crate::model::base`]); 10 leaves room for other
 /// bases while rejecting nonsense.
 const BASE_VELOCITY: Range<f64> = Range {
     min: 0.001,

@@ -2,6 +2,7 @@
 //! driven by the taxel wrench: what makes the base yield to a push.
 
 use super::{ControlInput, ControlOutput, Controller};
+use crate::model::base;
 use serde::{Deserialize, Serialize};
 
 /// The base admittance `M_v q̈ + D_v q̇ = τ_v` (paper eq. 2) and the
@@ -13,13 +14,12 @@ pub struct AdmittanceConfig {
     pub mass: [f64; 3],
     /// Virtual damping (x, y: N·s/m; yaw: N·m·s/rad).
     pub damping: [f64; 3],
-    /// Velocity limits (m/s, m/s, rad/s): ±1.0 m/s and ±1.5 rad/s for the
-    /// SUMMIT-XL STEEL (Robotnik's rbsummit_steel_ros2_control.yaml in
-    /// RobotnikAutomation/robotnik_simulation).
+    /// Velocity limits (m/s, m/s, rad/s); by default the SUMMIT-XL STEEL
+    /// driver's ([`base::MAX_VELOCITY`]).
     pub max_velocity: [f64; 3],
-    /// Acceleration limits (m/s², m/s², rad/s²): the same file's 1.5 m/s²
-    /// and 7.5 rad/s² (its braking limit, 3.0 m/s², is the stop ramp's:
-    /// `robot::control::BaseLimits`).
+    /// Acceleration limits (m/s², m/s², rad/s²); by default the driver's
+    /// speeding up ([`base::MAX_ACCELERATION`]; its braking limit is the
+    /// stop ramp's: `robot::control::BaseLimits`).
     pub max_acceleration: [f64; 3],
 }
 
@@ -29,8 +29,8 @@ impl Default for AdmittanceConfig {
         AdmittanceConfig {
             mass: [50.0, 50.0, 10.0],
             damping: [100.0, 100.0, 20.0],
-            max_velocity: [1.0, 1.0, 1.5],
-            max_acceleration: [1.5, 1.5, 7.5],
+            max_velocity: base::MAX_VELOCITY,
+            max_acceleration: base::MAX_ACCELERATION,
         }
     }
 }

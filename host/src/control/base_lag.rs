@@ -191,7 +191,7 @@ mod tests {
     use super::*;
 
     const MASS: [f64; 3] = [13.0, 13.0, 5.0];
-    const VMAX: [f64; 3] = [1.0, 1.0, 1.5];
+    const VMAX: [f64; 3] = crate::model::base::MAX_VELOCITY;
 
     /// The reflex at 4 N and the cap for 1 s at 5 cm/s, no prediction.
     fn reflex_and_cap() -> BaseLagGains {

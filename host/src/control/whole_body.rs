@@ -15,6 +15,7 @@
 use super::admittance::AdmittanceConfig;
 use crate::control::admittance::BaseAdmittance;
 use crate::model::arm::{ArmModel, JointLimits};
+use crate::model::base;
 use crate::model::panda::TAU_RATE_MAX;
 use crate::model::spatial::Pose;
 use crate::model::whole_body::{BodyJacobian, BodyMatrix, BodyState, BodyTerms, BodyVector};
@@ -94,11 +95,9 @@ impl Default for Gains {
                 // moved the end effector 3.1 cm in the T1 demo push.
                 mass: [13.0, 13.0, 5.0],
                 damping: [60.0, 60.0, 20.0],
-                // The SUMMIT-XL STEEL driver's limits (Robotnik's
-                // rbsummit_steel_ros2_control.yaml, robotnik_simulation):
-                // ±1.0 m/s, ±1.5 rad/s, 1.5 m/s² and 7.5 rad/s² speeding up.
-                max_velocity: [1.0, 1.0, 1.5],
-                max_acceleration: [1.5, 1.5, 7.5],
+                // The SUMMIT-XL STEEL driver's limits, speeding up.
+                max_velocity: base::MAX_VELOCITY,
+                max_acceleration: base::MAX_ACCELERATION,
             },
             arm: ArmKind::Panda,
             // Ours: 0.2 rad (11°) of margin and 40 N·m/rad reach 8 N·m at

@@ -4,6 +4,7 @@
 //! - [`urdf`]: the arm's model read from its description (URDF);
 //! - [`arm`]: that model as the loop uses it, its end effector, and the
 //!   shipped descriptions of both arms (`host/robots/`);
+//! - [`base`]: the SUMMIT-XL STEEL base's driver limits;
 //! - [`panda`]: what the descriptions do not hold (the ready pose, the
 //!   torque rate limit);
 //! - [`kinematics`]: forward kinematics and the geometric Jacobian;
@@ -12,6 +13,7 @@
 //!   mass, the arm, and the 6×10 whole-body Jacobian.
 
 pub mod arm;
+pub mod base;
 pub mod dynamics;
 pub mod joint;
 pub mod kinematics;

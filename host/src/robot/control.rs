@@ -9,6 +9,7 @@ use super::{RobotCommand, RobotState};
 pub use crate::control::whole_body::LawKind;
 use crate::control::whole_body::{CartesianImpedance, FollowMe, Gains, Target, WholeBodyLaw};
 use crate::model::arm::ArmModel;
+use crate::model::base;
 use crate::model::kinematics::Kinematics;
 use crate::model::whole_body::{BodyState, Mount, WholeBody};
 use crate::model::ArmVector;
@@ -130,13 +131,9 @@ impl WholeBodyController {
     }
 }
 
-/// What the base may be commanded. Defaults: Robotnik's controller
-/// configuration for the SUMMIT-XL STEEL,
-/// RobotnikAutomation/robotnik_simulation,
-/// common/robotnik_simulation_robots/rbsummit_steel/control/rbsummit_steel_ros2_control.yaml
-/// (`robotnik_base_control.base`: linear x and y velocity ±1.0 m/s,
-/// acceleration max 1.5 / min −3.0 m/s²; angular z velocity ±1.5 rad/s,
-/// acceleration ±7.5 rad/s²).
+/// What the base may be commanded. Defaults: the SUMMIT-XL STEEL driver's
+/// limits ([`crate::model::base`], from Robotnik's
+/// rbsummit_steel_ros2_control.yaml).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BaseLimits {
@@ -151,9 +148,9 @@ pub struct BaseLimits {
 impl Default for BaseLimits {
     fn default() -> Self {
         BaseLimits {
-            max_velocity: [1.0, 1.0, 1.5],
-            max_acceleration: [1.5, 1.5, 7.5],
-            max_deceleration: [3.0, 3.0, 7.5],
+            max_velocity: base::MAX_VELOCITY,
+            max_acceleration: base::MAX_ACCELERATION,
+            max_deceleration: base::MAX_DECELERATION,
         }
     }
 }

@@ -324,7 +324,7 @@ mod tests {
     fn empty_is_the_defaults_and_ranges_name_the_key() {
         let c = RobotConfig::from_toml_str("", Path::new("robot.toml")).unwrap();
         assert_eq!(c, RobotConfig::default());
-        assert_eq!(c.limits.max_deceleration, [3.0, 3.0, 7.5]);
+        assert_eq!(c.limits.max_deceleration, crate::model::base::MAX_DECELERATION);
         let e =
             RobotConfig::from_toml_str("[limits]\nmax_deceleration = [3, 1e9, 1]\n", Path::new("r.toml")).unwrap_err();
         assert_eq!(e.key, "limits.max_deceleration[1]", "{e}");
