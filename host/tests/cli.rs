@@ -67,7 +67,11 @@ fn sim_collision_json_reports_a_soft_contact() {
         .output()
         .unwrap();
     assert!(ideal.status.success(), "{}", String::from_utf8_lossy(&ideal.stderr));
-    let last = String::from_utf8_lossy(&ideal.stdout).lines().last().unwrap().to_string();
+    let last = String::from_utf8_lossy(&ideal.stdout)
+        .lines()
+        .last()
+        .unwrap()
+        .to_string();
     let v: serde_json::Value = serde_json::from_str(&last).unwrap();
     assert_eq!(v["base_ideal"], true, "{v}");
     assert!(v["peak_force_n"].as_f64().unwrap() < 25.0, "{v}");
