@@ -452,8 +452,8 @@ fn the_heading_spring_acts_only_beyond_its_margin() {
 
 /// The sweep's T4 case with a firm person who steps only when pushed 3 cm
 /// from their feet (run to its end, not stopped early), on `gains`, on the
-/// ideal base: on a lagging one this case does not end
-/// (docs/experiments.md, "A base that lags").
+/// ideal base the light-contact yield was designed on (the lagging bases
+/// are the sweep's: docs/experiments.md, "A base that lags").
 fn firm_person_at_t4(gains: &Gains, cover: bool) -> mocas_host::sim::collision::CollisionOutcome {
     let case = CollisionCase {
         base: BaseResponse::ideal(),
