@@ -7,9 +7,9 @@
 //! Everything the passes read is in fixed-size arrays inside [`ArmModel`];
 //! the names and the file's path are only read by reports and views.
 
-use super::joint::{BodyInertia, JointShape};
+use super::joint::{BodyInertia, JointFrame, JointShape};
 use super::spatial::{rot_z, Pose};
-use super::ARM_DOF;
+use super::{ArmVector, ARM_DOF};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::sync::LazyLock;
@@ -466,5 +466,34 @@ impl ArmModel {
             rotation: joint_frame.rotation * self.link_axes[i].transpose(),
             origin: joint_frame.origin,
         }
+    }
+}
+
+/// The seven joint frames of a model at one arm configuration: each
+/// joint's sine and cosine computed once, for every pass at that
+/// configuration to share
+/// ([`ArmModel::mass_matrix_at`], [`ArmModel::rnea_at`],
+/// [`Kinematics::at`](super::kinematics::Kinematics::at)).
+#[derive(Clone, Copy, Debug)]
+pub struct JointFrames<'a> {
+    pub(crate) x: [JointFrame<'a>; ARM_DOF],
+    pub(crate) model: &'a ArmModel,
+}
+
+impl<'a> JointFrames<'a> {
+    /// The frames of `model` at `q`.
+    #[inline(always)]
+    pub fn new(model: &'a ArmModel, q: &ArmVector) -> Self {
+        let s = &model.shapes;
+        let x = [
+            JointFrame::new(&s[0], q[0]),
+            JointFrame::new(&s[1], q[1]),
+            JointFrame::new(&s[2], q[2]),
+            JointFrame::new(&s[3], q[3]),
+            JointFrame::new(&s[4], q[4]),
+            JointFrame::new(&s[5], q[5]),
+            JointFrame::new(&s[6], q[6]),
+        ];
+        JointFrames { x, model }
     }
 }

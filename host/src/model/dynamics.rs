@@ -11,7 +11,8 @@
 //! computed once per call. No allocation, no 6×6 matrices.
 
 use super::arm::ArmModel;
-use super::joint::{add, cross, each_joint, scale, sub, JointFrames};
+use super::arm::JointFrames;
+use super::joint::{add, cross, each_joint, scale, sub};
 use super::{ArmMatrix, ArmVector, ARM_DOF};
 
 /// Standard gravity, m/s².

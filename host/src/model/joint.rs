@@ -12,8 +12,6 @@
 //! (computed once, by [`sin_cos`]) and applies these rotations to vectors
 //! and symmetric inertia tensors without forming a matrix.
 
-use super::arm::ArmModel;
-use super::{ArmVector, ARM_DOF};
 use nalgebra::{Matrix3, Vector3};
 
 /// The fixed rotation `E` of a joint frame in its parent (before the
@@ -459,6 +457,16 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// Runs `$body` once for each listed joint index, written out: each joint
+/// gets its own copy of the code, so each of its matches on the joint's
+/// turn is a branch of its own that the processor predicts every time.
+macro_rules! each_joint {
+    ($i:ident in [$($n:literal)*] $body:block) => {
+        $( { let $i: usize = $n; $body } )*
+    };
+}
+pub(crate) use each_joint;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -542,44 +550,5 @@ mod tests {
                 assert!((got6 - expected).abs().max() < 1e-13, "{shape:?} {q}");
             }
         }
-    }
-}
-
-/// Runs `$body` once for each listed joint index, written out: each joint
-/// gets its own copy of the code, so each of its matches on the joint's
-/// turn is a branch of its own that the processor predicts every time.
-macro_rules! each_joint {
-    ($i:ident in [$($n:literal)*] $body:block) => {
-        $( { let $i: usize = $n; $body } )*
-    };
-}
-pub(crate) use each_joint;
-
-/// The seven joint frames of a model at one arm configuration: each
-/// joint's sine and cosine computed once, for every pass at that
-/// configuration to share
-/// ([`ArmModel::mass_matrix_at`], [`ArmModel::rnea_at`],
-/// [`Kinematics::at`](super::kinematics::Kinematics::at)).
-#[derive(Clone, Copy, Debug)]
-pub struct JointFrames<'a> {
-    pub(crate) x: [JointFrame<'a>; ARM_DOF],
-    pub(crate) model: &'a ArmModel,
-}
-
-impl<'a> JointFrames<'a> {
-    /// The frames of `model` at `q`.
-    #[inline(always)]
-    pub fn new(model: &'a ArmModel, q: &ArmVector) -> Self {
-        let s = &model.shapes;
-        let x = [
-            JointFrame::new(&s[0], q[0]),
-            JointFrame::new(&s[1], q[1]),
-            JointFrame::new(&s[2], q[2]),
-            JointFrame::new(&s[3], q[3]),
-            JointFrame::new(&s[4], q[4]),
-            JointFrame::new(&s[5], q[5]),
-            JointFrame::new(&s[6], q[6]),
-        ];
-        JointFrames { x, model }
     }
 }

@@ -1,8 +1,9 @@
 //! The arm's forward kinematics and the geometric Jacobian of its TCP.
 
 use super::arm::ArmModel;
+use super::arm::JointFrames;
+use super::joint::each_joint;
 use super::joint::{add, scale};
-use super::joint::{each_joint, JointFrames};
 use super::spatial::Pose;
 use super::{ArmJacobian, ArmVector, ARM_DOF};
 use nalgebra::{Matrix3, Vector3};
