@@ -368,17 +368,27 @@ fn driven_arm(tag: &str, extras: Extras) -> Run {
 /// How near the drive's own reports (its `--json` lines) came to the
 /// joint angles `q`: the smallest, over the lines, of the largest joint
 /// difference, rad.
+/// How far `q` is from the angles the drive reported at some moment: the
+/// drive's lines come 50 a second and the view's or the listener's samples
+/// fall between them, so each joint is measured against the range it
+/// swept between two consecutive lines (0 inside it), and the worst joint
+/// counts (rad).
 fn closest_report(drive_lines: &[serde_json::Value], q: &[f64]) -> f64 {
-    drive_lines
+    let lines: Vec<Vec<f64>> = drive_lines
         .iter()
         .filter_map(|l| l["q"].as_array())
-        .map(|line| {
-            line.iter()
-                .zip(q)
-                .map(|(a, b)| (a.as_f64().unwrap() - b).abs())
-                .fold(0.0, f64::max)
-        })
-        .fold(f64::INFINITY, f64::min)
+        .map(|line| line.iter().filter_map(|v| v.as_f64()).collect())
+        .collect();
+    let outside = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .zip(q)
+            .map(|((a, b), x)| (a.min(*b) - x).max(x - a.max(*b)).max(0.0))
+            .fold(0.0, f64::max)
+    };
+    let single = lines.iter().map(|l| outside(l, l));
+    let between = lines.windows(2).map(|w| outside(&w[0], &w[1]));
+    single.chain(between).fold(f64::INFINITY, f64::min)
 }
 
 #[test]
@@ -402,7 +412,7 @@ fn the_driven_arm_reaches_ros2_as_joint_states_and_tf() {
     assert!((45.0..=55.0).contains(&rate), "joint states at {rate:.1} Hz: {report}");
     let q = json::numbers(&report, "joint_positions");
     // The joints are the loop's: the drive's own report (its --json lines,
-    // 50 a second) has the same angles at some moment.
+    // 50 a second) had the same angles at some moment.
     let closest = closest_report(&r.drive_lines, &q);
     assert!(closest < 0.01, "no drive report within {closest} rad of {q:?}");
     let edges = json::strings(&report, "tf_edges");
